@@ -1,0 +1,57 @@
+<!-- TurtleBot3 Burger-like differential-drive robot (dimensions and masses from the TurtleBot3
+     Burger spec sheet: wheel radius 0.033 m, separation 0.160 m, footprint 178 x 138 mm,
+     ~1 kg). The body frame sits at the midpoint of the wheel axle; x points forward.
+     navjax's world builder adds the lidar rays (sites + rangefinders), the arena and the
+     obstacles around this file, and swaps the free joint for planar joints in the
+     `kinematic` dynamics. -->
+<mujoco model="turtlebot3_burger">
+  <compiler angle="radian" autolimits="true"/>
+
+  <default>
+    <default class="burger">
+      <!-- Contacts come only from the explicit <pair> list the world builder writes. -->
+      <geom contype="0" conaffinity="0" material="burger_body"/>
+      <default class="wheel">
+        <geom type="sphere" size="0.033" mass="0.0285" condim="3" friction="1.0 0.005 0.0001"
+              material="burger_wheel"/>
+        <!-- armature: rotor inertia reflected through the servo gearbox (XL430, ~258:1). -->
+        <joint type="hinge" axis="0 1 0" armature="0.0005" damping="0.0005"/>
+      </default>
+    </default>
+  </default>
+
+  <asset>
+    <material name="burger_body" rgba="0.2 0.2 0.22 1"/>
+    <material name="burger_wheel" rgba="0.05 0.05 0.05 1"/>
+    <material name="burger_lidar" rgba="0.1 0.4 0.8 1"/>
+  </asset>
+
+  <worldbody>
+    <body name="base" pos="0 0 0.033" childclass="burger">
+      <freejoint name="root"/>
+      <!-- Chassis: 178 mm long, 138 mm wide, 10..160 mm above the floor, centred 32 mm behind the axle. -->
+      <geom name="chassis" type="box" pos="-0.032 0 0.052" size="0.089 0.069 0.075" mass="0.826"/>
+      <!-- Ball caster under the rear of the chassis; frictionless so that it never fights a turn. -->
+      <geom name="caster" type="sphere" pos="-0.090 0 -0.018" size="0.015" mass="0.005" condim="1"/>
+      <site name="imu" pos="-0.032 0 0.068" size="0.01"/>
+      <body name="lidar" pos="-0.032 0 0.138">
+        <!-- LDS-01: 0.114 kg, scan plane 0.171 m above the floor. -->
+        <geom name="lidar_housing" type="box" size="0.035 0.035 0.01" mass="0.114" material="burger_lidar"/>
+      </body>
+      <body name="wheel_left" pos="0 0.080 0">
+        <joint name="wheel_left" class="wheel"/>
+        <geom name="wheel_left" class="wheel"/>
+      </body>
+      <body name="wheel_right" pos="0 -0.080 0">
+        <joint name="wheel_right" class="wheel"/>
+        <geom name="wheel_right" class="wheel"/>
+      </body>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <!-- Velocity servos on the wheels; forcerange caps the wheel force so that the acceleration (about 2.4 m/s^2) stays below the 3.3 m/s^2 at which braking would tip the robot over its caster-less front, as the TurtleBot3 firmware's velocity profile does. -->
+    <velocity name="wheel_left" joint="wheel_left" kv="0.02" forcerange="-0.04 0.04"/>
+    <velocity name="wheel_right" joint="wheel_right" kv="0.02" forcerange="-0.04 0.04"/>
+  </actuator>
+</mujoco>

@@ -1,0 +1,180 @@
+"""The navigation environment: brax's `Env` interface over one world.
+
+`NavEnv.reset(rng)` draws a world (obstacles, start, goal) from the key; `NavEnv.step(state,
+action)` drives the robot one control period, casts the lidar, scores the step and tells the
+outcome. `make_env(name, **overrides)` builds one from a scenario, and `make_vec_env(name,
+num_envs)` gives N worlds in one batched, auto-resetting env (see `navjax.wrappers`).
+
+Observation (all in [-1, 1] or [0, 1]):
+    [lidar ranges / range_max (num_rays), goal distance / scale, heading error / pi,
+     previous v / v_max, previous omega / omega_max]
+"""
+
+from __future__ import annotations
+
+import enum
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, State
+from flax import struct
+
+from navjax.config import EnvConfig
+from navjax.rewards import RewardInput, make_reward
+from navjax.robot.actions import to_velocity, to_wheel_speeds
+from navjax.robot.dynamics import make_dynamics
+from navjax.scenarios import DEFAULT_SCENARIO, configure
+from navjax.sensors import lidar
+from navjax.world.layout import Obstacles, clearance, move_obstacles, sample_layout
+
+
+class Outcome(enum.IntEnum):
+    """How an episode ended (0 while it runs)."""
+
+    RUNNING = 0
+    SUCCESS = 1
+    COLLISION_WALL = 2
+    COLLISION_OBSTACLE = 3
+    TIMEOUT = 4
+    TUMBLE = 5
+
+
+@struct.dataclass
+class NavState:
+    """Everything that evolves in one world (the `pipeline_state` of brax's State)."""
+
+    robot: object  # PlanarState (kinematic) or mjx.Data (wheels)
+    obstacles: Obstacles
+    goal: jax.Array  # (2,)
+    key: jax.Array  # this world's PRNG key, advanced every step
+    steps: jax.Array  # control steps taken in this episode
+    command: jax.Array  # (2,) last commanded (v, omega)
+    goal_distance: jax.Array
+    initial_goal_distance: jax.Array
+    path_length: jax.Array  # distance driven by the footprint centre (m)
+    min_clearance: jax.Array  # smallest footprint-to-obstacle/wall gap so far (m)
+    episode_return: jax.Array
+
+
+def _wrap_angle(a: jax.Array) -> jax.Array:
+    return jnp.arctan2(jnp.sin(a), jnp.cos(a))
+
+
+class NavEnv(Env):
+    """One navigation world with brax's `Env` API; vmap it or use `make_vec_env`."""
+
+    def __init__(self, config: EnvConfig):
+        self.config = config.validate()
+        self.dynamics = make_dynamics(self.config)
+        self.reward_fn = make_reward(self.config.reward, **dict(self.config.reward_overrides))
+        self.beams = lidar.beam_directions(self.config.lidar)
+        w = self.config.world
+        self.distance_scale = self.config.goal_distance_scale or 2 * 2**0.5 * w.half_extent
+
+    # -- brax Env interface -------------------------------------------------------------------
+    @property
+    def observation_size(self) -> int:
+        return self.config.observation_size
+
+    @property
+    def action_size(self) -> int:
+        return 2
+
+    @property
+    def backend(self) -> str:
+        return "mjx" if self.config.dynamics == "wheels" else "kinematic"
+
+    def reset(self, rng: jax.Array) -> State:
+        layout_key, noise_key, world_key = jax.random.split(rng, 3)
+        layout = sample_layout(layout_key, self.config)
+        fx, fy, heading = layout.start
+        offset = self.config.robot.footprint_offset
+        axle = jnp.stack([fx - offset * jnp.cos(heading), fy - offset * jnp.sin(heading), heading])
+        distance = jnp.linalg.norm(layout.goal - layout.start[:2])
+        nav = NavState(
+            robot=self.dynamics.init(axle), obstacles=layout.obstacles, goal=layout.goal, key=world_key,
+            steps=jnp.zeros((), jnp.int32), command=jnp.zeros(2), goal_distance=distance,
+            initial_goal_distance=distance, path_length=jnp.zeros(()), min_clearance=jnp.full((), jnp.inf),
+            episode_return=jnp.zeros(()),
+        )
+        sense = self._sense(nav, noise_key)
+        nav = nav.replace(min_clearance=sense["clearance"])
+        zero = jnp.zeros(())
+        info = {"truncation": zero, "outcome": jnp.zeros((), jnp.int32)}
+        return State(pipeline_state=nav, obs=sense["obs"], reward=zero, done=zero, metrics={}, info=info)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        cfg = self.config
+        nav: NavState = state.pipeline_state
+        key, noise_key = jax.random.split(nav.key)
+        v, omega = to_velocity(action, cfg.robot)
+        before = self.footprint(nav)
+        robot = self.dynamics.step(nav.robot, to_wheel_speeds(v, omega, cfg.robot))
+        obstacles = move_obstacles(nav.obstacles, cfg.control_dt, cfg.world)
+        nav = nav.replace(robot=robot, obstacles=obstacles, key=key, steps=nav.steps + 1,
+                          command=jnp.stack([v, omega]))
+        sense = self._sense(nav, noise_key)
+
+        reached = sense["goal_distance"] <= cfg.goal_radius
+        hit_wall = sense["wall_clearance"] <= 0
+        hit_obstacle = sense["obstacle_clearance"] <= 0
+        tumbled = self.dynamics.tilt(robot) > cfg.tumble_angle
+        timeout = nav.steps >= cfg.max_steps
+        outcome = jnp.select(
+            [reached, hit_obstacle, hit_wall, tumbled, timeout],
+            [Outcome.SUCCESS, Outcome.COLLISION_OBSTACLE, Outcome.COLLISION_WALL, Outcome.TUMBLE, Outcome.TIMEOUT],
+            Outcome.RUNNING,
+        ).astype(jnp.int32)
+        reward = self.reward_fn(RewardInput(
+            goal_dist=sense["goal_distance"], prev_goal_dist=nav.goal_distance,
+            initial_goal_dist=nav.initial_goal_distance, heading_error=sense["heading_error"], v=v, omega=omega,
+            min_scan=jnp.min(sense["ranges"]), min_obstacle_dist=jnp.maximum(sense["clearance"], 0.0),
+            reached=reached, collided=(hit_wall | hit_obstacle) & ~reached, v_max=cfg.robot.v_max,
+            dt=cfg.control_dt,
+        ))
+        nav = nav.replace(
+            goal_distance=sense["goal_distance"],
+            path_length=nav.path_length + jnp.linalg.norm(self.footprint(nav) - before),
+            min_clearance=jnp.minimum(nav.min_clearance, sense["clearance"]),
+            episode_return=nav.episode_return + reward,
+        )
+        done = outcome != Outcome.RUNNING
+        info = {**state.info, "truncation": (outcome == Outcome.TIMEOUT).astype(jnp.float32), "outcome": outcome}
+        return state.replace(pipeline_state=nav, obs=sense["obs"], reward=reward.astype(jnp.float32),
+                             done=done.astype(jnp.float32), info=info)
+
+    # -- helpers ------------------------------------------------------------------------------
+    def footprint(self, nav: NavState) -> jax.Array:
+        """xy of the footprint centre (the lidar's axis) in the world."""
+        x, y, yaw = self.dynamics.pose(nav.robot)
+        offset = self.config.robot.footprint_offset
+        return jnp.stack([x + offset * jnp.cos(yaw), y + offset * jnp.sin(yaw)])
+
+    def scan(self, nav: NavState, key: jax.Array | None = None) -> jax.Array:
+        """Lidar readings (m), one per beam."""
+        origin, rot = self.dynamics.lidar_frame(nav.robot)
+        scene = lidar.make_scene(self.config, nav.obstacles)
+        return lidar.ranges(lidar.cast(origin, self.beams @ rot.T, scene), self.config.lidar, key)
+
+    def _sense(self, nav: NavState, key: jax.Array) -> dict[str, jax.Array]:
+        cfg = self.config
+        centre = self.footprint(nav)
+        wall, obstacle = clearance(centre, nav.obstacles, cfg.world)
+        wall, obstacle = wall - cfg.robot.radius, obstacle - cfg.robot.radius
+        ranges = self.scan(nav, key)
+        to_goal = nav.goal - centre
+        distance = jnp.linalg.norm(to_goal)
+        heading = self.dynamics.pose(nav.robot)[2]
+        heading_error = _wrap_angle(jnp.arctan2(to_goal[1], to_goal[0]) - heading)
+        obs = jnp.concatenate([
+            ranges / cfg.lidar.range_max,
+            jnp.stack([jnp.minimum(distance / self.distance_scale, 1.0), heading_error / jnp.pi,
+                       nav.command[0] / cfg.robot.v_max, nav.command[1] / cfg.robot.omega_max]),
+        ])
+        return {"obs": obs, "ranges": ranges, "goal_distance": distance, "heading_error": heading_error,
+                "wall_clearance": wall, "obstacle_clearance": obstacle, "clearance": jnp.minimum(wall, obstacle)}
+
+
+def make_env(name: str = DEFAULT_SCENARIO, **overrides) -> NavEnv:
+    """The single-world env of scenario `name` (see `navjax.scenarios`), with config overrides."""
+    return NavEnv(configure(name, **overrides))

@@ -1,0 +1,40 @@
+"""From policy actions to velocity commands to wheel speeds."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from navjax.config import RobotConfig
+
+DISCRETE_ACTIONS = np.array([[0.3, -1.0], [0.3, -0.5], [1.0, 0.0], [0.3, 0.5], [0.3, 1.0]], np.float32)
+"""turtlebot3_drlnav's five DQN actions as (fraction of v_max, fraction of omega_max)."""
+
+
+def to_velocity(action: jax.Array, robot: RobotConfig) -> tuple[jax.Array, jax.Array]:
+    """Map a continuous action in [-1, 1]^2 to (v, omega): v in [v_min, v_max], |omega| <= omega_max."""
+    a = jnp.clip(action, -1.0, 1.0)
+    v = robot.v_min + (a[..., 0] + 1.0) / 2.0 * (robot.v_max - robot.v_min)
+    return v, a[..., 1] * robot.omega_max
+
+
+def discrete_to_continuous(index: jax.Array, robot: RobotConfig) -> jax.Array:
+    """The continuous action in [-1, 1]^2 that produces discrete action `index`'s (v, omega)."""
+    fraction = jnp.asarray(DISCRETE_ACTIONS)[index]
+    v = fraction[..., 0] * robot.v_max
+    span = max(robot.v_max - robot.v_min, 1e-9)
+    return jnp.stack([2.0 * (v - robot.v_min) / span - 1.0, fraction[..., 1]], axis=-1)
+
+
+def to_wheel_speeds(v: jax.Array, omega: jax.Array, robot: RobotConfig) -> jax.Array:
+    """Differential-drive inverse kinematics: (left, right) wheel angular speeds (rad/s)."""
+    half = omega * robot.wheel_separation / 2
+    return jnp.stack([v - half, v + half], axis=-1) / robot.wheel_radius
+
+
+def from_wheel_speeds(wheels: jax.Array, robot: RobotConfig) -> tuple[jax.Array, jax.Array]:
+    """Forward kinematics: v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / L."""
+    left, right = wheels[..., 0], wheels[..., 1]
+    r = robot.wheel_radius
+    return r * (right + left) / 2, r * (right - left) / robot.wheel_separation

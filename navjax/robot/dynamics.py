@@ -1,0 +1,117 @@
+"""The two robot dynamics behind one interface.
+
+Both take wheel angular speeds as the command and expose the planar pose of the axle midpoint,
+the lidar's frame and the base tilt, so the environment never branches on the dynamics.
+
+- `KinematicDynamics`: exact differential-drive kinematics integrated in closed form over one
+  control period (a circular arc), no contacts: the TurtleBot3 fake node, and the fast choice.
+- `WheelDynamics`: MJX rigid-body simulation of the MJCF robot, driven through velocity servos
+  on the wheel hinges and wheel-floor friction contacts, `substeps` MuJoCo steps per control step.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from navjax.config import EnvConfig
+from navjax.robot.actions import from_wheel_speeds
+from navjax.world.builder import build_model
+
+
+def _rot_z(yaw: jax.Array) -> jax.Array:
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    zero, one = jnp.zeros_like(c), jnp.ones_like(c)
+    return jnp.stack([jnp.stack([c, -s, zero]), jnp.stack([s, c, zero]), jnp.stack([zero, zero, one])])
+
+
+def _lidar_offset(config: EnvConfig) -> jax.Array:
+    r = config.robot
+    return jnp.array([r.footprint_offset, 0.0, r.lidar_height - r.wheel_radius])
+
+
+@struct.dataclass
+class PlanarState:
+    pose: jax.Array  # (3,) axle-midpoint x, y (m) and heading (rad)
+    velocity: jax.Array  # (2,) forward speed v (m/s) and yaw rate omega (rad/s)
+
+
+class KinematicDynamics:
+    def __init__(self, config: EnvConfig):
+        self.config = config
+
+    def init(self, pose: jax.Array) -> PlanarState:
+        return PlanarState(pose=pose, velocity=jnp.zeros(2))
+
+    def step(self, state: PlanarState, wheel_speeds: jax.Array) -> PlanarState:
+        v, omega = from_wheel_speeds(wheel_speeds, self.config.robot)
+        dt = self.config.control_dt
+        x, y, yaw = state.pose
+        turn = omega * dt
+        # Exact arc: the chord has length v*dt*sinc(turn/2) and points along the mid-arc heading.
+        chord = v * dt * jnp.sinc(turn / (2 * jnp.pi))
+        mid = yaw + turn / 2
+        new_yaw = jnp.arctan2(jnp.sin(yaw + turn), jnp.cos(yaw + turn))
+        pose = jnp.stack([x + chord * jnp.cos(mid), y + chord * jnp.sin(mid), new_yaw])
+        return PlanarState(pose=pose, velocity=jnp.stack([v, omega]))
+
+    def pose(self, state: PlanarState) -> jax.Array:
+        return state.pose
+
+    def velocity(self, state: PlanarState) -> jax.Array:
+        return state.velocity
+
+    def lidar_frame(self, state: PlanarState) -> tuple[jax.Array, jax.Array]:
+        rot = _rot_z(state.pose[2])
+        base = jnp.array([0.0, 0.0, self.config.robot.wheel_radius]) + jnp.append(state.pose[:2], 0.0)
+        return base + rot @ _lidar_offset(self.config), rot
+
+    def tilt(self, state: PlanarState) -> jax.Array:
+        return jnp.zeros(())
+
+
+class WheelDynamics:
+    def __init__(self, config: EnvConfig):
+        self.config = config
+        # Sensors are left out: the lidar is cast once per control step by navjax.sensors.
+        self.mj_model = build_model(config, lidar=False)
+        self.model = mjx.put_model(self.mj_model)
+        self.template = mjx.make_data(self.mj_model)
+        self.base = self.mj_model.body("base").id
+
+    def init(self, pose: jax.Array) -> mjx.Data:
+        x, y, yaw = pose
+        quat = jnp.stack([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+        qpos = self.template.qpos.at[:3].set(jnp.stack([x, y, self.config.robot.wheel_radius])).at[3:7].set(quat)
+        return mjx.forward(self.model, self.template.replace(qpos=qpos))
+
+    def step(self, data: mjx.Data, wheel_speeds: jax.Array) -> mjx.Data:
+        data = data.replace(ctrl=wheel_speeds)
+        return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self.model, d), data)
+
+    def _rotation(self, data: mjx.Data) -> jax.Array:
+        return data.xmat[self.base]
+
+    def pose(self, data: mjx.Data) -> jax.Array:
+        rot = self._rotation(data)
+        return jnp.stack([data.qpos[0], data.qpos[1], jnp.arctan2(rot[1, 0], rot[0, 0])])
+
+    def velocity(self, data: mjx.Data) -> jax.Array:
+        rot = self._rotation(data)
+        # Free joint: linear velocity in the world frame, angular velocity in the body frame.
+        return jnp.stack([rot[:, 0] @ data.qvel[:3], data.qvel[5]])
+
+    def lidar_frame(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
+        rot = self._rotation(data)
+        return data.xpos[self.base] + rot @ _lidar_offset(self.config), rot
+
+    def tilt(self, data: mjx.Data) -> jax.Array:
+        return jnp.arccos(jnp.clip(self._rotation(data)[2, 2], -1.0, 1.0))
+
+
+def make_dynamics(config: EnvConfig) -> KinematicDynamics | WheelDynamics:
+    return KinematicDynamics(config) if config.dynamics == "kinematic" else WheelDynamics(config)

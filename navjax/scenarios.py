@@ -1,0 +1,105 @@
+"""Named scenarios: each is a documented `EnvConfig`.
+
+`make_env(name, **overrides)` in `navjax.env` starts from one of these. Obstacles are boxes and
+vertical capsules only: MJX rays do not see cylinders, so the "round obstacles" of the papers are
+capsules whose cylindrical part spans the lidar's scan plane.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from navjax.config import EnvConfig, LidarConfig, ObstacleConfig, WorldConfig
+
+
+def _box(hx: float, hy: float, speed: float = 0.0) -> ObstacleConfig:
+    return ObstacleConfig(kind="box", size=(hx, hy), speed=speed)
+
+
+def _round(radius: float, speed: float = 0.0) -> ObstacleConfig:
+    return ObstacleConfig(kind="capsule", size=(radius, 0.0), speed=speed)
+
+
+# TurtleBot3-scale 4 x 4 m arena with 8 static obstacles: four boxes (two of them long, wall-like)
+# and four round ones. Dense enough that a controller heading straight for the goal fails often.
+ARENA_OBSTACLES = (
+    _box(0.38, 0.10), _box(0.30, 0.12), _box(0.22, 0.22), _box(0.18, 0.18),
+    _round(0.30), _round(0.25), _round(0.22), _round(0.18),
+)
+
+SCENARIOS: dict[str, EnvConfig] = {
+    # Paper 003, env1: an empty walled arena.
+    "empty": EnvConfig(world=WorldConfig(half_extent=2.0, obstacles=(), grid=1)),
+    # Paper 000, Env1: 10 x 10 m with 5 round obstacles.
+    "cylinders": EnvConfig(
+        world=WorldConfig(half_extent=5.0, grid=3, start_goal_distance=(2.0, 8.0),
+                          obstacles=(_round(0.5), _round(0.45), _round(0.4), _round(0.4), _round(0.35))),
+        time_limit=100.0,
+    ),
+    # Default training scenario: TurtleBot3-scale arena with static clutter.
+    "arena": EnvConfig(world=WorldConfig(half_extent=2.0, grid=3, obstacles=ARENA_OBSTACLES,
+                                         start_goal_distance=(1.5, 4.0))),
+    # `arena` with three of its round obstacles replaced by moving ones (papers 000 Env3 / 001):
+    # constant speed, bouncing off the walls.
+    "dynamic": EnvConfig(
+        world=WorldConfig(half_extent=2.0, grid=3, start_goal_distance=(1.5, 4.0),
+                          obstacles=ARENA_OBSTACLES[:5] + (_round(0.15, 0.1), _round(0.15, 0.1), _round(0.15, 0.1)))
+    ),
+}
+
+DEFAULT_SCENARIO = "arena"
+
+# Observation presets (REFERENCE.md): paper 001's 44 inputs, papers 003/004's 14 inputs.
+OBSERVATION_PRESETS: dict[str, LidarConfig] = {
+    "drlnav44": LidarConfig(num_rays=40, fov=2 * math.pi),
+    "front14": LidarConfig(num_rays=10, fov=math.pi),
+}
+
+
+def get_scenario(name: str) -> EnvConfig:
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; allowed: {', '.join(sorted(SCENARIOS))}")
+    return SCENARIOS[name]
+
+
+def _flat_fields(config) -> dict[str, tuple[str, ...]]:
+    """Map every leaf field name of a nested config to its path, e.g. num_rays -> (lidar, num_rays)."""
+    out: dict[str, tuple[str, ...]] = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            for leaf, path in _flat_fields(value).items():
+                out.setdefault(leaf, (f.name,) + path)
+        out[f.name] = (f.name,)
+    return out
+
+
+def _replace_path(config, path: tuple[str, ...], value):
+    if len(path) == 1:
+        return dataclasses.replace(config, **{path[0]: value})
+    return dataclasses.replace(config, **{path[0]: _replace_path(getattr(config, path[0]), path[1:], value)})
+
+
+def configure(name: str = DEFAULT_SCENARIO, **overrides) -> EnvConfig:
+    """The scenario `name` with overrides applied and validated.
+
+    Overrides may name any field of the config tree by its leaf name (`num_rays=10`,
+    `dynamics="wheels"`, `v_max=0.7`), a whole sub-config (`lidar=LidarConfig(...)`), or
+    `observation=` one of OBSERVATION_PRESETS (keeping the scenario's noise setting).
+    """
+    config = get_scenario(name)
+    preset = overrides.pop("observation", None)
+    if preset is not None:
+        if preset not in OBSERVATION_PRESETS:
+            raise ValueError(f"unknown observation preset {preset!r}; allowed: {', '.join(OBSERVATION_PRESETS)}")
+        config = dataclasses.replace(config, lidar=dataclasses.replace(
+            OBSERVATION_PRESETS[preset], noise_std=config.lidar.noise_std))
+    fields = _flat_fields(config)
+    for key, value in overrides.items():
+        if key not in fields:
+            raise ValueError(f"unknown env option {key!r}; allowed: {', '.join(sorted(fields))}")
+        if isinstance(value, list):
+            value = tuple(value)
+        config = _replace_path(config, fields[key], value)
+    return config.validate()

@@ -1,0 +1,1 @@
+"""Sensors: the lidar ray caster."""

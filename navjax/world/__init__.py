@@ -1,0 +1,1 @@
+"""World building: the MJCF scene (arena, obstacles, lidar) and per-world random layouts."""

@@ -1,0 +1,149 @@
+"""Per-world random layouts: obstacle poses, start pose and goal, drawn from a PRNG key.
+
+Everything here is a pure function of its key, so the same key gives the same world. Shapes are
+static (one slot per configured obstacle); rejection sampling runs in a `lax.while_loop` until
+the start and the goal are both valid, so no world starts inside or too close to an obstacle.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from navjax.config import EnvConfig, WorldConfig
+
+CANDIDATES = 32
+"""Start and goal candidates drawn per attempt; the first valid one is used."""
+
+EVAL_STREAM = 0x5EED_E7A1
+"""Root of the held-out evaluation key stream (see `eval_keys`)."""
+
+
+@struct.dataclass
+class Obstacles:
+    """Static shapes (numpy, from the config) and per-world poses (jax arrays) of the obstacles."""
+
+    pos: jax.Array  # (K, 2) centre xy (m)
+    yaw: jax.Array  # (K,) box rotation about z (rad)
+    vel: jax.Array  # (K, 2) velocity (m/s); zero for static obstacles
+
+
+@struct.dataclass
+class Layout:
+    obstacles: Obstacles
+    start: jax.Array  # (3,) footprint-centre x, y and heading (rad)
+    goal: jax.Array  # (2,)
+
+
+def shape_arrays(world: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(is_box (K,) bool, size (K, 2)) of the configured obstacles, as static numpy arrays."""
+    is_box = np.array([o.kind == "box" for o in world.obstacles], dtype=bool)
+    size = np.array([o.size for o in world.obstacles], dtype=np.float32).reshape(-1, 2)
+    return is_box, size
+
+
+def clearance(points: jax.Array, obstacles: Obstacles, world: WorldConfig) -> tuple[jax.Array, jax.Array]:
+    """Distance (m) from points (..., 2) to the nearest wall face and to the nearest obstacle surface.
+
+    Negative inside an obstacle. Returns (wall_distance, obstacle_distance), each of shape (...).
+    """
+    h = world.half_extent
+    wall = h - jnp.max(jnp.abs(points), axis=-1)
+    if world.num_obstacles == 0:
+        return wall, jnp.full(wall.shape, jnp.inf)
+    is_box, size = shape_arrays(world)
+    rel = points[..., None, :] - obstacles.pos  # (..., K, 2)
+    c, s = jnp.cos(obstacles.yaw), jnp.sin(obstacles.yaw)
+    local = jnp.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], axis=-1)
+    q = jnp.abs(local) - size
+    box = jnp.linalg.norm(jnp.maximum(q, 0.0), axis=-1) + jnp.minimum(jnp.max(q, axis=-1), 0.0)
+    disc = jnp.linalg.norm(rel, axis=-1) - size[:, 0]
+    return wall, jnp.min(jnp.where(is_box, box, disc), axis=-1)
+
+
+def _place_obstacles(key: jax.Array, world: WorldConfig) -> Obstacles:
+    k = world.num_obstacles
+    if k == 0:
+        z = jnp.zeros((0, 2))
+        return Obstacles(pos=z, yaw=jnp.zeros((0,)), vel=z)
+    cell_key, offset_key, yaw_key, dir_key = jax.random.split(key, 4)
+    inner = world.half_extent - world.passage / 2
+    cell = 2 * inner / world.grid
+    cells = jax.random.permutation(cell_key, world.grid**2)[:k]
+    centre = jnp.stack([cells % world.grid, cells // world.grid], axis=-1) * cell - inner + cell / 2
+    radius = np.array([o.footprint_radius() for o in world.obstacles], dtype=np.float32)
+    slack = (cell / 2 - radius - world.passage / 2)[:, None]
+    pos = centre + jax.random.uniform(offset_key, (k, 2), minval=-1.0, maxval=1.0) * slack
+    yaw = jax.random.uniform(yaw_key, (k,), minval=-math.pi, maxval=math.pi)
+    heading = jax.random.uniform(dir_key, (k,), minval=-math.pi, maxval=math.pi)
+    speed = np.array([o.speed for o in world.obstacles], dtype=np.float32)
+    vel = jnp.stack([jnp.cos(heading), jnp.sin(heading)], axis=-1) * speed[:, None]
+    return Obstacles(pos=pos, yaw=yaw, vel=vel)
+
+
+def _first_valid(valid: jax.Array, values: jax.Array) -> tuple[jax.Array, jax.Array]:
+    index = jnp.argmax(valid)
+    return values[index], valid[index]
+
+
+def _attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
+    world = config.world
+    obstacle_key, start_key, goal_key, heading_key = jax.random.split(key, 4)
+    obstacles = _place_obstacles(obstacle_key, world)
+    margin = config.robot.radius + world.start_clearance
+    lo, hi = -world.half_extent, world.half_extent
+    starts = jax.random.uniform(start_key, (CANDIDATES, 2), minval=lo, maxval=hi)
+    wall, obs = clearance(starts, obstacles, world)
+    start, start_ok = _first_valid(jnp.minimum(wall, obs) >= margin, starts)
+
+    goals = jax.random.uniform(goal_key, (CANDIDATES, 2), minval=lo, maxval=hi)
+    wall, obs = clearance(goals, obstacles, world)
+    distance = jnp.linalg.norm(goals - start, axis=-1)
+    dmin, dmax = world.start_goal_distance
+    goal_ok = (jnp.minimum(wall, obs) >= world.goal_clearance) & (distance >= dmin) & (distance <= dmax)
+    goal, goal_ok = _first_valid(goal_ok, goals)
+    heading = jax.random.uniform(heading_key, (), minval=-math.pi, maxval=math.pi)
+    layout = Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal)
+    return layout, start_ok & goal_ok
+
+
+def sample_layout(key: jax.Array, config: EnvConfig) -> Layout:
+    """A random valid world for `config`: the same key always gives the same layout."""
+
+    def body(carry):
+        attempt_key, _, _ = carry
+        attempt_key, sub = jax.random.split(attempt_key)
+        layout, ok = _attempt(sub, config)
+        return attempt_key, layout, ok
+
+    first, ok = _attempt(key, config)
+    _, layout, _ = jax.lax.while_loop(lambda c: ~c[2], body, (jax.random.fold_in(key, 1), first, ok))
+    return layout
+
+
+def move_obstacles(obstacles: Obstacles, dt: float, world: WorldConfig) -> Obstacles:
+    """Advance moving obstacles by dt at constant velocity, reflecting off the arena walls."""
+    if world.num_obstacles == 0 or not any(world.moving):
+        return obstacles
+    radius = np.array([o.footprint_radius() for o in world.obstacles], dtype=np.float32)[:, None]
+    limit = world.half_extent - radius
+    pos = obstacles.pos + obstacles.vel * dt
+    over, under = pos > limit, pos < -limit
+    pos = jnp.where(over, 2 * limit - pos, jnp.where(under, -2 * limit - pos, pos))
+    vel = jnp.where(over | under, -obstacles.vel, obstacles.vel)
+    return obstacles.replace(pos=pos, vel=vel)
+
+
+def eval_keys(num_episodes: int, seed: int = 0) -> jax.Array:
+    """Keys of the held-out evaluation worlds: a stream disjoint from training's.
+
+    Training draws every world from `jax.random.PRNGKey(seed)`'s descendants; evaluation episode i
+    uses fold_in(fold_in(PRNGKey(EVAL_STREAM), seed), i), a different root, so the two never share a
+    layout except by a 2^-64 collision.
+    """
+    root = jax.random.fold_in(jax.random.PRNGKey(EVAL_STREAM), seed)
+    return jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.arange(num_episodes))

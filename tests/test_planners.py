@@ -1,0 +1,335 @@
+"""Tests for navjax.planners (classical baselines on the true map)."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from navjax.planners import (
+    OccupancyGrid,
+    PathFollower,
+    astar,
+    clearance,
+    line_of_sight,
+    occupancy_grid,
+    optimal_path_length,
+    rrt_star,
+)
+
+SQRT2 = math.sqrt(2.0)
+
+
+def unit_grid(occupied):
+    """Grid with 1 m cells and origin (0, 0): cell (ix, iy) centre = (ix+.5, iy+.5)."""
+    return OccupancyGrid(np.asarray(occupied, dtype=bool), 1.0, np.zeros(2))
+
+
+def centre(ix, iy):
+    return np.array([ix + 0.5, iy + 0.5])
+
+
+def assert_valid_grid_path(grid, path):
+    """Interior points are free cell centres joined by legal 8-connected moves."""
+    cells = grid.world_to_cell(path)
+    assert grid.is_free(cells).all()
+    steps = np.abs(np.diff(cells, axis=0))
+    assert (steps.max(axis=1) == 1).all()
+    for (ix, iy), (jx, jy) in zip(cells[:-1], cells[1:]):
+        if ix != jx and iy != jy:  # diagonal: both side cells must be free
+            assert not grid.occupied[iy, jx] and not grid.occupied[jy, ix]
+
+
+# ---------------------------------------------------------------- A* ----------
+
+def wall_with_gap_grid():
+    # 7x7 grid, wall in column ix=3 except a single gap at iy=5.
+    occ = np.zeros((7, 7), dtype=bool)
+    occ[:, 3] = True
+    occ[5, 3] = False
+    return unit_grid(occ)
+
+
+def test_astar_wall_with_single_gap_is_optimal():
+    grid = wall_with_gap_grid()
+    res = astar(grid, centre(0, 0), centre(6, 0))
+    assert res.success
+    # No corner cutting: the gap (3,5) can only be entered from (2,5) and left
+    # to (4,5) horizontally (diagonals into it would clip wall cells (3,4)).
+    # (0,0)->(2,5): dx=2, dy=5 -> 2 diagonals + 3 straight = 2*sqrt2 + 3
+    # (2,5)->(3,5)->(4,5): 2
+    # (4,5)->(6,0): symmetric, 2*sqrt2 + 3
+    expected = (2 * SQRT2 + 3) + 2 + (2 * SQRT2 + 3)  # = 8 + 4*sqrt2 ~ 13.657
+    assert res.length == pytest.approx(expected, abs=1e-9)
+    assert res.info["grid_cost"] == pytest.approx(expected, abs=1e-9)
+    # With corner cutting it would be 2*(3*sqrt2 + 2) ~ 12.49: must not happen.
+    assert res.length > 2 * (3 * SQRT2 + 2) + 0.5
+    assert_valid_grid_path(grid, res.path)
+    assert np.array_equal(res.path[0], centre(0, 0))
+    assert np.array_equal(res.path[-1], centre(6, 0))
+    assert any((grid.world_to_cell(p) == (3, 5)).all() for p in res.path)
+
+
+def test_astar_open_grid_octile_cost():
+    grid = unit_grid(np.zeros((6, 10), dtype=bool))
+    res = astar(grid, centre(1, 1), centre(8, 4))
+    # dx=7, dy=3 -> 3 diagonals + 4 straight moves.
+    assert res.length == pytest.approx(3 * SQRT2 + 4, abs=1e-9)
+
+
+def test_astar_blocks_diagonal_squeeze_between_corners():
+    # Two occupied cells touching at a corner block the diagonal between them.
+    occ = np.zeros((3, 3), dtype=bool)
+    occ[0, 1] = occ[1, 0] = True  # cells (1,0) and (0,1)
+    occ[2, 0] = occ[0, 2] = True  # close the detours around them too
+    grid = unit_grid(occ)
+    assert not astar(grid, centre(0, 0), centre(1, 1)).success
+
+
+def test_astar_fails_when_goal_enclosed():
+    occ = np.zeros((9, 9), dtype=bool)
+    occ[3:6, 3:6] = True
+    occ[4, 4] = False  # free goal cell surrounded by a ring of walls
+    res = astar(unit_grid(occ), centre(0, 0), centre(4, 4))
+    assert not res.success
+    assert res.path.shape == (0, 2)
+    assert math.isinf(res.length)
+
+
+def test_astar_exact_endpoints_and_snapping():
+    occ = np.zeros((5, 5), dtype=bool)
+    occ[2, 0] = True  # start cell (0, 2) is occupied
+    grid = unit_grid(occ)
+    start, goal = np.array([0.3, 2.6]), np.array([4.2, 2.1])
+    res = astar(grid, start, goal)
+    assert res.success and res.info["start_snapped"] and not res.info["goal_snapped"]
+    assert np.array_equal(res.path[0], start) and np.array_equal(res.path[-1], goal)
+    # Snapped to the nearest free centre: (0,3) at sqrt(0.2^2+0.9^2)=0.92 m beats
+    # (0,1) at sqrt(0.2^2+1.1^2)=1.12 m and (1,2) at sqrt(1.2^2+0.1^2)=1.20 m.
+    assert np.allclose(res.path[1], centre(0, 3))
+    # No free cell at all -> clean failure.
+    assert not astar(unit_grid(np.ones((3, 3))), centre(0, 0), centre(2, 2)).success
+
+
+def test_astar_smoothing_shortens_and_keeps_line_of_sight():
+    grid = wall_with_gap_grid()
+    raw = astar(grid, centre(0, 0), centre(6, 0))
+    smooth = astar(grid, centre(0, 0), centre(6, 0), smooth=True)
+    # Shortcuts (0,0)->(2,5), through the gap, (4,5)->(6,0): 2*sqrt(2^2+5^2) + 2.
+    assert smooth.success
+    assert smooth.length == pytest.approx(2 * math.sqrt(29) + 2)
+    assert smooth.length < raw.length
+    for a, b in zip(smooth.path[:-1], smooth.path[1:]):
+        assert line_of_sight(grid, a, b)
+    # In free space smoothing gives the straight line.
+    free = unit_grid(np.zeros((10, 10), dtype=bool))
+    res = astar(free, (0.2, 0.7), (9.1, 5.3), smooth=True)
+    assert len(res.path) == 2
+    assert res.length == pytest.approx(math.hypot(8.9, 4.6))
+
+
+def test_line_of_sight_detects_blocking_cell():
+    occ = np.zeros((5, 5), dtype=bool)
+    occ[2, 2] = True
+    grid = unit_grid(occ)
+    assert not line_of_sight(grid, centre(0, 2), centre(4, 2))
+    assert not line_of_sight(grid, centre(0, 0), centre(4, 4))
+    assert line_of_sight(grid, centre(0, 4), centre(4, 3))
+
+
+def test_astar_80x80_is_fast():
+    rng = np.random.default_rng(1)
+    k = 25
+    kind = rng.integers(0, 2, k)
+    pos = rng.uniform(-1.6, 1.6, (k, 2))
+    yaw = rng.uniform(0, np.pi, k)
+    size = rng.uniform(0.05, 0.2, (k, 2))
+    grid = occupancy_grid(2.0, kind, pos, yaw, size, resolution=0.05, inflate=0.105)
+    assert grid.shape == (80, 80)
+    astar(grid, (-1.85, -1.85), (1.85, 1.85))  # warm-up
+    t0 = time.perf_counter()
+    res = astar(grid, (-1.85, -1.85), (1.85, 1.85))
+    dt = time.perf_counter() - t0
+    assert res.success
+    # Typically a few ms; loose bound because the test machine is shared.
+    assert dt < 0.15
+
+
+# ------------------------------------------------------ geometry / grid ------
+
+def test_clearance_hand_computed():
+    h = 2.0
+    box = dict(kind=[0], pos=[[0.0, 0.0]], yaw=[0.0], size=[[0.5, 0.25]])
+    pts = np.array([
+        [1.0, 0.0],    # 0.5 right of the box face x=0.5 (wall is 1.0 away)
+        [1.0, 1.0],    # nearest is corner (0.5, 0.25): sqrt(0.5^2 + 0.75^2)
+        [0.1, 0.05],   # inside: max(0.1-0.5, 0.05-0.25) = -0.2
+        [1.9, 0.0],    # wall x=2 at 0.1, box at 1.4
+    ])
+    expected = [0.5, math.sqrt(0.25 + 0.5625), -0.2, 0.1]
+    got = clearance(pts, h, box["kind"], box["pos"], box["yaw"], box["size"])
+    assert np.allclose(got, expected)
+    # Rotated by 90 deg the box spans |x| <= 0.25, |y| <= 0.5.
+    rot = clearance([[1.0, 0.0], [0.0, 1.0]], h, [0], [[0.0, 0.0]], [np.pi / 2], [[0.5, 0.25]])
+    assert np.allclose(rot, [0.75, 0.5])
+    # Capsule (disc) of radius 0.2 at (-1, -1); unused size[1] ignored.
+    cap = clearance([[-1.0, -0.5], [-1.0, -1.1]], h, [1], [[-1.0, -1.0]], [0.0], [[0.2, 9.0]])
+    assert np.allclose(cap, [0.3, -0.1])
+    # Mixed layout: minimum over obstacles and walls; shape follows points.
+    mixed = clearance(np.zeros((3, 4, 2)) + [-1.0, -0.5], h, [0, 1], [[0, 0], [-1, -1]],
+                      [0.0, 0.0], [[0.5, 0.25], [0.2, 0.0]])
+    assert mixed.shape == (3, 4)
+    assert np.allclose(mixed, 0.3)  # box is sqrt(0.5^2+0.25^2)=0.559 away
+    # No obstacles: distance to nearest wall.
+    assert np.allclose(clearance([[1.5, -0.2]], h, [], np.zeros((0, 2)), [], np.zeros((0, 2))), 0.5)
+
+
+def cell_of(grid, xy):
+    ix, iy = grid.world_to_cell(xy)
+    return grid.occupied[iy, ix]
+
+
+def test_occupancy_rotated_box_and_capsule():
+    c, yaw = np.array([0.5, -0.3]), np.pi / 4
+    u = np.array([np.cos(yaw), np.sin(yaw)])    # box long axis
+    n = np.array([-np.sin(yaw), np.cos(yaw)])   # box short axis
+    kind = [0, 1, 0]
+    pos = [c, [-1.0, 1.0], [10.0, 10.0]]        # third slot: unused, off-arena
+    yaws = [yaw, 0.0, 0.3]
+    size = [[0.4, 0.1], [0.25, 0.0], [1.0, 1.0]]
+    grid = occupancy_grid(2.0, kind, pos, yaws, size, resolution=0.05)
+    assert grid.shape == (80, 80)
+    assert np.allclose(grid.origin, [-2.0, -2.0])
+    assert np.allclose(grid.cell_to_world(grid.world_to_cell([0.51, -0.29])), [0.525, -0.275])
+    # Rotated box: along its long axis occupied, beyond its ends free, and the
+    # point 0.3 m along world-x (inside the *unrotated* box) is free.
+    assert cell_of(grid, c)
+    assert cell_of(grid, c + 0.3 * u) and cell_of(grid, c - 0.3 * u)
+    assert not cell_of(grid, c + 0.5 * u)
+    assert not cell_of(grid, c + 0.18 * n)
+    assert not cell_of(grid, c + [0.3, 0.0])
+    # Capsule radius 0.25 at (-1, 1).
+    assert cell_of(grid, [-1.0, 1.2]) and cell_of(grid, [-1.14, 0.86])
+    assert not cell_of(grid, [-1.0, 1.3]) and not cell_of(grid, [-0.7, 1.0])
+    disc_cells = (np.linalg.norm(grid.cell_centres() - [-1.0, 1.0], axis=-1) < 0.5) & grid.occupied
+    assert disc_cells.sum() == pytest.approx(np.pi * 0.25 ** 2 / 0.05 ** 2, rel=0.1)
+    # Walls are not occupied without inflation; the off-arena slot changes nothing.
+    assert not grid.occupied[0, :].any() and not grid.occupied[:, -1].any()
+    without = occupancy_grid(2.0, kind[:2], pos[:2], yaws[:2], size[:2], resolution=0.05)
+    assert np.array_equal(grid.occupied, without.occupied)
+
+
+def test_occupancy_inflation_grows():
+    kind, pos, yaw, size = [1], [[0.0, 0.0]], [0.0], [[0.25, 0.0]]
+    base = occupancy_grid(2.0, kind, pos, yaw, size, resolution=0.05)
+    infl = occupancy_grid(2.0, kind, pos, yaw, size, resolution=0.05, inflate=0.1)
+    assert (infl.occupied | ~base.occupied).all()  # base is a subset
+    assert infl.occupied.sum() > base.occupied.sum()
+    assert not cell_of(base, [0.3, 0.0]) and cell_of(infl, [0.3, 0.0])
+    assert not cell_of(infl, [0.4, 0.0])
+    # Walls: cell centres at x=-1.975 and -1.925 lie within 0.1 of the wall.
+    assert infl.occupied[40, 0] and infl.occupied[40, 1] and not infl.occupied[40, 2]
+    assert not base.occupied[40, 0]
+
+
+# ---------------------------------------------------------------- RRT* -------
+
+EASY = dict(half_extent=2.0, kind=[0, 1, 0], pos=[[0.0, 0.0], [5.0, 5.0], [0.9, -1.2]],
+            yaw=[0.3, 0.0, 0.0], size=[[0.3, 0.7], [0.3, 0.0], [0.2, 0.2]])
+
+
+def min_path_clearance(path, world, spacing=0.005):
+    worst = np.inf
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(int(np.linalg.norm(b - a) / spacing), 1) + 1
+        pts = np.linspace(a, b, n)
+        worst = min(worst, clearance(pts, world["half_extent"], world["kind"], world["pos"],
+                                     world["yaw"], world["size"]).min())
+    return worst
+
+
+def test_rrt_star_near_astar_and_collision_free():
+    start, goal = np.array([-1.5, 0.0]), np.array([1.5, 0.2])
+    ref = optimal_path_length(**EASY, start_xy=start, goal_xy=goal, robot_radius=0.105)
+    straight = np.linalg.norm(goal - start)
+    assert np.isfinite(ref) and ref > straight + 0.2  # the box is in the way
+    res = rrt_star(**EASY, start_xy=start, goal_xy=goal, robot_radius=0.105, max_iters=2000,
+                   rng=np.random.default_rng(0))
+    assert res.success
+    assert np.array_equal(res.path[0], start) and np.array_equal(res.path[-1], goal)
+    assert abs(res.length - ref) <= 0.15 * ref
+    assert min_path_clearance(res.path, EASY) >= 0.105
+
+
+def test_rrt_star_converges_to_straight_line_in_open_arena():
+    # Only an unused, off-arena obstacle slot: the optimum is the straight line.
+    open_world = dict(half_extent=2.0, kind=[1], pos=[[9.0, 9.0]], yaw=[0.0], size=[[0.1, 0.0]])
+    start, goal = np.array([-1.5, -1.5]), np.array([1.5, 1.5])
+    res = rrt_star(**open_world, start_xy=start, goal_xy=goal, max_iters=2000,
+                   rng=np.random.default_rng(0))
+    # Rewiring gets within ~0.1 %; plain choose-parent (no rewire) is ~2 % off.
+    assert res.success
+    assert res.length <= 1.01 * np.linalg.norm(goal - start)
+
+
+def test_rrt_star_rewiring_improves_over_iterations():
+    start, goal = np.array([-1.5, 0.0]), np.array([1.5, 0.2])
+    short = rrt_star(**EASY, start_xy=start, goal_xy=goal, max_iters=300,
+                     rng=np.random.default_rng(3))
+    long = rrt_star(**EASY, start_xy=start, goal_xy=goal, max_iters=1500,
+                    rng=np.random.default_rng(3))
+    assert long.success
+    assert (not short.success) or long.length <= short.length + 1e-9
+
+
+def test_rrt_star_fails_cleanly():
+    start = np.array([-1.5, 0.0])
+    # Goal enclosed by four boxes.
+    ring = dict(half_extent=2.0, kind=[0, 0, 0, 0],
+                pos=[[1.0, 0.5], [1.0, -0.5], [0.5, 0.0], [1.5, 0.0]], yaw=[0.0] * 4,
+                size=[[0.6, 0.1], [0.6, 0.1], [0.1, 0.6], [0.1, 0.6]])
+    res = rrt_star(**ring, start_xy=start, goal_xy=(1.0, 0.0), max_iters=400,
+                   rng=np.random.default_rng(0))
+    assert not res.success and res.path.shape == (0, 2)
+    # Goal inside an obstacle.
+    res = rrt_star(**EASY, start_xy=start, goal_xy=(0.0, 0.0), rng=np.random.default_rng(0))
+    assert not res.success
+
+
+# ------------------------------------------------------ path following -------
+
+def distance_to_L(p):
+    # L path (0,0) -> (2,0) -> (2,2).
+    d1 = np.linalg.norm(p - [min(max(p[0], 0.0), 2.0), 0.0])
+    d2 = np.linalg.norm(p - [2.0, min(max(p[1], 0.0), 2.0)])
+    return min(d1, d2)
+
+
+@pytest.mark.parametrize("yaw0", [0.0, math.pi])
+def test_path_follower_L_path(yaw0):
+    path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])
+    follower = PathFollower(path, lookahead=0.3)
+    x, y, yaw, dt = 0.0, 0.0, yaw0, 0.1
+    worst = 0.0
+    for _ in range(600):
+        v, w = follower.command(x, y, yaw)
+        assert 0.0 <= v <= 0.22 and -2.0 <= w <= 2.0
+        if follower.done:
+            break
+        x += v * math.cos(yaw) * dt
+        y += v * math.sin(yaw) * dt
+        yaw += w * dt
+        worst = max(worst, distance_to_L(np.array([x, y])))
+    assert follower.done
+    assert np.linalg.norm([x - 2.0, y - 2.0]) < 0.2
+    assert worst < 0.15  # it actually tracks the L, not a beeline to the end
+
+
+def test_path_follower_slows_for_large_heading_error():
+    follower = PathFollower([[0.0, 0.0], [2.0, 0.0]])
+    v_ahead, w_ahead = follower.command(0.0, 0.0, 0.0)
+    v_side, w_side = follower.command(0.0, 0.0, math.pi / 2)  # facing +y
+    v_back, w_back = follower.command(0.0, 0.0, math.pi)
+    assert v_ahead == pytest.approx(0.22) and abs(w_ahead) < 1e-9
+    assert v_side < 0.05 and w_side < -1.0  # turn right towards +x
+    assert v_back == 0.0 and abs(w_back) > 1.0
