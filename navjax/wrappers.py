@@ -1,0 +1,111 @@
+"""N worlds in one batched env with auto-reset that keeps the true last observation.
+
+`VecEnv.step` steps every world; a world whose episode ended is reset at once, from its own key,
+to a freshly drawn layout. Before the reset its final observation goes to `info['last_obs']` and
+its episode statistics to `info['episode']`, so a learner can bootstrap a time-out from the
+real last state (`info['truncation']` is 1 there) instead of from the next episode's first one.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, State
+
+from navjax.env import NavEnv, Outcome
+
+
+def _select(done: jax.Array, fresh, old):
+    def pick(a, b):
+        return jnp.where(done.reshape(done.shape + (1,) * (a.ndim - done.ndim)), a, b)
+
+    return jax.tree.map(pick, fresh, old)
+
+
+class VecEnv(Env):
+    """`num_envs` independent copies of a `NavEnv`, batched with vmap, auto-resetting.
+
+    Drawing a fresh world costs several times a step, and only a few worlds finish per step, so
+    resets are computed for at most `reset_slots` finished worlds, gathered into a fixed-size
+    batch (static shapes), and scattered back. A step in which more worlds finish falls back
+    to resetting the whole batch; either way every finished world is reset.
+    """
+
+    def __init__(self, env: NavEnv, num_envs: int, reset_slots: int | None = None):
+        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ValueError(f"num_envs={num_envs!r}; must be a positive integer")
+        self.env = env
+        self.num_envs = num_envs
+        self.reset_slots = min(num_envs, reset_slots or max(8, num_envs // 16))
+        self._reset = jax.vmap(env.reset)
+        self._step = jax.vmap(env.step)
+
+    @property
+    def observation_size(self) -> int:
+        return self.env.observation_size
+
+    @property
+    def action_size(self) -> int:
+        return self.env.action_size
+
+    @property
+    def backend(self) -> str:
+        return self.env.backend
+
+    @property
+    def config(self):
+        return self.env.config
+
+    def reset(self, rng: jax.Array) -> State:
+        state = self._reset(jax.random.split(rng, self.num_envs))
+        state.info["last_obs"] = state.obs
+        state.info["episode"] = _episode_stats(state, self.env)
+        return state
+
+    def step(self, state: State, action: jax.Array) -> State:
+        state = self._step(state, action)
+        done = state.done > 0
+        nav = state.pipeline_state
+        episode = _episode_stats(state, self.env)
+        reset_keys, world_keys = jax.vmap(lambda k: tuple(jax.random.split(k)))(nav.key)
+        state = state.replace(pipeline_state=nav.replace(key=world_keys))
+        carried = (state.pipeline_state, state.obs)
+
+        def reset_all(_):
+            fresh = self._reset(reset_keys)
+            return _select(done, (fresh.pipeline_state, fresh.obs), carried)
+
+        def reset_some(_):
+            (index,) = jnp.nonzero(done, size=self.reset_slots, fill_value=self.num_envs)
+            fresh = self._reset(reset_keys[jnp.minimum(index, self.num_envs - 1)])
+            return jax.tree.map(lambda old, f: old.at[index].set(f, mode="drop"),
+                                carried, (fresh.pipeline_state, fresh.obs))
+
+        nav, obs = jax.lax.cond(jnp.sum(done) > self.reset_slots, reset_all, reset_some, None)
+        new = state.replace(pipeline_state=nav, obs=obs)
+        new.info.update(last_obs=state.obs, episode=episode)
+        return new
+
+
+def _episode_stats(state: State, env: NavEnv) -> dict[str, jax.Array]:
+    """Per-world statistics of the episode that ended this step (valid where `done`)."""
+    nav = state.pipeline_state
+    outcome = state.info["outcome"]
+    return {
+        "done": state.done,
+        "outcome": outcome,
+        "success": (outcome == Outcome.SUCCESS).astype(jnp.float32),
+        "return": nav.episode_return,
+        "length": nav.steps.astype(jnp.float32),
+        "path_length": nav.path_length,
+        "min_clearance": nav.min_clearance,
+        "travel_time": nav.steps.astype(jnp.float32) * env.config.control_dt,
+        "initial_goal_distance": nav.initial_goal_distance,
+    }
+
+
+def make_vec_env(name: str = "arena", num_envs: int = 1024, **overrides) -> VecEnv:
+    """`num_envs` auto-resetting worlds of scenario `name`: `reset(key)`, `step(state, actions)`."""
+    from navjax.env import make_env
+
+    return VecEnv(make_env(name, **overrides), num_envs)
