@@ -109,3 +109,64 @@ def make_vec_env(name: str = "arena", num_envs: int = 1024, **overrides) -> VecE
     from navjax.env import make_env
 
     return VecEnv(make_env(name, **overrides), num_envs)
+
+
+class BraxVecEnv(Env):
+    """Any single-world brax `Env`, batched and auto-reset the way `VecEnv` does it.
+
+    Each world keeps its own key in `info['world_key']` and is reset from it when done, so
+    episodes start from fresh `reset` draws; `info['last_obs']` holds the true final observation
+    and `info['truncation']` marks time-outs (after `episode_length` steps, or when the env sets it).
+    """
+
+    def __init__(self, env: Env, num_envs: int, episode_length: int = 1000):
+        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ValueError(f"num_envs={num_envs!r}; must be a positive integer")
+        self.env, self.num_envs, self.episode_length = env, num_envs, episode_length
+
+    observation_size = property(lambda self: self.env.observation_size)
+    action_size = property(lambda self: self.env.action_size)
+    backend = property(lambda self: self.env.backend)
+
+    def _reset_one(self, key):
+        key, sub = jax.random.split(key)
+        state = self.env.reset(sub)
+        zero = jnp.zeros(())
+        state.info.update(world_key=key, steps=zero, episode_return=zero,
+                          truncation=state.info.get("truncation", zero))
+        return state
+
+    def reset(self, rng: jax.Array) -> State:
+        state = jax.vmap(self._reset_one)(jax.random.split(rng, self.num_envs))
+        state.info["last_obs"] = state.obs
+        return state
+
+    def step(self, state: State, action: jax.Array) -> State:
+        def one(s, a):
+            info = s.info
+            s = self.env.step(s.replace(info={k: v for k, v in info.items()
+                                              if k not in ("world_key", "steps", "episode_return", "last_obs",
+                                                           "episode")}), a)
+            steps, ret = info["steps"] + 1, info["episode_return"] + s.reward
+            truncation = jnp.maximum(s.info.get("truncation", jnp.zeros(())), (steps >= self.episode_length) * 1.0)
+            done = jnp.maximum(s.done, (steps >= self.episode_length) * 1.0)
+            truncation = truncation * done
+            s.info.update(world_key=info["world_key"], steps=steps, episode_return=ret, truncation=truncation)
+            episode = {"done": done, "success": jnp.zeros(()), "return": ret, "length": steps}
+            fresh = self._reset_one(info["world_key"])
+            out = _select(done > 0, fresh, s.replace(done=done))
+            out.info.update(last_obs=s.obs, episode=episode, truncation=truncation)
+            return out.replace(done=done, reward=s.reward)
+
+        return jax.vmap(one)(state, action)
+
+
+def as_vec_env(env: Env, num_envs: int) -> Env:
+    """A batched, auto-resetting env of `num_envs` worlds from a NavEnv, a VecEnv or any brax Env."""
+    if isinstance(env, VecEnv) or isinstance(env, BraxVecEnv):
+        if env.num_envs != num_envs:
+            raise ValueError(f"env has {env.num_envs} worlds but num_envs={num_envs}")
+        return env
+    if isinstance(env, NavEnv):
+        return VecEnv(env, num_envs)
+    return BraxVecEnv(env, num_envs)

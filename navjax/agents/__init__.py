@@ -1,0 +1,1 @@
+"""Pure-JAX learners. Shared machinery: `networks`, `replay`, `normalizer`, `offpolicy` (the loop)."""

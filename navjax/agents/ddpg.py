@@ -1,0 +1,29 @@
+"""DDPG (Lillicrap et al., 2016): TD3's update with one critic, no target smoothing and no delay.
+
+Exploration defaults to paper 000's Ornstein-Uhlenbeck noise (theta 0.15, sigma 0.2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from navjax.agents import td3
+
+
+@dataclasses.dataclass(frozen=True)
+class DDPGConfig(td3.TD3Config):
+    policy_delay: int = 1
+    target_noise: float = 0.0
+    target_noise_clip: float = 0.0
+    num_critics: int = 1
+    exploration: str = "ou"
+
+
+make_learner = td3.make_learner
+
+
+def train(env, config: DDPGConfig = DDPGConfig(), **kwargs) -> dict:
+    """Train DDPG on any brax-API env; see `navjax.agents.offpolicy.train` for the keyword options."""
+    from navjax.agents import offpolicy
+
+    return offpolicy.train("ddpg", make_learner, env, config, **kwargs)

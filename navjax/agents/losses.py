@@ -1,0 +1,32 @@
+"""Loss and optimiser pieces shared by the actor-critic learners."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import optax
+
+
+def regression(prediction: jax.Array, target: jax.Array, kind: str) -> jax.Array:
+    """Mean critic regression loss: `mse` (half squared error) or `huber` (smooth-L1, delta 1)."""
+    if kind == "mse":
+        return 0.5 * jnp.mean((prediction - target) ** 2)
+    if kind == "huber":
+        return jnp.mean(optax.huber_loss(prediction, target, delta=1.0))
+    raise ValueError(f"critic_loss={kind!r}; allowed: 'mse', 'huber'")
+
+
+def make_optimizer(name: str, learning_rate: float, weight_decay: float = 0.0,
+                   max_grad_norm: float = 0.0) -> optax.GradientTransformation:
+    if name == "adam":
+        opt = optax.adam(learning_rate)
+    elif name == "adamw":
+        opt = optax.adamw(learning_rate, weight_decay=weight_decay)
+    else:
+        raise ValueError(f"optimizer={name!r}; allowed: 'adam', 'adamw'")
+    return optax.chain(optax.clip_by_global_norm(max_grad_norm), opt) if max_grad_norm > 0 else opt
+
+
+def polyak(target, online, tau: float):
+    """target <- (1 - tau) target + tau online."""
+    return optax.incremental_update(online, target, tau)

@@ -1,0 +1,115 @@
+"""TD3 (Fujimoto et al., 2018): twin critics, clipped double-Q targets, target-policy smoothing,
+delayed actor and target updates. DDPG (`navjax.agents.ddpg`) is the same update with one critic,
+no smoothing and no delay, which is why both live on `make_learner` here.
+
+    target = r + gamma * discount * min_i Q'_i(s', clip(pi'(s') + clip(eps, -c, c), -1, 1))
+    critic loss = sum_i L(Q_i(s, a), target);  actor loss = -mean Q_1(s, pi(s))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from navjax.agents import exploration as noise
+from navjax.agents.losses import make_optimizer, polyak, regression
+from navjax.agents.networks import DeterministicActor, QEnsemble
+from navjax.agents.offpolicy import Learner, OffPolicyConfig
+from navjax.agents.replay import Transition
+
+
+@dataclasses.dataclass(frozen=True)
+class TD3Config(OffPolicyConfig):
+    """TD3 with defaults tuned for the main job (`python train/td3.py --num-envs 512`)."""
+
+    policy_delay: int = 2
+    """Critic updates per actor and target update."""
+    target_noise: float = 0.2
+    """Std of the smoothing noise added to the target action."""
+    target_noise_clip: float = 0.5
+    exploration: str = "gaussian"
+    """`gaussian` or `ou` (Ornstein-Uhlenbeck)."""
+    exploration_noise: float = 0.1
+    """Gaussian std (action units); for `ou`, see ou_theta / ou_sigma."""
+    ou_theta: float = 0.15
+    ou_sigma: float = 0.2
+    num_critics: int = 2
+
+
+@struct.dataclass
+class ActorCriticState:
+    actor: Any
+    critic: Any
+    target_actor: Any
+    target_critic: Any
+    actor_opt: Any
+    critic_opt: Any
+    updates: jax.Array
+
+
+def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
+    actor = DeterministicActor(hidden=config.actor_hidden, action_size=action_size)
+    critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics)
+    actor_tx = make_optimizer(config.optimizer, config.actor_lr, config.weight_decay, config.max_grad_norm)
+    critic_tx = make_optimizer(config.optimizer, config.critic_lr, config.weight_decay, config.max_grad_norm)
+    explore = noise.make(config.exploration, action_size, config.exploration_noise, config.ou_theta,
+                         config.ou_sigma)
+
+    def init(key):
+        actor_key, critic_key = jax.random.split(key)
+        obs, act = jnp.zeros((1, obs_size)), jnp.zeros((1, action_size))
+        actor_params = actor.init(actor_key, obs)
+        critic_params = critic.init(critic_key, obs, act)
+        return ActorCriticState(actor=actor_params, critic=critic_params, target_actor=actor_params,
+                                target_critic=critic_params, actor_opt=actor_tx.init(actor_params),
+                                critic_opt=critic_tx.init(critic_params), updates=jnp.zeros((), jnp.int32))
+
+    def act(state, obs, key, exploration_state):
+        return explore.perturb(actor.apply(state.actor, obs), key, exploration_state)
+
+    def critic_loss(critic_params, state, batch: Transition, key):
+        smoothing = jnp.clip(config.target_noise * jax.random.normal(key, batch.action.shape),
+                             -config.target_noise_clip, config.target_noise_clip)
+        next_action = actor.apply(state.target_actor, batch.next_obs)
+        next_action = jnp.clip(next_action + smoothing, -1.0, 1.0)
+        next_q = jnp.min(critic.apply(state.target_critic, batch.next_obs, next_action), axis=0)
+        target = jax.lax.stop_gradient(batch.reward + config.gamma * batch.discount * next_q)
+        q = critic.apply(critic_params, batch.obs, batch.action)
+        loss = sum(regression(q[i], target, config.critic_loss) for i in range(config.num_critics))
+        return loss, jnp.mean(q[0])
+
+    def actor_loss(actor_params, critic_params, obs):
+        return -jnp.mean(critic.apply(critic_params, obs, actor.apply(actor_params, obs))[0])
+
+    def update(state: ActorCriticState, batch: Transition, key):
+        (c_loss, q_mean), grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic, state, batch, key)
+        updates, critic_opt = critic_tx.update(grads, state.critic_opt, state.critic)
+        state = state.replace(critic=optax.apply_updates(state.critic, updates), critic_opt=critic_opt)
+
+        def actor_and_targets(s):
+            a_loss, grads = jax.value_and_grad(actor_loss)(s.actor, s.critic, batch.obs)
+            updates, actor_opt = actor_tx.update(grads, s.actor_opt, s.actor)
+            s = s.replace(actor=optax.apply_updates(s.actor, updates), actor_opt=actor_opt,
+                          target_actor=polyak(s.target_actor, s.actor, config.tau),
+                          target_critic=polyak(s.target_critic, s.critic, config.tau))
+            return s, a_loss
+
+        state, a_loss = jax.lax.cond(state.updates % config.policy_delay == 0, actor_and_targets,
+                                     lambda s: (s, jnp.zeros(())), state)
+        state = state.replace(updates=state.updates + 1)
+        return state, {"critic_loss": c_loss, "actor_loss": a_loss, "q": q_mean}
+
+    return Learner(init=init, act=act, update=update, init_exploration=explore.init,
+                   reset_exploration=explore.reset, policy=actor.apply, policy_params=lambda s: s.actor)
+
+
+def train(env, config: TD3Config = TD3Config(), **kwargs) -> dict:
+    """Train TD3 on any brax-API env; see `navjax.agents.offpolicy.train` for the keyword options."""
+    from navjax.agents import offpolicy
+
+    return offpolicy.train("td3", make_learner, env, config, **kwargs)

@@ -1,0 +1,99 @@
+"""The command line shared by `train/*.py`: typed flags from dataclasses (tyro), one-line errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from typing import Annotated, Any, Callable
+
+import tyro
+
+from navjax.scenarios import DEFAULT_SCENARIO
+
+
+@dataclasses.dataclass
+class RunArgs:
+    """Where and on what to train."""
+
+    scenario: str = DEFAULT_SCENARIO
+    """Scenario name: empty, cylinders, arena, dynamic."""
+    dynamics: str = "kinematic"
+    """Robot dynamics: kinematic (fast) or wheels (MJX contact physics)."""
+    observation: str = "drlnav44"
+    """Observation preset: drlnav44 (40 rays over 360 deg + 4) or front14 (10 rays over 180 deg + 4)."""
+    seed: int = 0
+    run_dir: str = ""
+    """Run directory; default runs/ALGO-SCENARIO-sSEED-TIME."""
+    resume: bool = False
+    """Continue the run in --run-dir from its latest checkpoint (its saved config wins)."""
+    eval_episodes: int = 1000
+    """Held-out episodes evaluated at the end (0 skips evaluation)."""
+    checkpoint_every: int = 0
+    """Env steps between checkpoints (0: only at the end or on Ctrl-C)."""
+    save_buffer: bool = True
+    """Keep the replay buffer in checkpoints (needed for an exact --resume)."""
+    progress: bool = True
+    """Show the progress bar."""
+
+
+def fail(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def main(name: str, config_cls: type, train_fn: Callable[..., dict], argv: list[str] | None = None) -> dict:
+    """Parse flags into (RunArgs, config_cls), build the env and train; bad input exits with one line."""
+    import json
+
+    from navjax.checkpoint import CheckpointError
+    from navjax.env import make_env
+
+    Args = dataclasses.make_dataclass("Args", [
+        ("run", RunArgs, dataclasses.field(default_factory=RunArgs)),
+        ("agent", config_cls, dataclasses.field(default_factory=config_cls)),
+    ])
+
+    args = tyro.cli(Annotated[Args, tyro.conf.OmitArgPrefixes], args=argv,
+                    description=f"Train {name.upper()} on a navjax scenario.")
+    run, agent = args.run, args.agent
+    run_dir = run.run_dir or os.path.join("runs", f"{name}-{run.scenario}-s{run.seed}-{time.strftime('%Y%m%d-%H%M%S')}")
+    try:
+        if run.resume:
+            saved = _saved_config(run_dir, name)
+            run = dataclasses.replace(run, **{k: v for k, v in saved["env"].items() if hasattr(run, k)},
+                                      seed=saved["seed"])
+            agent = _from_json(config_cls, saved["learner"])
+        if agent.num_envs < 1:
+            fail(f"--num-envs={agent.num_envs}; must be >= 1")
+        env_spec = {"scenario": run.scenario, "dynamics": run.dynamics, "observation": run.observation}
+        env = make_env(run.scenario, dynamics=run.dynamics, observation=run.observation)
+        return train_fn(env, agent, seed=run.seed, run_dir=run_dir, resume=run.resume,
+                        eval_episodes=run.eval_episodes, checkpoint_every=run.checkpoint_every,
+                        save_buffer=run.save_buffer, progress=run.progress, env_spec=env_spec)
+    except (ValueError, CheckpointError, json.JSONDecodeError) as error:
+        if os.environ.get("NAVJAX_DEBUG"):
+            raise
+        fail(str(error).splitlines()[0])
+
+
+def _saved_config(run_dir: str, name: str) -> dict:
+    import json
+    from pathlib import Path
+
+    from navjax.runner import RunError
+
+    path = Path(run_dir) / "config.json"
+    if not path.exists():
+        raise RunError(f"--resume: no run in {run_dir} (config.json missing)")
+    saved = json.loads(path.read_text())
+    if saved.get("algorithm") != name:
+        raise RunError(f"run dir {run_dir} holds a {saved.get('algorithm')!r} run, not {name!r}; choose another --run-dir")
+    return saved
+
+
+def _from_json(cls: type, values: dict) -> Any:
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items() if k in fields}
+    return cls(**kwargs)
