@@ -5,6 +5,7 @@ import logging as _logging
 # mujoco.mjx logs a warning when its optional Warp backend is missing; navjax never uses it.
 _logging.getLogger("absl").setLevel(_logging.ERROR)
 
+from navjax import compat  # noqa: E402,F401  (brax on jax 0.10)
 from navjax.env import NavEnv, Outcome, make_env  # noqa: E402
 from navjax.scenarios import DEFAULT_SCENARIO, SCENARIOS, configure  # noqa: E402
 from navjax.wrappers import VecEnv, make_vec_env  # noqa: E402

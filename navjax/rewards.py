@@ -209,21 +209,20 @@ def progress_004(inp: RewardInput, params: Progress004Params = Progress004Params
 class NavjaxParams:
     """navjax's shaped reward; no paper, every value chosen here.
 
-    ``progress_weight`` is c: a full-speed step straight at the goal earns about c. It is
-    0.05 so that the shaping over a typical approach matches the terminal: a 4 m approach
-    at TurtleBot3 speed (0.22 m/s, dt 0.1 s) is ~180 full-speed steps, ~9 in progress.
-    The step penalty (-0.01) is a fifth of that, so any motion faster than 0.2 v_max toward
-    the goal still nets a positive reward while idling costs. The proximity penalty ramps
-    linearly from 0 at ``proximity_threshold`` clearance to ``-proximity_weight`` at contact:
-    twice the best progress per step, so grazing walls never pays.
+    ``progress_weight`` is c: a full-speed step straight at the goal earns about c. At 0.2 a
+    typical 3 m approach at TurtleBot3 speed (0.22 m/s, 5 Hz) earns ~14, comparable to the
+    terminal +10; with 0.05 TD3 learned to stand still in `arena` (the collision penalty
+    dominated). The step penalty (-0.01) makes idling cost. The proximity penalty ramps
+    linearly from 0 at ``proximity_threshold`` (0.25 m) clearance to ``-proximity_weight``
+    (0.2) at contact, as large as the best progress per step, so grazing obstacles never pays.
     """
 
     goal_reward: float = 10.0
     collision_reward: float = -10.0
-    progress_weight: float = 0.05     # c
+    progress_weight: float = 0.2      # c
     step_reward: float = -0.01
-    proximity_weight: float = 0.1
-    proximity_threshold: float = 0.15  # m, on min_obstacle_dist
+    proximity_weight: float = 0.2
+    proximity_threshold: float = 0.25  # m, on min_obstacle_dist
 
 
 def navjax(inp: RewardInput, params: NavjaxParams = NavjaxParams()) -> jax.Array:

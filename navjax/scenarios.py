@@ -22,11 +22,13 @@ def _round(radius: float, speed: float = 0.0) -> ObstacleConfig:
 
 
 # TurtleBot3-scale 4 x 4 m arena with 8 static obstacles: four boxes (two of them long, wall-like)
-# and four round ones. Dense enough that a controller heading straight for the goal fails often.
+# and four round ones, at least 0.5 m apart (about twice the robot's width). Dense enough that a
+# controller heading straight for the goal fails in most episodes.
 ARENA_OBSTACLES = (
-    _box(0.38, 0.10), _box(0.30, 0.12), _box(0.22, 0.22), _box(0.18, 0.18),
+    _box(0.30, 0.10), _box(0.28, 0.12), _box(0.22, 0.22), _box(0.18, 0.18),
     _round(0.30), _round(0.25), _round(0.22), _round(0.18),
 )
+ARENA = WorldConfig(half_extent=2.0, grid=3, obstacles=ARENA_OBSTACLES, passage=0.5, start_goal_distance=(1.5, 4.0))
 
 SCENARIOS: dict[str, EnvConfig] = {
     # Paper 003, env1: an empty walled arena.
@@ -38,14 +40,11 @@ SCENARIOS: dict[str, EnvConfig] = {
         time_limit=100.0,
     ),
     # Default training scenario: TurtleBot3-scale arena with static clutter.
-    "arena": EnvConfig(world=WorldConfig(half_extent=2.0, grid=3, obstacles=ARENA_OBSTACLES,
-                                         start_goal_distance=(1.5, 4.0))),
+    "arena": EnvConfig(world=ARENA),
     # `arena` with three of its round obstacles replaced by moving ones (papers 000 Env3 / 001):
     # constant speed, bouncing off the walls.
-    "dynamic": EnvConfig(
-        world=WorldConfig(half_extent=2.0, grid=3, start_goal_distance=(1.5, 4.0),
-                          obstacles=ARENA_OBSTACLES[:5] + (_round(0.15, 0.1), _round(0.15, 0.1), _round(0.15, 0.1)))
-    ),
+    "dynamic": EnvConfig(world=dataclasses.replace(
+        ARENA, obstacles=ARENA_OBSTACLES[:5] + (_round(0.15, 0.1), _round(0.15, 0.1), _round(0.15, 0.1)))),
 }
 
 DEFAULT_SCENARIO = "arena"

@@ -26,9 +26,9 @@ class VecEnv(Env):
     """`num_envs` independent copies of a `NavEnv`, batched with vmap, auto-resetting.
 
     Drawing a fresh world costs several times a step, and only a few worlds finish per step, so
-    resets are computed for at most `reset_slots` finished worlds, gathered into a fixed-size
-    batch (static shapes), and scattered back. A step in which more worlds finish falls back
-    to resetting the whole batch; either way every finished world is reset.
+    finished worlds are gathered into a fixed-size batch of `reset_slots` (static shapes), reset
+    and scattered back; a step in which more worlds finish runs further rounds until every
+    finished world is reset.
     """
 
     def __init__(self, env: NavEnv, num_envs: int, reset_slots: int | None = None):
@@ -71,17 +71,16 @@ class VecEnv(Env):
         state = state.replace(pipeline_state=nav.replace(key=world_keys))
         carried = (state.pipeline_state, state.obs)
 
-        def reset_all(_):
-            fresh = self._reset(reset_keys)
-            return _select(done, (fresh.pipeline_state, fresh.obs), carried)
-
-        def reset_some(_):
-            (index,) = jnp.nonzero(done, size=self.reset_slots, fill_value=self.num_envs)
+        def reset_round(loop):
+            # Reset up to `reset_slots` of the finished worlds not yet reset; one compiled reset.
+            pending, worlds = loop
+            (index,) = jnp.nonzero(pending, size=self.reset_slots, fill_value=self.num_envs)
             fresh = self._reset(reset_keys[jnp.minimum(index, self.num_envs - 1)])
-            return jax.tree.map(lambda old, f: old.at[index].set(f, mode="drop"),
-                                carried, (fresh.pipeline_state, fresh.obs))
+            worlds = jax.tree.map(lambda old, f: old.at[index].set(f, mode="drop"),
+                                  worlds, (fresh.pipeline_state, fresh.obs))
+            return pending.at[index].set(False, mode="drop"), worlds
 
-        nav, obs = jax.lax.cond(jnp.sum(done) > self.reset_slots, reset_all, reset_some, None)
+        _, (nav, obs) = jax.lax.while_loop(lambda loop: jnp.any(loop[0]), reset_round, (done, carried))
         new = state.replace(pipeline_state=nav, obs=obs)
         new.info.update(last_obs=state.obs, episode=episode)
         return new

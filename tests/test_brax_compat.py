@@ -1,8 +1,7 @@
 """brax's own PPO trainer runs, unmodified, on a navjax env (brax 0.14.2's `ppo.train.train`).
 
-brax 0.14.2 still calls `jax.device_put_replicated`, which jax 0.10 removed from its namespace
-(the function itself remains in `jax._src.api`); the test puts it back for its duration. That is
-a brax/jax version mismatch, not a navjax one.
+brax 0.14.2 still calls `jax.device_put_replicated`, which jax 0.10 removed from its namespace;
+importing navjax restores it (`navjax.compat`), which this test relies on.
 """
 
 from __future__ import annotations
@@ -14,17 +13,7 @@ from brax.training.agents.ppo import train as ppo
 import navjax
 
 
-def _restore_device_put_replicated(monkeypatch):
-    try:
-        jax.device_put_replicated  # noqa: B018
-    except AttributeError:
-        from jax._src.api import device_put_replicated
-
-        monkeypatch.setattr(jax, "device_put_replicated", device_put_replicated, raising=False)
-
-
-def test_brax_ppo_trains_on_navjax_env(monkeypatch):
-    _restore_device_put_replicated(monkeypatch)
+def test_brax_ppo_trains_on_navjax_env():
     # Compiling brax's training epoch dominates; XLA's CPU optimisation passes would triple it.
     previous = jax.config.read("jax_disable_most_optimizations")
     jax.config.update("jax_disable_most_optimizations", True)

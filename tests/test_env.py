@@ -459,3 +459,18 @@ def test_bad_inputs_raise_one_line_value_errors(build, match):
 def test_every_scenario_builds():
     for name in SCENARIOS:
         assert env_of(name).observation_size == 44
+
+
+def test_go_to_goal_controller():
+    cfg = env_of("arena").config
+    obs = np.zeros((5, cfg.observation_size), np.float32)
+    obs[:, -3] = np.array([0.0, 0.1, -0.1, 0.5, -2.5]) / np.pi  # heading errors (rad) / pi
+    action = np.asarray(go_to_goal(jnp.asarray(obs), cfg))
+    assert action.shape == (5, 2) and np.all(np.abs(action) <= 1)
+    v, omega = map(np.asarray, to_velocity(jnp.asarray(action), cfg.robot))
+    np.testing.assert_allclose(v[:3], cfg.robot.v_max)  # roughly aligned: full speed
+    assert 0 < v[3] < cfg.robot.v_max and v[4] == 0  # slower when off, stopped when facing away
+    # Turn toward the goal, by the heading error within one step where omega_max allows.
+    np.testing.assert_allclose(omega[:3] * cfg.control_dt, [0.0, 0.1, -0.1], atol=1e-6)
+    np.testing.assert_allclose(omega[3:], [cfg.robot.omega_max, -cfg.robot.omega_max])
+    np.testing.assert_allclose(np.asarray(go_to_goal(jnp.asarray(obs[1]), cfg)), action[1])

@@ -156,7 +156,7 @@ def test_progress_004_terminal_only():
 
 
 def test_navjax_full_speed_step_gives_c():
-    expected = 0.05 * (0.22 * 0.1) / (0.22 * 0.1) - 0.01
+    expected = 0.2 * (0.22 * 0.1) / (0.22 * 0.1) - 0.01
     assert value("navjax", prev_goal_dist=2.0, goal_dist=2.0 - 0.022) == close(expected)
     # Other robot / rate: still c per full-speed step.
     got = value("navjax", prev_goal_dist=2.0, goal_dist=2.0 - 0.7 * 0.05, v_max=0.7, dt=0.05)
@@ -164,33 +164,34 @@ def test_navjax_full_speed_step_gives_c():
 
 
 def test_navjax_partial_and_backwards():
-    assert value("navjax", prev_goal_dist=2.0, goal_dist=2.0 - 0.011) == close(0.05 * 0.5 - 0.01)
-    assert value("navjax", prev_goal_dist=2.0, goal_dist=2.022) == close(-0.05 - 0.01)
+    assert value("navjax", prev_goal_dist=2.0, goal_dist=2.0 - 0.011) == close(0.2 * 0.5 - 0.01)
+    assert value("navjax", prev_goal_dist=2.0, goal_dist=2.022) == close(-0.2 - 0.01)
 
 
 def test_navjax_proximity_penalty():
-    base = 0.05 * 0.1 / 0.022 - 0.01
-    assert value("navjax", min_obstacle_dist=0.15) == close(base)
-    assert value("navjax", min_obstacle_dist=0.3) == close(base)
-    assert value("navjax", min_obstacle_dist=0.05) == close(base - 0.1 * (1 - 0.05 / 0.15))
-    assert value("navjax", min_obstacle_dist=0.0) == close(base - 0.1)
+    base = 0.2 * 0.1 / 0.022 - 0.01
+    assert value("navjax", min_obstacle_dist=0.25) == close(base)
+    assert value("navjax", min_obstacle_dist=0.4) == close(base)
+    assert value("navjax", min_obstacle_dist=0.05) == close(base - 0.2 * (1 - 0.05 / 0.25))
+    assert value("navjax", min_obstacle_dist=0.0) == close(base - 0.2)
 
 
 def test_navjax_proximity_is_monotone_and_bounded():
-    clearances = jnp.linspace(0.0, 0.3, 31)
+    clearances = jnp.linspace(0.0, 0.4, 41)
     fn = make_reward("navjax")
     vals = np.array([float(fn(make_input(min_obstacle_dist=c))) for c in clearances])
     assert np.all(np.diff(vals) >= -1e-7)
-    base = 0.05 * 0.1 / 0.022 - 0.01
-    assert vals.min() == close(base - 0.1)
+    base = 0.2 * 0.1 / 0.022 - 0.01
+    assert vals.min() == close(base - 0.2)
+    assert vals.max() == close(base)
 
 
 def test_navjax_terminals_add_to_shaping():
     step = dict(prev_goal_dist=2.0, goal_dist=2.0 - 0.022)
-    assert value("navjax", reached=True, **step) == close(10.0 + 0.05 - 0.01)
-    assert value("navjax", collided=True, min_obstacle_dist=0.0, **step) == close(-10.0 + 0.05 - 0.01 - 0.1)
+    assert value("navjax", reached=True, **step) == close(10.0 + 0.2 - 0.01)
+    assert value("navjax", collided=True, min_obstacle_dist=0.0, **step) == close(-10.0 + 0.2 - 0.01 - 0.2)
     got = value("navjax", reached=True, overrides={"goal_reward": 3.0}, **step)
-    assert got == close(3.0 + 0.05 - 0.01)
+    assert got == close(3.0 + 0.2 - 0.01)
 
 
 # --------------------------------------------------------------------------- all rewards
