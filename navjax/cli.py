@@ -30,6 +30,11 @@ class RunArgs:
     """Continue the run in --run-dir from its latest checkpoint (its saved config wins)."""
     eval_episodes: int = 1000
     """Held-out episodes evaluated at the end (0 skips evaluation)."""
+    validation_episodes: int = 500
+    """Validation worlds (disjoint from training and held-out ones) scored every --validate-every
+    steps; the best-scoring policy is kept, checkpointed and evaluated (0: keep the last policy)."""
+    validate_every: int = 0
+    """Env steps between validations (0: after every chunk of --chunk-iterations)."""
     checkpoint_every: int = 0
     """Env steps between checkpoints (0: only at the end or on Ctrl-C)."""
     save_buffer: bool = True
@@ -71,6 +76,7 @@ def main(name: str, config_cls: type, train_fn: Callable[..., dict], argv: list[
         env = make_env(run.scenario, dynamics=run.dynamics, observation=run.observation)
         return train_fn(env, agent, seed=run.seed, run_dir=run_dir, resume=run.resume,
                         eval_episodes=run.eval_episodes, checkpoint_every=run.checkpoint_every,
+                        validation_episodes=run.validation_episodes, validate_every=run.validate_every,
                         save_buffer=run.save_buffer, progress=run.progress, env_spec=env_spec)
     except (ValueError, CheckpointError, json.JSONDecodeError) as error:
         if os.environ.get("NAVJAX_DEBUG"):

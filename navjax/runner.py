@@ -132,8 +132,16 @@ def summarize_chunk(metrics: dict, env_steps: int, elapsed: float, steps_per_sec
 
 def train(algorithm: Algorithm, *, env: NavEnv, eval_env: NavEnv | None, config: Any, env_spec: dict,
           seed: int, run_dir: str | Path | None, resume: bool = False, eval_episodes: int = 1000,
-          checkpoint_every: int = 0, save_buffer: bool = True, progress: bool = True) -> dict:
-    """Train to the end (or until Ctrl-C), checkpoint, evaluate; return the evaluation summary."""
+          checkpoint_every: int = 0, save_buffer: bool = True, progress: bool = True,
+          validation_episodes: int = 0, validate_every: int = 0) -> dict:
+    """Train to the end (or until Ctrl-C), checkpoint, evaluate; return the evaluation summary.
+
+    With `validation_episodes`, the policy is scored every `validate_every` env steps (0: every
+    chunk) on validation worlds (a key stream disjoint from training's and the held-out one's), and
+    the best-scoring policy so far is what checkpoints' `policy` item holds, what inference loads
+    and what the final held-out evaluation reports. Off-policy actor-critics oscillate from one
+    chunk to the next; this keeps the run's best policy instead of whichever came last.
+    """
     from tqdm import tqdm
 
     run_dir = Path(run_dir) if run_dir else None
@@ -154,6 +162,9 @@ def train(algorithm: Algorithm, *, env: NavEnv, eval_env: NavEnv | None, config:
     meta = {"algorithm": algorithm.name, "network": algorithm.network, "observation_size": env.observation_size,
             "action_size": env.action_size, "env": env_spec, "env_config": _config_json(env.config)}
     split = algorithm.buffer is not None and algorithm.with_buffer is not None
+    best = {"score": None, "env_steps": None, "policy": None}
+    validate = validation_episodes > 0 and eval_env is not None
+    validate_chunks = max(1, validate_every // algorithm.steps_per_chunk) if validate_every else 1
     if saved is not None:
         buffer_like = algorithm.buffer(state) if split and save_buffer else None
         state_like = algorithm.with_buffer(state, None) if split else state
@@ -163,14 +174,32 @@ def train(algorithm: Algorithm, *, env: NavEnv, eval_env: NavEnv | None, config:
             restored = algorithm.with_buffer(restored, buffer)
         state = jax.device_put(restored, jax.tree.map(lambda x: x.sharding, state))
         chunk = step // algorithm.steps_per_chunk
+        _, saved_meta = ckpt.read_meta(run_dir)
+        if saved_meta.get("validation_success") is not None:
+            best.update(score=saved_meta["validation_success"], env_steps=saved_meta["selected_env_steps"],
+                        policy=jax.device_get(ckpt.restore_policy(run_dir, algorithm.policy(state))))
     log = MetricsLog(run_dir, chunk * algorithm.steps_per_chunk if saved else None) if run_dir else None
+
+    def chosen_policy(state):
+        return best["policy"] if best["policy"] is not None else algorithm.policy(state)
 
     def save(state, chunk):
         if mngr is None:
             return
         buffer = algorithm.buffer(state) if split and save_buffer else None
         state_item = algorithm.with_buffer(state, None) if split else state
-        ckpt.save(mngr, chunk * algorithm.steps_per_chunk, state_item, algorithm.policy(state), meta, buffer)
+        info = {**meta, "validation_success": best["score"], "selected_env_steps": best["env_steps"]}
+        ckpt.save(mngr, chunk * algorithm.steps_per_chunk, state_item, chosen_policy(state), info, buffer)
+
+    def validation_score(state, env_steps) -> float:
+        from navjax.evaluate import evaluate
+
+        item = jax.device_get(algorithm.policy(state))  # a copy: run_chunk donates the state's buffers
+        score = evaluate(eval_env, lambda obs: algorithm.act(item, obs), validation_episodes, seed, spl=False,
+                         timing=False, record=False, validation=True).summary["success_rate"]
+        if best["score"] is None or score > best["score"]:
+            best.update(score=score, env_steps=env_steps, policy=item)
+        return score
 
     interrupted = []
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
@@ -186,6 +215,9 @@ def train(algorithm: Algorithm, *, env: NavEnv, eval_env: NavEnv | None, config:
             chunk += 1
             rate = algorithm.steps_per_chunk / (time.time() - tick)
             row = summarize_chunk(metrics, chunk * algorithm.steps_per_chunk, time.time() - start, rate)
+            if validate:
+                due = chunk % validate_chunks == 0 or chunk == algorithm.total_chunks
+                row["validation_success"] = validation_score(state, row["env_steps"]) if due else float("nan")
             if log:
                 log.write(row)
             bar.update(algorithm.steps_per_chunk)
@@ -206,10 +238,11 @@ def train(algorithm: Algorithm, *, env: NavEnv, eval_env: NavEnv | None, config:
     if eval_episodes > 0:
         from navjax.evaluate import evaluate_policy, format_summary
 
-        policy_item = algorithm.policy(state)
+        policy_item = chosen_policy(state)
         summary = evaluate_policy(eval_env or env, lambda obs: algorithm.act(policy_item, obs), eval_episodes, seed)
         summary = {"env_steps": chunk * algorithm.steps_per_chunk, "train_seconds": round(time.time() - start, 1),
-                   **summary}
+                   "policy_env_steps": best["env_steps"] or chunk * algorithm.steps_per_chunk,
+                   "validation_success": best["score"], **summary}
         print(format_summary(summary))
         if run_dir:
             (run_dir / "eval.json").write_text(json.dumps(summary, indent=2))

@@ -22,13 +22,13 @@ def _round(radius: float, speed: float = 0.0) -> ObstacleConfig:
 
 
 # TurtleBot3-scale 4 x 4 m arena with 8 static obstacles: four boxes (two of them long, wall-like)
-# and four round ones, at least 0.5 m apart (about twice the robot's width). Dense enough that a
+# and four round ones, at least 0.6 m apart (about 2.7 robot widths). Dense enough that a
 # controller heading straight for the goal fails in most episodes.
 ARENA_OBSTACLES = (
-    _box(0.30, 0.10), _box(0.28, 0.12), _box(0.22, 0.22), _box(0.18, 0.18),
-    _round(0.30), _round(0.25), _round(0.22), _round(0.18),
+    _box(0.24, 0.10), _box(0.22, 0.12), _box(0.18, 0.18), _box(0.15, 0.15),
+    _round(0.26), _round(0.22), _round(0.20), _round(0.16),
 )
-ARENA = WorldConfig(half_extent=2.0, grid=3, obstacles=ARENA_OBSTACLES, passage=0.5, start_goal_distance=(1.5, 4.0))
+ARENA = WorldConfig(half_extent=2.0, grid=3, obstacles=ARENA_OBSTACLES, passage=0.6, start_goal_distance=(1.5, 4.0))
 
 SCENARIOS: dict[str, EnvConfig] = {
     # Paper 003, env1: an empty walled arena.

@@ -16,12 +16,16 @@ def regression(prediction: jax.Array, target: jax.Array, kind: str) -> jax.Array
     raise ValueError(f"critic_loss={kind!r}; allowed: 'mse', 'huber'")
 
 
-def make_optimizer(name: str, learning_rate: float, weight_decay: float = 0.0,
-                   max_grad_norm: float = 0.0) -> optax.GradientTransformation:
+def make_optimizer(name: str, learning_rate: float, weight_decay: float = 0.0, max_grad_norm: float = 0.0,
+                   final_fraction: float = 1.0, decay_steps: int = 1) -> optax.GradientTransformation:
+    """Adam or AdamW; the learning rate falls linearly to `final_fraction` of itself over `decay_steps`."""
+    schedule = learning_rate
+    if final_fraction != 1.0:
+        schedule = optax.linear_schedule(learning_rate, learning_rate * final_fraction, max(1, decay_steps))
     if name == "adam":
-        opt = optax.adam(learning_rate)
+        opt = optax.adam(schedule)
     elif name == "adamw":
-        opt = optax.adamw(learning_rate, weight_decay=weight_decay)
+        opt = optax.adamw(schedule, weight_decay=weight_decay)
     else:
         raise ValueError(f"optimizer={name!r}; allowed: 'adam', 'adamw'")
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), opt) if max_grad_norm > 0 else opt

@@ -25,7 +25,19 @@ from navjax.agents.replay import Transition
 
 @dataclasses.dataclass(frozen=True)
 class TD3Config(OffPolicyConfig):
-    """TD3 with defaults tuned for the main job (`python train/td3.py --num-envs 512`)."""
+    """TD3 with defaults tuned for the main job (`python train/td3.py --num-envs 512`): 16 000
+    iterations of (step 512 worlds, one update at batch 256), a small actor and a wider critic,
+    normalised observations, learning rate 1e-3 and Gaussian exploration 0.2."""
+
+    num_envs: int = 512
+    total_steps: int = 512 * 16_000
+    warmup_steps: int = 10_240
+    chunk_iterations: int = 1000
+    actor_hidden: tuple[int, ...] = (128, 128)
+    critic_hidden: tuple[int, ...] = (256, 256)
+    actor_lr: float = 1e-3
+    critic_lr: float = 1e-3
+    normalize_obs: bool = True
 
     policy_delay: int = 2
     """Critic updates per actor and target update."""
@@ -34,8 +46,12 @@ class TD3Config(OffPolicyConfig):
     target_noise_clip: float = 0.5
     exploration: str = "gaussian"
     """`gaussian` or `ou` (Ornstein-Uhlenbeck)."""
-    exploration_noise: float = 0.1
+    exploration_noise: float = 0.2
     """Gaussian std (action units); for `ou`, see ou_theta / ou_sigma."""
+    exploration_final: float = 1.0
+    """Noise scale reached, linearly, after `exploration_decay_updates` updates (1.0: constant noise)."""
+    exploration_decay_updates: int = 1
+    """Gradient updates over which the noise scale falls from 1 to `exploration_final`."""
     ou_theta: float = 0.15
     ou_sigma: float = 0.2
     num_critics: int = 2
@@ -55,8 +71,11 @@ class ActorCriticState:
 def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
     actor = DeterministicActor(hidden=config.actor_hidden, action_size=action_size)
     critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics)
-    actor_tx = make_optimizer(config.optimizer, config.actor_lr, config.weight_decay, config.max_grad_norm)
-    critic_tx = make_optimizer(config.optimizer, config.critic_lr, config.weight_decay, config.max_grad_norm)
+    updates = config.total_updates
+    actor_tx = make_optimizer(config.optimizer, config.actor_lr, config.weight_decay, config.max_grad_norm,
+                              config.lr_final_fraction, updates // config.policy_delay)
+    critic_tx = make_optimizer(config.optimizer, config.critic_lr, config.weight_decay, config.max_grad_norm,
+                               config.lr_final_fraction, updates)
     explore = noise.make(config.exploration, action_size, config.exploration_noise, config.ou_theta,
                          config.ou_sigma)
 
@@ -70,7 +89,9 @@ def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
                                 critic_opt=critic_tx.init(critic_params), updates=jnp.zeros((), jnp.int32))
 
     def act(state, obs, key, exploration_state):
-        return explore.perturb(actor.apply(state.actor, obs), key, exploration_state)
+        progress = jnp.minimum(state.updates / config.exploration_decay_updates, 1.0)
+        scale = 1.0 + (config.exploration_final - 1.0) * progress
+        return explore.perturb(actor.apply(state.actor, obs), key, exploration_state, scale)
 
     def critic_loss(critic_params, state, batch: Transition, key):
         smoothing = jnp.clip(config.target_noise * jax.random.normal(key, batch.action.shape),

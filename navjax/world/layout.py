@@ -22,6 +22,10 @@ CANDIDATES = 32
 EVAL_STREAM = 0x5EED_E7A1
 """Root of the held-out evaluation key stream (see `eval_keys`)."""
 
+VALIDATION_STREAM = 0x7A1_DA7E
+"""Root of the validation key stream: worlds used to pick a run's best policy, disjoint from both
+training's and the held-out evaluation's."""
+
 
 @struct.dataclass
 class Obstacles:
@@ -125,6 +129,54 @@ def sample_layout(key: jax.Array, config: EnvConfig) -> Layout:
     return layout
 
 
+GOAL_ATTEMPTS = 64
+"""World draws `sample_layout_with_goal` tries before it reports that a fixed goal never fits."""
+
+
+def goal_fits_arena(goal, world: WorldConfig) -> bool:
+    """Whether a fixed goal point keeps `goal_clearance` from the walls (host-side check)."""
+    return float(np.max(np.abs(np.asarray(goal, dtype=np.float64)))) <= world.half_extent - world.goal_clearance
+
+
+def sample_layout_with_goal(key: jax.Array, config: EnvConfig, goal: jax.Array) -> tuple[Layout, jax.Array]:
+    """A random world whose goal is the fixed point `goal` (2,): (layout, ok).
+
+    Obstacles and start are drawn as in `sample_layout`, under the same rules: the start keeps
+    `robot.radius + start_clearance` from obstacles and walls and lies `start_goal_distance` from the
+    goal; the obstacles are redrawn until the goal keeps `goal_clearance` from them. `ok` is False
+    when no such world came up in `GOAL_ATTEMPTS` draws (e.g. a goal outside the arena).
+    """
+    world = config.world
+    goal = jnp.asarray(goal, jnp.float32)
+    margin = config.robot.radius + world.start_clearance
+    lo, hi = -world.half_extent, world.half_extent
+    dmin, dmax = world.start_goal_distance
+
+    def attempt(k):
+        obstacle_key, start_key, heading_key = jax.random.split(k, 3)
+        obstacles = _place_obstacles(obstacle_key, world)
+        wall, obs = clearance(goal, obstacles, world)
+        goal_ok = jnp.minimum(wall, obs) >= world.goal_clearance
+        starts = jax.random.uniform(start_key, (CANDIDATES, 2), minval=lo, maxval=hi)
+        wall, obs = clearance(starts, obstacles, world)
+        distance = jnp.linalg.norm(starts - goal, axis=-1)
+        start, start_ok = _first_valid((jnp.minimum(wall, obs) >= margin) & (distance >= dmin) & (distance <= dmax),
+                                       starts)
+        heading = jax.random.uniform(heading_key, (), minval=-math.pi, maxval=math.pi)
+        return Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal), goal_ok & start_ok
+
+    def body(carry):
+        attempt_key, _, _, count = carry
+        attempt_key, sub = jax.random.split(attempt_key)
+        layout, ok = attempt(sub)
+        return attempt_key, layout, ok, count + 1
+
+    first, ok = attempt(key)
+    _, layout, ok, _ = jax.lax.while_loop(lambda c: ~c[2] & (c[3] < GOAL_ATTEMPTS), body,
+                                          (jax.random.fold_in(key, 1), first, ok, jnp.ones((), jnp.int32)))
+    return layout, ok
+
+
 def move_obstacles(obstacles: Obstacles, dt: float, world: WorldConfig) -> Obstacles:
     """Advance moving obstacles by dt at constant velocity, reflecting off the arena walls."""
     if world.num_obstacles == 0 or not any(world.moving):
@@ -145,5 +197,14 @@ def eval_keys(num_episodes: int, seed: int = 0) -> jax.Array:
     uses fold_in(fold_in(PRNGKey(EVAL_STREAM), seed), i), a different root, so the two never share a
     layout except by a 2^-64 collision.
     """
-    root = jax.random.fold_in(jax.random.PRNGKey(EVAL_STREAM), seed)
+    return _stream_keys(EVAL_STREAM, num_episodes, seed)
+
+
+def validation_keys(num_episodes: int, seed: int = 0) -> jax.Array:
+    """Keys of the validation worlds (model selection during training), another disjoint stream."""
+    return _stream_keys(VALIDATION_STREAM, num_episodes, seed)
+
+
+def _stream_keys(stream: int, num_episodes: int, seed: int) -> jax.Array:
+    root = jax.random.fold_in(jax.random.PRNGKey(stream), seed)
     return jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.arange(num_episodes))
