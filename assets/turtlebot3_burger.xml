@@ -14,8 +14,11 @@
       <default class="wheel">
         <geom type="sphere" size="0.033" mass="0.0285" condim="3" friction="1.0 0.005 0.0001"
               material="burger_wheel"/>
-        <!-- armature: rotor inertia reflected through the servo gearbox (XL430, ~258:1). -->
-        <joint type="hinge" axis="0 1 0" armature="0.0005" damping="0.0005"/>
+        <!-- armature: rotor inertia reflected through the servo gearbox (XL430, ~258:1).
+             damping: the gearbox's viscous friction, which the real servo's speed loop hides;
+             kept small because with the P-only velocity servo below it costs a steady-state
+             speed error of damping / (kv + damping), here 0.4 %. -->
+        <joint type="hinge" axis="0 1 0" armature="0.0005" damping="0.0001"/>
       </default>
     </default>
   </default>
@@ -50,8 +53,12 @@
   </worldbody>
 
   <actuator>
-    <!-- Velocity servos on the wheels; forcerange caps the wheel force so that the acceleration (about 2.4 m/s^2) stays below the 3.3 m/s^2 at which braking would tip the robot over its caster-less front, as the TurtleBot3 firmware's velocity profile does. -->
-    <velocity name="wheel_left" joint="wheel_left" kv="0.02" forcerange="-0.04 0.04"/>
-    <velocity name="wheel_right" joint="wheel_right" kv="0.02" forcerange="-0.04 0.04"/>
+    <!-- Velocity servos on the wheels; forcerange caps the wheel force so that the acceleration (about 2.4 m/s^2) stays below the 3.3 m/s^2 at which braking would tip the robot over its caster-less front, as the TurtleBot3 firmware's velocity profile does.
+         kv: as stiff as the explicit (Euler) integration allows with margin: timestep * kv over
+         the wheel's own inertia (armature + wheel, 5.1e-4 kg m^2) is 0.98 at the 0.02 s timestep,
+         below 1 (no overshoot) even for a wheel off the ground, and half that while it rolls.
+         Load (turning) costs load / kv of wheel speed: under 5 % of the commanded speeds. -->
+    <velocity name="wheel_left" joint="wheel_left" kv="0.025" forcerange="-0.04 0.04"/>
+    <velocity name="wheel_right" joint="wheel_right" kv="0.025" forcerange="-0.04 0.04"/>
   </actuator>
 </mujoco>

@@ -128,8 +128,10 @@ class EnvConfig:
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction."""
     control_dt: float = 0.2
     """Period of one env step (s); 5 Hz is the LDS-01 scan rate."""
-    physics_dt: float = 0.01
-    """MuJoCo timestep of the `wheels` dynamics (s); control_dt must be a multiple of it."""
+    physics_dt: float = 0.02
+    """MuJoCo timestep of the `wheels` dynamics (s); control_dt must be a multiple of it. 0.02 s
+    keeps the explicit wheel servo below its stability limit (see assets/turtlebot3_burger.xml)
+    and the speed tracking within 5 % (tests/test_physics.py); a larger step would not."""
     time_limit: float = 50.0
     """Episode timeout (s), as in turtlebot3_drlnav. A timeout is a truncation."""
     goal_radius: float = 0.2

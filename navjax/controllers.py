@@ -1,27 +1,24 @@
-"""Scripted controllers and a batched episode runner for held-out evaluation.
+"""Scripted controllers.
 
 `go_to_goal(obs, config)` turns toward the goal and drives at it, ignoring obstacles: the
-baseline a learned policy has to beat. `run_episodes(env, policy, keys)` plays one episode per
-reset key, all in parallel, and returns each world's final state (worlds freeze once done);
-`rollout_success` summarises it into success / collision / timeout rates.
+baseline a learned policy has to beat. `rollout_success` plays it on held-out worlds with
+`navjax.evaluate.episodes.run_episodes` and returns success / collision / timeout rates;
+`scripted_policy(controller, config)` makes any `controller(obs, config)` a batched policy for
+the evaluators (`navjax.evaluate.evaluate`).
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Callable
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import State
 
 from navjax.config import EnvConfig
-from navjax.env import NavEnv, Outcome, make_env
+from navjax.env import make_env
+from navjax.evaluate.episodes import Policy, outcome_rates, run_episodes  # noqa: F401  (re-exported)
 from navjax.world.layout import eval_keys
-
-Policy = Callable[[jax.Array, jax.Array], jax.Array]
-"""policy(obs (N, D), key) -> actions (N, 2) in [-1, 1]^2."""
 
 ALIGNED = 0.25
 """|heading error| (rad) below which `go_to_goal` drives at full speed."""
@@ -42,52 +39,6 @@ def go_to_goal(obs: jax.Array, config: EnvConfig) -> jax.Array:
     return jnp.stack([2.0 * speed - 1.0, turn], axis=-1)
 
 
-def run_episodes(env: NavEnv, policy: Policy, keys: jax.Array, seed: int = 0) -> State:
-    """Play one episode per reset key (num_episodes, 2) for `env.config.max_steps` steps.
-
-    Every world is frozen at the step its episode ends, so the returned batched State holds the
-    terminal step of each episode: `info['outcome']`, `pipeline_state.steps`, `.episode_return`,
-    `.path_length`, `.min_clearance`. Jitted; `seed` drives the policy's key.
-    """
-    return _run(env, policy, keys, jax.random.PRNGKey(seed))
-
-
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _run(env: NavEnv, policy: Policy, keys: jax.Array, policy_key: jax.Array) -> State:
-    step = jax.vmap(env.step)
-
-    def body(carry, _):
-        state, key = carry
-        key, sub = jax.random.split(key)
-        new = step(state, policy(state.obs, sub))
-        finished = state.done > 0
-        state = jax.tree.map(
-            lambda old, fresh: jnp.where(finished.reshape((-1,) + (1,) * (old.ndim - 1)), old, fresh), state, new)
-        return (state, key), None
-
-    (state, _), _ = jax.lax.scan(body, (jax.vmap(env.reset)(keys), policy_key), None, length=env.config.max_steps)
-    return state
-
-
-def outcome_rates(state: State) -> dict[str, float]:
-    """Fractions of episodes per outcome, plus mean length and path length, from `run_episodes`."""
-    outcome = state.info["outcome"]
-    rate = lambda o: float(jnp.mean(outcome == o))  # noqa: E731
-    nav = state.pipeline_state
-    return {
-        "episodes": int(outcome.shape[0]),
-        "success": rate(Outcome.SUCCESS),
-        "collision": rate(Outcome.COLLISION_WALL) + rate(Outcome.COLLISION_OBSTACLE),
-        "collision_wall": rate(Outcome.COLLISION_WALL),
-        "collision_obstacle": rate(Outcome.COLLISION_OBSTACLE),
-        "timeout": rate(Outcome.TIMEOUT),
-        "tumble": rate(Outcome.TUMBLE),
-        "unfinished": rate(Outcome.RUNNING),
-        "mean_length": float(jnp.mean(nav.steps)),
-        "mean_path_length": float(jnp.mean(nav.path_length)),
-    }
-
-
 def rollout_success(env_name: str, num_episodes: int = 1000, seed: int = 0,
                     controller: Callable[[jax.Array, EnvConfig], jax.Array] = go_to_goal,
                     **overrides) -> dict[str, float]:
@@ -98,13 +49,20 @@ def rollout_success(env_name: str, num_episodes: int = 1000, seed: int = 0,
     return outcome_rates(run_episodes(env, policy, eval_keys(num_episodes, seed), seed))
 
 
+def scripted_policy(controller: Callable[[jax.Array, EnvConfig], jax.Array], config: EnvConfig):
+    """A batched deterministic `act(obs (N, D)) -> actions (N, 2)` from `controller(obs, config)`,
+    hashable (a jit static), named after the controller."""
+    return _ConfigPolicy(controller, config)
+
+
 class _ConfigPolicy:
     """Hashable batched policy from a per-observation `controller(obs, config)` (a jit static)."""
 
     def __init__(self, controller, config: EnvConfig):
         self.controller, self.config = controller, config
+        self.algorithm = getattr(controller, "__name__", "controller")
 
-    def __call__(self, obs: jax.Array, key: jax.Array) -> jax.Array:
+    def __call__(self, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
         return jax.vmap(lambda o: self.controller(o, self.config))(obs)
 
     def __hash__(self):

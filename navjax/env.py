@@ -25,7 +25,7 @@ from navjax.robot.actions import to_velocity, to_wheel_speeds
 from navjax.robot.dynamics import make_dynamics
 from navjax.scenarios import DEFAULT_SCENARIO, configure
 from navjax.sensors import lidar
-from navjax.world.layout import Obstacles, clearance, move_obstacles, sample_layout
+from navjax.world.layout import Layout, Obstacles, clearance, move_obstacles, sample_layout
 
 
 class Outcome(enum.IntEnum):
@@ -86,7 +86,10 @@ class NavEnv(Env):
 
     def reset(self, rng: jax.Array) -> State:
         layout_key, noise_key, world_key = jax.random.split(rng, 3)
-        layout = sample_layout(layout_key, self.config)
+        return self.reset_from_layout(sample_layout(layout_key, self.config), noise_key, world_key)
+
+    def reset_from_layout(self, layout: Layout, noise_key: jax.Array, world_key: jax.Array) -> State:
+        """The first state of an episode in a given world (`reset` draws the world from its key)."""
         fx, fy, heading = layout.start
         offset = self.config.robot.footprint_offset
         axle = jnp.stack([fx - offset * jnp.cos(heading), fy - offset * jnp.sin(heading), heading])

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from navjax.scenarios import SCENARIOS
 from navjax.config import ObstacleConfig, RobotConfig
 from navjax.controllers import go_to_goal
 from navjax.env import NavEnv, Outcome, make_env
@@ -194,7 +195,7 @@ def test_dynamic_obstacles_move_at_speed_and_bounce_inside():
 
 # The hand-made worlds below reuse `arena`'s compiled batched reset and step (no new compile): every
 # world of the batch gets the same hand-placed robot, goal and obstacles, so all must agree.
-BOX, ROUND = 0, 4  # arena obstacles: a (0.38, 0.10) m box and a 0.30 m round one
+BOX, ROUND = 0, 4  # arena obstacles: its first box and its first round one
 
 
 def far_obstacles(env) -> np.ndarray:
@@ -235,7 +236,11 @@ def test_drive_into_wall_is_wall_collision():
     assert float(state.reward) < -5  # the collision penalty
 
 
-@pytest.mark.parametrize("target,yaw,face", [(BOX, 0.0, 0.38), (BOX, math.pi / 2, 0.10), (ROUND, 0.0, 0.30)])
+_ARENA_SIZES = [o.size for o in SCENARIOS["arena"].world.obstacles]
+
+
+@pytest.mark.parametrize("target,yaw,face", [(BOX, 0.0, _ARENA_SIZES[BOX][0]), (BOX, math.pi / 2, _ARENA_SIZES[BOX][1]),
+                                             (ROUND, 0.0, _ARENA_SIZES[ROUND][0])])
 def test_drive_into_obstacle_is_obstacle_collision(target, yaw, face):
     """Robot at y=0 heading +x toward obstacle `target` at (0.5, 0); `face` is its near face's distance.
 

@@ -80,9 +80,9 @@ def _random_success(env, episodes=200):
 def test_short_training_beats_random_policy(module):
     env = navjax.make_env("empty")
     base = module.DDPGConfig() if module is ddpg else module.TD3Config()
-    config = dataclasses.replace(base, num_envs=128, total_steps=128 * 6000, warmup_steps=12800, chunk_iterations=1000,
-                                 batch_size=256, buffer_capacity=65536, actor_hidden=(64, 64),
-                                 critic_hidden=(128, 128), normalize_obs=False, actor_lr=1e-3, critic_lr=1e-3,
+    config = dataclasses.replace(base, num_envs=64, total_steps=64 * 1600, warmup_steps=3200, chunk_iterations=400,
+                                 updates_per_step=4, batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64),
+                                 critic_hidden=(128, 128), normalize_obs=True, actor_lr=1e-3, critic_lr=1e-3,
                                  exploration_noise=0.2)
     summary = module.train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
     random = _random_success(env)
@@ -110,8 +110,8 @@ def test_bad_flags_fail_with_one_line(tmp_path, args, needle):
 def test_run_dir_of_another_algorithm_is_refused(tmp_path):
     env = navjax.make_env("empty")
     run = tmp_path / "run"
-    ddpg.train(env, dataclasses.replace(ddpg.DDPGConfig(), **{f.name: getattr(SMALL, f.name)
-               for f in dataclasses.fields(offpolicy.OffPolicyConfig)}, total_steps=32 * 40),
+    shared = {f.name: getattr(SMALL, f.name) for f in dataclasses.fields(offpolicy.OffPolicyConfig)}
+    ddpg.train(env, dataclasses.replace(ddpg.DDPGConfig(), **{**shared, "total_steps": 32 * 40}),
                run_dir=run, eval_episodes=0, progress=False)
     before = sorted(p.name for p in (run / "checkpoints").iterdir())
     for extra in ([], ["--resume"]):

@@ -55,6 +55,8 @@ class OffPolicyConfig:
     critic_hidden: tuple[int, ...] = (256, 256)
     actor_lr: float = 3e-4
     critic_lr: float = 3e-4
+    lr_final_fraction: float = 1.0
+    """Learning rates fall linearly to this fraction of their start over the run (1.0: constant)."""
     optimizer: str = "adam"
     """`adam` or `adamw` (paper 001 used AdamW)."""
     weight_decay: float = 0.0
@@ -71,6 +73,11 @@ class OffPolicyConfig:
     @property
     def iterations(self) -> int:
         return max(1, self.total_steps // self.num_envs)
+
+    @property
+    def total_updates(self) -> int:
+        warm = -(-self.warmup_steps // self.num_envs)
+        return max(1, (self.iterations - warm) * self.updates_per_step)
 
 
 class Learner(NamedTuple):
@@ -90,6 +97,9 @@ class Learner(NamedTuple):
     """(policy params, normalised obs) -> deterministic action; what inference exports."""
     policy_params: Callable[[Any], Any]
     """learner state -> the params `policy` needs."""
+    network: dict | None = None
+    """JSON description of the policy network for inference; None means TD3/DDPG's
+    `{'kind': 'deterministic_tanh_mlp', 'hidden': actor_hidden, 'normalize_obs': ...}`."""
 
 
 @struct.dataclass
@@ -138,7 +148,9 @@ class Trainer:
         """Worlds and replay shards split over devices on their leading axis; the rest replicated."""
         split = NamedSharding(self.mesh, PartitionSpec("data"))
         replicated = NamedSharding(self.mesh, PartitionSpec())
-        batched = lambda tree: jax.tree.map(lambda x: split if jnp.ndim(x) else replicated, tree)
+        # Zero-size leaves (e.g. an empty scenario's (N, 0, 2) obstacles) stay replicated: jit returns
+        # them replicated whatever they came in as, and a changed input sharding recompiles run_chunk.
+        batched = lambda tree: jax.tree.map(lambda x: split if jnp.ndim(x) and jnp.size(x) else replicated, tree)
         return TrainState(
             learner=jax.tree.map(lambda _: replicated, state.learner),
             buffer=replay.ReplayBuffer(data=batched(state.buffer.data), position=replicated, size=replicated),
@@ -243,15 +255,16 @@ def make_algorithm(name: str, env: Env, config: OffPolicyConfig, make_learner) -
         name=name, init=trainer.init, run_chunk=trainer.run_chunk, steps_per_chunk=steps_per_chunk,
         total_chunks=max(1, -(-config.total_steps // steps_per_chunk)), policy=policy, act=act,
         buffer=lambda s: s.buffer, with_buffer=lambda s, b: s.replace(buffer=b),
-        network={"kind": "deterministic_tanh_mlp", "hidden": list(config.actor_hidden),
-                 "normalize_obs": use_norm},
+        network=learner.network or {"kind": "deterministic_tanh_mlp", "hidden": list(config.actor_hidden),
+                                    "normalize_obs": use_norm},
     )
     return algorithm, vec
 
 
 def train(name: str, make_learner, env: Env, config: OffPolicyConfig, *, seed: int = 0, run_dir=None,
           resume: bool = False, eval_episodes: int = 1000, checkpoint_every: int = 0, save_buffer: bool = True,
-          progress: bool = True, env_spec: dict | None = None) -> dict:
+          progress: bool = True, env_spec: dict | None = None, validation_episodes: int = 0,
+          validate_every: int = 0) -> dict:
     """Train `make_learner`'s algorithm on `env` (any brax-API env) and return the held-out evaluation."""
     from navjax import runner
     from navjax.env import NavEnv
@@ -264,4 +277,5 @@ def train(name: str, make_learner, env: Env, config: OffPolicyConfig, *, seed: i
         eval_episodes = 0
     return runner.train(algorithm, env=nav or vec, eval_env=nav, config=config, env_spec=env_spec or {},
                         seed=seed, run_dir=run_dir, resume=resume, eval_episodes=eval_episodes,
-                        checkpoint_every=checkpoint_every, save_buffer=save_buffer, progress=progress)
+                        checkpoint_every=checkpoint_every, save_buffer=save_buffer, progress=progress,
+                        validation_episodes=validation_episodes, validate_every=validate_every)

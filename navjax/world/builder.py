@@ -47,9 +47,19 @@ def build_spec(config: EnvConfig, lidar: bool = True) -> mujoco.MjSpec:
     spec.modelname = "navjax_world"
     world = config.world
     spec.option.timestep = config.physics_dt if config.dynamics == "wheels" else config.control_dt
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.iterations = 8
-    spec.option.ls_iterations = 8
+    # Solver settings, chosen for MJX speed without giving up accuracy (tests/test_physics.py):
+    # - Euler without implicit joint damping: the wheel servo is explicit and stable, since
+    #   timestep * kv / wheel inertia < 1; MJX's implicitfast would also differentiate the servo
+    #   while its force is clamped (native MuJoCo skips clamped actuators), slowing MJX spin-ups.
+    # - Newton stops at a relative tolerance of 1e-6, which float32 can still resolve (1e-8 only
+    #   forces an extra confirming iteration in MJX); the wheel-floor problem is nearly quadratic,
+    #   so it converges in 1-2 iterations and 1 line-search refinement (MJX always runs all
+    #   ls_iterations of every world in a batch). Trajectories match a fully converged solve.
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+    spec.option.iterations = 4
+    spec.option.ls_iterations = 1
+    spec.option.tolerance = 1e-6
 
     spec.add_material(name="floor", rgba=[0.85, 0.85, 0.8, 1])
     spec.add_material(name="wall", rgba=[0.6, 0.55, 0.5, 1])

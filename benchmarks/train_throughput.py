@@ -1,0 +1,351 @@
+"""Training throughput of the compiled off-policy chunk: env steps/s, gradient updates/s, learner FLOP rate.
+
+For each algorithm (TD3, DDPG) and world count it builds the real `Trainer` (default networks
+256x256, batch 256, one update per env step, warm-up 0 so every timed iteration trains) and
+compiles `run_chunk` for `--iterations` iterations. All configs are initialised and compiled first,
+`--compile-workers` at a time in threads (compile is excluded from the rates; `compile_s` is each
+one's wall time with others compiling beside it); then, one config at a time and nothing else
+running, the chunk is run once to warm up and `--repeats` calls are timed; the median is reported.
+
+Learner FLOPs per update are counted analytically from the MLP sizes (matmul FLOPs, 2 per
+multiply-add; forward + backward = 3x forward): target actor + target critics forward, the
+critics' forward + backward, and the actor step (actor and critic forward + backward) once every
+`policy_delay` updates; optimiser, Polyak and elementwise work are ignored. XLA's own count for one
+compiled `learner.update` (`compile().cost_analysis()['flops']`) is printed beside it as a check.
+The learner FLOP rate is analytic FLOPs/update x updates/s of the *whole* chunk (env stepping
+included), given as a fraction of the FLOP rate a plain jitted `lax.scan` of (batch x 256) @
+(256 x 256) matmuls reaches in the same process, timed the same way (median of repeats, compile
+excluded) right after each config, so that a shared machine's changing load hits both alike; with N
+devices its rows are split over them like the training batch (the one-device figure is recorded too).
+
+Device counts other than this process's run in a child process of this script with
+XLA_FLAGS=--xla_force_host_platform_device_count=N (the worlds and replay split over N CPU
+devices, parameters replicated, as `Trainer` does). CPU "devices" share the same cores, so on a
+small CPU expect no speed-up from 2 of them: it measures the data-parallel overhead, not a gain.
+
+    python benchmarks/train_throughput.py [--algos td3 ddpg] [--envs 128 512 2048] [--iterations 20]
+        [--repeats 3] [--devices 1 2] [--scenario arena] [--compile-workers 2] [--json PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+HIDDEN = 256
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algos", nargs="+", default=["td3", "ddpg"], choices=["td3", "ddpg"])
+    parser.add_argument("--envs", nargs="+", type=int, default=[128, 512, 2048], help="num_envs values")
+    parser.add_argument("--iterations", type=int, default=20, help="iterations (vectorised env steps) per timed chunk")
+    parser.add_argument("--repeats", type=int, default=3, help="timed chunks per config; the median is reported")
+    parser.add_argument("--devices", nargs="+", type=int, default=[1, 2],
+                        help="device counts to compare; counts other than this process's run in a subprocess "
+                             "with --xla_force_host_platform_device_count")
+    parser.add_argument("--scenario", default="arena")
+    parser.add_argument("--matmul-steps", type=int, default=400, help="matmuls per timed reference scan")
+    parser.add_argument("--compile-workers", type=int, default=min(4, os.cpu_count() or 1),
+                        help="configs initialised and compiled in parallel before any is timed")
+    parser.add_argument("--json", default="", help="write all results to this file")
+    parser.add_argument("--compile-cache", default="", help=argparse.SUPPRESS)
+    parser.add_argument("--no-xla-flops", dest="xla_flops", action="store_false", help=argparse.SUPPRESS)
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    return parser
+
+
+# -- FLOP counting ----------------------------------------------------------------------------------
+
+
+def mlp_forward_flops(batch: int, sizes: list[int]) -> int:
+    """Matmul FLOPs of one forward pass of Dense layers `sizes[0] -> sizes[1] -> ...` over `batch` rows."""
+    return 2 * batch * sum(a * b for a, b in zip(sizes[:-1], sizes[1:]))
+
+
+def learner_flops_per_update(config, obs_size: int, action_size: int) -> dict[str, float]:
+    b = config.batch_size
+    actor = mlp_forward_flops(b, [obs_size, *config.actor_hidden, action_size])
+    critic = mlp_forward_flops(b, [obs_size + action_size, *config.critic_hidden, 1])  # one head
+    k = config.num_critics
+    target = actor + k * critic  # target actor + all target heads, forward only
+    critics = 3 * k * critic  # online heads, forward + backward
+    # actor loss: the actor, and the QEnsemble (all k heads are evaluated, head 0 is used)
+    actor_step = 3 * (actor + k * critic) / config.policy_delay
+    return {"target": target, "critics": critics, "actor": actor_step, "total": target + critics + actor_step}
+
+
+def xla_update_flops(learner, state, batch, key) -> float | None:
+    import jax
+
+    try:
+        cost = jax.jit(learner.update).lower(state, batch, key).compile().cost_analysis()
+        cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+        return float(cost["flops"]) if cost and "flops" in cost else None
+    except Exception:  # noqa: BLE001 - cost analysis is optional and backend-dependent
+        return None
+
+
+# -- timing --------------------------------------------------------------------------------------------
+
+
+def _time_calls(fn, state, repeats: int):
+    """Call `fn(state) -> (state, out)` once to warm up, then `repeats` timed times; (median s, all, state)."""
+    import jax
+
+    state, out = fn(state)
+    jax.block_until_ready((state, out))
+    times = []
+    for _ in range(repeats):
+        tick = time.perf_counter()
+        state, out = fn(state)
+        jax.block_until_ready((state, out))
+        times.append(time.perf_counter() - tick)
+    return statistics.median(times), times, state
+
+
+class MatmulReference:
+    """A jitted lax.scan of `steps` (batch x 256) @ (256 x 256) matmuls (orthogonal W: no blow-up), compiled once.
+
+    `sharded`: the rows split over all devices (W replicated), as the training batch is; else on one device.
+    """
+
+    def __init__(self, batch: int, steps: int, sharded: bool):
+        import jax
+        import jax.numpy as jnp
+        import numpy as np
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        w = jnp.linalg.qr(jax.random.normal(jax.random.PRNGKey(0), (HIDDEN, HIDDEN)))[0]
+        x = jax.random.normal(jax.random.PRNGKey(1), (batch, HIDDEN)) / HIDDEN**0.5
+        if sharded:
+            mesh = Mesh(np.asarray(jax.devices()), ("data",))
+            w = jax.device_put(w, NamedSharding(mesh, PartitionSpec()))
+            x = jax.device_put(x, NamedSharding(mesh, PartitionSpec("data")))
+
+        def loop(x):
+            x, _ = jax.lax.scan(lambda c, _: (c @ w, None), x, None, length=steps)
+            return x, jnp.sum(x)
+
+        self.x, self.compiled = x, jax.jit(loop).lower(x).compile()
+        self.flops = 2.0 * batch * HIDDEN * HIDDEN * steps
+
+    def measure(self, repeats: int) -> dict:
+        median, times, _ = _time_calls(self.compiled, self.x, repeats)
+        return {"seconds": median, "times": times, "flops_per_s": self.flops / median}
+
+
+def _config(algo: str, num_envs: int, iterations: int):
+    from navjax.agents import ddpg, td3
+
+    base = ddpg.DDPGConfig() if algo == "ddpg" else td3.TD3Config()
+    return dataclasses.replace(base, num_envs=num_envs, warmup_steps=0, chunk_iterations=iterations)
+
+
+def prepare_config(algo: str, num_envs: int, args) -> dict:
+    """Build, initialise and compile one config's training chunk (run in a thread pool: XLA compiles release the GIL)."""
+    import jax
+
+    import navjax
+    from navjax.agents import offpolicy, td3
+
+    config = _config(algo, num_envs, args.iterations)
+    tick = time.perf_counter()
+    algorithm, vec = offpolicy.make_algorithm(algo, navjax.make_env(args.scenario), config, td3.make_learner)
+    state = algorithm.init(jax.random.PRNGKey(0))
+    jax.block_until_ready(state)
+    init_s = time.perf_counter() - tick
+    tick = time.perf_counter()
+    compiled = algorithm.run_chunk.lower(state).compile()
+    compile_s = time.perf_counter() - tick
+    return {"algo": algo, "num_envs": num_envs, "config": config, "state": state, "compiled": compiled,
+            "obs_size": vec.observation_size, "action_size": vec.action_size, "init_s": init_s,
+            "compile_s": compile_s}
+
+
+def xla_flops_of(algo: str, obs: int, act: int) -> float | None:
+    import jax
+    import jax.numpy as jnp
+
+    from navjax.agents import td3
+    from navjax.agents.replay import Transition
+
+    config = _config(algo, 1, 1)
+    learner = td3.make_learner(config, obs, act)
+    b = config.batch_size
+    batch = Transition(obs=jnp.zeros((b, obs)), action=jnp.zeros((b, act)), reward=jnp.zeros(b),
+                       discount=jnp.ones(b), next_obs=jnp.zeros((b, obs)))
+    return xla_update_flops(learner, jax.jit(learner.init)(jax.random.PRNGKey(0)), batch, jax.random.PRNGKey(1))
+
+
+def time_config(prepared: dict, args) -> dict:
+    import jax
+
+    config, num_envs = prepared["config"], prepared["num_envs"]
+    median, times, state = _time_calls(prepared.pop("compiled"), prepared.pop("state"), args.repeats)
+    # every timed iteration trains (warm-up 0); check it rather than trust it
+    assert int(state.iteration) * num_envs > config.warmup_steps
+    del state
+    obs, act = prepared["obs_size"], prepared["action_size"]
+    flops = learner_flops_per_update(config, obs, act)
+    updates = args.iterations * config.updates_per_step
+    return {
+        "algo": prepared["algo"], "num_envs": num_envs, "devices": len(jax.devices()), "iterations": args.iterations,
+        "batch_size": config.batch_size, "updates_per_step": config.updates_per_step,
+        "init_s": round(prepared["init_s"], 2), "compile_s": round(prepared["compile_s"], 2),
+        "chunk_s": median, "chunk_times": times,
+        "env_steps_per_s": args.iterations * num_envs / median, "updates_per_s": updates / median,
+        "learner_flops_per_update": flops["total"], "learner_flops_breakdown": flops,
+        "act_flops_per_iteration": mlp_forward_flops(num_envs, [obs, *config.actor_hidden, act]),
+        "learner_flops_per_s": flops["total"] * updates / median,
+    }
+
+
+def measure_here(args) -> dict:
+    """Every config with this process's devices: compiled first (in parallel), then timed one by one,
+    each followed at once by a matmul reference."""
+    import jax
+
+    batch = 256
+    sharded = len(jax.devices()) > 1
+    reference = MatmulReference(batch, args.matmul_steps, sharded)
+    todo = [(algo, n) for algo in args.algos for n in args.envs]
+    with ThreadPoolExecutor(max(1, args.compile_workers)) as pool:
+        prepared = list(pool.map(lambda item: prepare_config(*item, args), todo))
+    obs, act = prepared[0]["obs_size"], prepared[0]["action_size"]
+    xla = {algo: xla_flops_of(algo, obs, act) if args.xla_flops else None for algo in args.algos}
+    one_device = MatmulReference(batch, args.matmul_steps, False).measure(args.repeats) if sharded else None
+    references = [reference.measure(args.repeats)]
+    configs = []
+    for item in prepared:
+        r = time_config(item, args)
+        r["xla_flops_per_update"] = xla[r["algo"]]
+        # the machine may be shared: the ratio uses a reference taken right after this config
+        near = reference.measure(args.repeats)
+        references.append(near)
+        r["matmul_flops_per_s"] = near["flops_per_s"]
+        r["learner_flops_ratio"] = r["learner_flops_per_s"] / near["flops_per_s"]
+        configs.append(r)
+        print(f"  [{r['devices']} dev] {r['algo']} {r['num_envs']:>5} envs: {r['env_steps_per_s']:>10,.0f} "
+              f"env steps/s, {r['updates_per_s']:>7,.0f} updates/s (compile {r['compile_s']:.0f} s)",
+              file=sys.stderr, flush=True)
+    rates = [ref["flops_per_s"] for ref in references]
+    return {"devices": len(jax.devices()), "platform": jax.devices()[0].platform,
+            "matmul_reference": {"shape": f"{batch}x{HIDDEN} @ {HIDDEN}x{HIDDEN}", "steps": args.matmul_steps,
+                                 "rows_split_over_devices": sharded, "flops_per_s_median": statistics.median(rates),
+                                 "flops_per_s_min": min(rates), "flops_per_s_max": max(rates),
+                                 "one_device_flops_per_s": one_device["flops_per_s"] if one_device else None,
+                                 "measurements": references},
+            "configs": configs}
+
+
+def run_child(args, devices: int) -> dict:
+    """This script under XLA_FLAGS=--xla_force_host_platform_device_count=`devices`."""
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "force_host_platform_device_count" not in f]
+    env = {**os.environ, "XLA_FLAGS": " ".join(flags + [f"--xla_force_host_platform_device_count={devices}"]),
+           "JAX_PLATFORMS": "cpu"}
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "result.json"
+        cmd = [sys.executable, __file__, "--child", "--devices", str(devices), "--algos", *args.algos,
+               "--envs", *map(str, args.envs), "--iterations", str(args.iterations), "--repeats", str(args.repeats),
+               "--scenario", args.scenario, "--matmul-steps", str(args.matmul_steps), "--json", str(out),
+               "--compile-workers", str(args.compile_workers),
+               "--compile-cache", args.compile_cache, *([] if args.xla_flops else ["--no-xla-flops"])]
+        result = subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL)
+        if result.returncode != 0:
+            raise SystemExit(f"error: the {devices}-device child failed (exit {result.returncode})")
+        return json.loads(out.read_text())
+
+
+def print_table(runs: list[dict]) -> None:
+    print(f"{'algo':<5} {'envs':>5} {'dev':>3} {'env steps/s':>12} {'updates/s':>10} {'MFLOP/upd':>10} "
+          f"{'XLA MFLOP':>10} {'learner GFLOP/s':>16} {'matmul GFLOP/s':>15} {'ratio':>7} {'compile s':>10}")
+    rows = sorted((c for run in runs for c in run["configs"]), key=lambda c: (c["algo"], c["num_envs"], c["devices"]))
+    for c in rows:
+        xla = f"{c['xla_flops_per_update'] / 1e6:>10.1f}" if c["xla_flops_per_update"] else f"{'n/a':>10}"
+        print(f"{c['algo']:<5} {c['num_envs']:>5} {c['devices']:>3} {c['env_steps_per_s']:>12,.0f} "
+              f"{c['updates_per_s']:>10,.1f} {c['learner_flops_per_update'] / 1e6:>10.1f} {xla} "
+              f"{c['learner_flops_per_s'] / 1e9:>16.2f} {c['matmul_flops_per_s'] / 1e9:>15.1f} "
+              f"{c['learner_flops_ratio']:>7.1%} {c['compile_s']:>10.1f}")
+    for run in runs:
+        ref = run["matmul_reference"]
+        extra = (f"; rows split over the {run['devices']} devices, one device alone "
+                 f"{ref['one_device_flops_per_s'] / 1e9:.1f}") if ref["one_device_flops_per_s"] else ""
+        print(f"matmul reference, {run['devices']} device(s): median {ref['flops_per_s_median'] / 1e9:.1f} GFLOP/s "
+              f"(range {ref['flops_per_s_min'] / 1e9:.1f}-{ref['flops_per_s_max'] / 1e9:.1f}){extra}")
+    by_key = {(c["algo"], c["num_envs"], c["devices"]): c for c in rows}
+    counts = sorted({c["devices"] for c in rows})
+    if len(counts) > 1:
+        base = counts[0]
+        print(f"\nspeed-up of env steps/s over {base} device(s):")
+        for algo, n in sorted({(c["algo"], c["num_envs"]) for c in rows}):
+            parts = [f"{d} dev x{by_key[algo, n, d]['env_steps_per_s'] / by_key[algo, n, base]['env_steps_per_s']:.2f}"
+                     for d in counts[1:] if (algo, n, d) in by_key and (algo, n, base) in by_key]
+            print(f"  {algo:<5} {n:>5} envs: " + ", ".join(parts))
+
+
+def _use_compile_cache(path: str) -> None:
+    # A run-private persistent cache: configs that differ only in the algorithm compile the same
+    # env reset and learner init; they are compiled once. The timed chunks never repeat, so
+    # compile_s is unaffected.
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+
+
+def main() -> None:
+    args = _parser().parse_args()
+    if args.child:
+        _use_compile_cache(args.compile_cache)
+        result = measure_here(args)
+        Path(args.json).write_text(json.dumps(result))
+        return
+    with tempfile.TemporaryDirectory(prefix="navjax-bench-cache-") as cache:
+        args.compile_cache = cache
+        _use_compile_cache(cache)
+        _main(args)
+
+
+def _main(args) -> None:
+    import jax
+
+    here = len(jax.devices())
+    start = time.perf_counter()
+    runs = []
+    for devices in dict.fromkeys(args.devices):
+        print(f"measuring with {devices} device(s)...", file=sys.stderr, flush=True)
+        runs.append(measure_here(args) if devices == here else run_child(args, devices))
+        args.xla_flops = False  # one compiled learner.update per algorithm is enough
+    xla = {c["algo"]: c["xla_flops_per_update"] for run in runs for c in run["configs"] if c["xla_flops_per_update"]}
+    for c in (c for run in runs for c in run["configs"]):
+        c["xla_flops_per_update"] = xla.get(c["algo"])
+    import platform
+
+    summary = {"scenario": args.scenario, "iterations": args.iterations, "repeats": args.repeats,
+               "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
+               "jax": jax.__version__, "seconds": round(time.perf_counter() - start, 1),
+               "flops": "analytic (MLP matmul FLOPs, backward = 2x forward); xla_flops_per_update from "
+                        "jax.jit(learner.update).lower(...).compile().cost_analysis() for comparison",
+               "runs": runs}
+    print(f"\nscenario {args.scenario}, {args.iterations} iterations per chunk, median of {args.repeats}, "
+          f"{os.cpu_count()} CPU cores, jax {jax.__version__}; learner FLOP rate = analytic FLOPs/update x "
+          f"updates/s of the whole chunk (env included), ratio to the jitted matmul scan")
+    print_table(runs)
+    print(f"\ntotal {summary['seconds']:.0f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(summary, indent=2))
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

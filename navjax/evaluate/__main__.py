@@ -1,0 +1,86 @@
+"""Evaluate a trained run on held-out worlds.
+
+    python -m navjax.evaluate RUN_DIR [--scenario NAME] [--episodes 1000] [--seed S]
+                              [--json PATH] [--plot PATH] [--curves PATH]
+                              [--targets X,Y [X,Y ...] [--per-target 25]]
+
+Prints the summary (success rate with its 95 % interval, collisions split into wall and obstacle,
+timeouts, path length and travel time of successes, SPL, reward, clearance, policy step time);
+with `--targets`, also the per-target outcome table of paper 001 (Table 3). `--plot` draws
+trajectories of several episodes over their maps, `--curves` the run's learning curves.
+Bad input ends with one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+
+
+def _target(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"target {text!r} is not X,Y (e.g. 0.5,-1.0)") from None
+    return x, y
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m navjax.evaluate", description=__doc__.splitlines()[0])
+    p.add_argument("run_dir", help="run directory (or its checkpoints/ folder)")
+    p.add_argument("--scenario", default=None, help="scenario to evaluate on (default: the one trained on)")
+    p.add_argument("--episodes", type=int, default=1000, help="held-out episodes (without --targets)")
+    p.add_argument("--seed", type=int, default=0, help="evaluation stream seed")
+    p.add_argument("--json", default=None, metavar="PATH", help="write the summary as JSON")
+    p.add_argument("--plot", default=None, metavar="PATH", help="PNG of trajectories over the map")
+    p.add_argument("--plot-episodes", type=int, default=6)
+    p.add_argument("--curves", default=None, metavar="PATH", help="PNG of the run's learning curves")
+    p.add_argument("--targets", nargs="+", type=_target, default=None, metavar="X,Y",
+                   help="fixed goal points; each gets --per-target episodes and a row in a per-target table")
+    p.add_argument("--per-target", type=int, default=25)
+    p.add_argument("--no-spl", action="store_true", help="skip the A*-optimal path lengths (SPL)")
+    return p
+
+
+def _protect_negative_targets(argv: list[str]) -> list[str]:
+    """argparse reads '-1,0.5' as an option; a leading space keeps it a value (float() ignores it)."""
+    return [" " + a if re.fullmatch(r"-[\d.]+,-?[\d.]+", a) else a for a in argv]
+
+
+def main(argv: list[str] | None = None) -> dict:
+    args = parser().parse_args(_protect_negative_targets(sys.argv[1:] if argv is None else list(argv)))
+    from navjax.checkpoint import CheckpointError
+    from navjax.evaluate import evaluate_run, format_per_target, format_summary
+
+    try:
+        if args.episodes < 1 or args.per_target < 1:
+            raise ValueError(f"--episodes={args.episodes}, --per-target={args.per_target}; both must be >= 1")
+        result = evaluate_run(args.run_dir, args.scenario, args.episodes, args.seed, targets=args.targets,
+                              per_target=args.per_target, json_path=args.json, plot_path=args.plot,
+                              plot_episodes=args.plot_episodes, spl=not args.no_spl)
+        if args.curves:
+            from navjax.evaluate.plots import plot_learning_curves
+
+            plot_learning_curves(args.run_dir, args.curves)
+    except (ValueError, CheckpointError, FileNotFoundError) as error:
+        if os.environ.get("NAVJAX_DEBUG"):
+            raise
+        print(f"error: {str(error).splitlines()[0]}", file=sys.stderr)
+        raise SystemExit(2)
+    s = result.summary
+    print(f"{result.name} checkpoint step {s['checkpoint_step']} on {s['scenario']} (seed {s['seed']})")
+    print(format_summary(s))
+    if result.per_target is not None:
+        print()
+        print(format_per_target(result.per_target, result.name))
+    for what, path in (("summary", args.json), ("trajectories", args.plot), ("learning curves", args.curves)):
+        if path:
+            print(f"{what}: {path}")
+    return json.loads(json.dumps(result.to_json()))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,239 @@
+"""Data parallelism over 2 devices: sharded gradients equal one-device ones, a 2-device TD3 run
+learns with its worlds and replay really split, and a num_envs the devices do not divide fails
+with one line.
+
+JAX fixes the device count when it starts and this pytest process has one CPU device, so every
+check runs in a child Python under XLA_FLAGS=--xla_force_host_platform_device_count=2: this file
+doubles as the child (`python tests/test_multidevice.py gradients|training`), which prints one
+`RESULT {json}` line that the tests below judge. The slow training child is started first (module
+fixture) and runs while the quick checks run; it is killed if still running at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DEVICES = 2
+FLAG = f"--xla_force_host_platform_device_count={DEVICES}"
+TRAINING_TEST = "test_two_device_td3_learns_with_worlds_and_replay_sharded"
+
+# tests/test_td3.py's learning config with 4 updates per step: 100k env steps, ~6k updates.
+TRAIN = dict(num_envs=64, total_steps=64 * 1600, warmup_steps=3200, chunk_iterations=400, updates_per_step=4,
+             batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64), critic_hidden=(128, 128),
+             normalize_obs=True, actor_lr=1e-3, critic_lr=1e-3, exploration_noise=0.2)
+
+
+def _env() -> dict:
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "force_host_platform_device_count" not in f]
+    return {**os.environ, "XLA_FLAGS": " ".join(flags + [FLAG]), "JAX_PLATFORMS": "cpu"}
+
+
+def _spawn(check: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, __file__, check], cwd=ROOT, env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _result(proc: subprocess.Popen, timeout: float = 300) -> dict:
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise
+    assert proc.returncode == 0, err[-4000:]
+    lines = [line for line in out.splitlines() if line.startswith("RESULT ")]
+    assert lines, out[-2000:] + err[-2000:]
+    return json.loads(lines[-1][len("RESULT "):])
+
+
+@pytest.fixture(scope="module", autouse=True)
+def training_child(request):
+    """The 2-device training child, started before the other tests when the training test is selected."""
+    wanted = any(item.name == TRAINING_TEST for item in request.session.items)
+    proc = _spawn("training") if wanted else None
+    yield proc
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.communicate()
+
+
+@pytest.fixture(scope="module")
+def gradients():
+    return _result(_spawn("gradients"))
+
+
+def test_sharded_batch_gives_the_one_device_td3_gradients(gradients):
+    r = gradients["td3"]
+    assert r["devices"] == DEVICES
+    assert r["batch_shards"] == [[128, 44], [128, 44]]  # the batch really is split in two
+    assert r["all_reduce"], "the sharded update compiled without an all-reduce"
+    assert r["grads_replicated"]
+    for name in ("critic", "actor"):
+        assert r[f"{name}_grad_max"] > 1e-4, (name, r)  # a gradient that is not ~0 ...
+        assert r[f"{name}_grad_diff"] <= 1e-6 * max(1.0, r[f"{name}_grad_max"]), (name, r)  # ... matches
+    for name in ("critic_loss", "actor_loss"):
+        assert abs(r[name][0] - r[name][1]) <= 1e-6 * max(1.0, abs(r[name][0])), (name, r)
+
+
+def test_indivisible_num_envs_is_one_line_value_error(gradients):
+    message = gradients["indivisible"]
+    assert message["type"] == "ValueError", message
+    assert "\n" not in message["text"] and "num-envs=3" in message["text"] and "2 devices" in message["text"], message
+
+
+def test_cli_indivisible_num_envs_exits_2_with_one_line(tmp_path):
+    run = tmp_path / "run"
+    result = subprocess.run([sys.executable, "train/td3.py", "--num-envs", "3", "--run-dir", str(run),
+                             "--total-steps", "1000"], cwd=ROOT, env=_env(), capture_output=True, text=True,
+                            timeout=300)
+    lines = [line for line in result.stderr.strip().splitlines() if not line.startswith("Failed to import")]
+    assert result.returncode == 2, result.stderr
+    assert len(lines) == 1 and "num-envs=3" in lines[0] and "2 devices" in lines[0], result.stderr
+    assert not run.exists()
+
+
+def test_two_device_td3_learns_with_worlds_and_replay_sharded(training_child):
+    assert training_child is not None
+    r = _result(training_child)
+    assert r["devices"] == DEVICES
+    assert r["env_steps"] >= 100_000
+    assert r["learned_success"] >= r["random_success"] + 0.4, r
+    # every non-empty world / replay leaf is split in two along its leading axis ...
+    assert r["split_env_leaves"] > 10 and r["unsplit_env_leaves"] == [], r
+    assert r["buffer_shards"] == [[1, TRAIN["buffer_capacity"] // DEVICES, 44]] * DEVICES, r
+    assert r["unsplit_buffer_leaves"] == [], r
+    # ... the learner is replicated, and the layout survives the compiled chunks (no recompiles)
+    assert r["learner_replicated"] and r["layout_unchanged"] == [], r
+
+
+# -- the children ----------------------------------------------------------------------------------
+
+
+def _shard_shapes(x) -> list[list[int]]:
+    return [list(s.data.shape) for s in sorted(x.addressable_shards, key=lambda s: s.device.id)]
+
+
+def child_gradients() -> dict:
+    """One TD3 update on one batch: on one device, and split over the 2-device mesh."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+    import optax
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    import navjax
+    from navjax.agents import offpolicy, td3
+    from navjax.agents.replay import Transition
+
+    def record_gradient(*args, **kwargs):
+        # An "optimiser" whose state becomes the gradient and whose update is 0: the learner's
+        # own loss code runs, and the gradient it produced can be read back exactly.
+        return optax.GradientTransformation(lambda p: jax.tree.map(jnp.zeros_like, p),
+                                            lambda g, state, params=None: (jax.tree.map(jnp.zeros_like, g), g))
+
+    td3.make_optimizer = record_gradient
+    mesh = Mesh(np.asarray(jax.devices()), ("data",))
+    split, replicated = NamedSharding(mesh, PartitionSpec("data")), NamedSharding(mesh, PartitionSpec())
+    obs_size, action_size, batch = 44, 2, 256
+    k = jax.random.split(jax.random.PRNGKey(0), 7)
+    data = Transition(obs=jax.random.normal(k[0], (batch, obs_size)),
+                      action=jax.random.uniform(k[1], (batch, action_size), minval=-1, maxval=1),
+                      reward=jax.random.normal(k[2], (batch,)),
+                      discount=(jax.random.uniform(k[3], (batch,)) > 0.1).astype(jnp.float32),
+                      next_obs=jax.random.normal(k[4], (batch, obs_size)))
+    results = {}
+    nets = dict(actor_hidden=(64, 64), critic_hidden=(64, 64))
+    for name, config in (("td3", td3.TD3Config(**nets)),):
+        learner = td3.make_learner(config, obs_size, action_size)
+        state = jax.jit(learner.init)(k[5])
+        update = jax.jit(learner.update)
+        one = update(*jax.device_put((state, data, k[6]), jax.devices()[0]))
+        args = (jax.device_put(state, replicated), jax.device_put(data, split), jax.device_put(k[6], replicated))
+        compiled = update.lower(*args).compile()
+        two = compiled(*args)
+        grads = {"critic": (one[0].critic_opt, two[0].critic_opt), "actor": (one[0].actor_opt, two[0].actor_opt)}
+        r = {"devices": len(jax.devices()), "batch_shards": _shard_shapes(args[1].obs),
+             "all_reduce": "all-reduce" in compiled.as_text(),
+             "grads_replicated": all(x.sharding.is_fully_replicated for x in jax.tree.leaves(two[0].critic_opt))}
+        for part, (a, b) in grads.items():
+            a, b = [[np.asarray(x) for x in jax.tree.leaves(t)] for t in (a, b)]
+            r[f"{part}_grad_max"] = max(float(np.max(np.abs(x))) for x in a)
+            r[f"{part}_grad_diff"] = max(float(np.max(np.abs(x - y))) for x, y in zip(a, b))
+        for metric in ("critic_loss", "actor_loss"):
+            r[metric] = [float(one[1][metric]), float(two[1][metric])]
+        results[name] = r
+
+    try:
+        offpolicy.make_algorithm("td3", navjax.make_env("empty"), td3.TD3Config(num_envs=3), td3.make_learner)
+        results["indivisible"] = {"type": None, "text": ""}
+    except Exception as error:  # noqa: BLE001 - the test judges the type
+        results["indivisible"] = {"type": type(error).__name__, "text": str(error)}
+    return results
+
+
+def child_training() -> dict:
+    """A short 2-device TD3 run on `empty`; held-out success of it and of a random policy; layouts."""
+    import jax
+    import jax.numpy as jnp
+
+    import navjax
+    from navjax.agents import offpolicy, td3
+    from navjax.controllers import run_episodes
+    from navjax.world.layout import eval_keys
+
+    env = navjax.make_env("empty")
+    config = td3.TD3Config(**TRAIN)
+    algorithm, _ = offpolicy.make_algorithm("td3", env, config, td3.make_learner)
+    state = algorithm.init(jax.random.PRNGKey(0))
+    layout = jax.tree.map(lambda x: x.sharding, state)
+    for _ in range(algorithm.total_chunks):
+        state, metrics = algorithm.run_chunk(state)
+    jax.block_until_ready(state)
+
+    path = lambda p: jax.tree_util.keystr(p)  # noqa: E731
+    env_leaves = [(path(p), x) for p, x in jax.tree_util.tree_leaves_with_path(state.env_state)
+                  if x.ndim and x.size]
+    split = lambda x: _shard_shapes(x) == [[x.shape[0] // 2, *x.shape[1:]]] * 2  # noqa: E731
+    buffer_leaves = [(path(p), x) for p, x in jax.tree_util.tree_leaves_with_path(state.buffer.data)]
+    changed = [path(p) for (p, before), after in zip(jax.tree_util.tree_leaves_with_path(layout),
+                                                     jax.tree.leaves(jax.tree.map(lambda x: x.sharding, state)))
+               if before != after]
+
+    @jax.jit
+    def success(item, random, keys):
+        # held-out worlds; one compile serves the learned and the uniformly random policy
+        def policy(obs, key):
+            learned = algorithm.act(item, obs)
+            return jnp.where(random, jax.random.uniform(key, learned.shape, minval=-1, maxval=1), learned)
+
+        return jnp.mean(run_episodes(env, policy, keys).info["outcome"] == navjax.Outcome.SUCCESS)
+
+    keys = eval_keys(200, 0)
+    item = algorithm.policy(state)
+    return {
+        "devices": len(jax.devices()),
+        "env_steps": algorithm.total_chunks * algorithm.steps_per_chunk,
+        "train_success_last_chunk": float(metrics["success"] / jnp.maximum(metrics["episodes"], 1)),
+        "learned_success": float(success(item, False, keys)),
+        "random_success": float(success(item, True, keys)),
+        "split_env_leaves": sum(split(x) for _, x in env_leaves),
+        "unsplit_env_leaves": [name for name, x in env_leaves if not split(x)],
+        "buffer_shards": _shard_shapes(state.buffer.data.obs),
+        "unsplit_buffer_leaves": [name for name, x in buffer_leaves
+                                  if _shard_shapes(x) != [[1, *x.shape[1:]]] * 2],
+        "learner_replicated": all(x.sharding.is_fully_replicated and len(x.sharding.device_set) == 2
+                                  for x in jax.tree.leaves(state.learner)),
+        "layout_unchanged": changed,
+    }
+
+
+if __name__ == "__main__":
+    result = {"gradients": child_gradients, "training": child_training}[sys.argv[1]]()
+    print("RESULT " + json.dumps(result))
