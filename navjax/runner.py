@@ -249,3 +249,16 @@ def train(algorithm: Algorithm, *, env: NavEnv, eval_env: NavEnv | None, config:
     return summary
 
 
+
+
+def train_on(algorithm: Algorithm, vec, config: Any, *, eval_episodes: int = 1000, **options) -> dict:
+    """`train` for an algorithm built on a batched env `vec`: held-out evaluation and validation
+    run on the navjax env inside it, and are skipped for other brax envs."""
+    nav = getattr(vec, "env", None)
+    nav = nav if isinstance(nav, NavEnv) else None
+    if nav is None and (eval_episodes or options.get("validation_episodes")):
+        print("evaluation skipped: held-out worlds need a navjax env")
+        eval_episodes, options["validation_episodes"] = 0, 0
+    env_spec = options.pop("env_spec", None) or {}
+    return train(algorithm, env=nav or vec, eval_env=nav, config=config, env_spec=env_spec,
+                 eval_episodes=eval_episodes, **options)

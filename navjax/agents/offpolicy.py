@@ -261,21 +261,11 @@ def make_algorithm(name: str, env: Env, config: OffPolicyConfig, make_learner) -
     return algorithm, vec
 
 
-def train(name: str, make_learner, env: Env, config: OffPolicyConfig, *, seed: int = 0, run_dir=None,
-          resume: bool = False, eval_episodes: int = 1000, checkpoint_every: int = 0, save_buffer: bool = True,
-          progress: bool = True, env_spec: dict | None = None, validation_episodes: int = 0,
-          validate_every: int = 0) -> dict:
-    """Train `make_learner`'s algorithm on `env` (any brax-API env) and return the held-out evaluation."""
+def train(name: str, make_learner, env: Env, config: OffPolicyConfig, **options) -> dict:
+    """Train `make_learner`'s algorithm on `env` (any brax-API env) and return the held-out
+    evaluation; `options` are `navjax.runner.train`'s (seed, run_dir, resume, eval_episodes,
+    checkpoint_every, save_buffer, progress, env_spec, validation_episodes, validate_every)."""
     from navjax import runner
-    from navjax.env import NavEnv
 
     algorithm, vec = make_algorithm(name, env, config, make_learner)
-    nav = getattr(vec, "env", None)
-    nav = nav if isinstance(nav, NavEnv) else None
-    if nav is None and eval_episodes:
-        print("evaluation skipped: held-out worlds need a navjax env")
-        eval_episodes = 0
-    return runner.train(algorithm, env=nav or vec, eval_env=nav, config=config, env_spec=env_spec or {},
-                        seed=seed, run_dir=run_dir, resume=resume, eval_episodes=eval_episodes,
-                        checkpoint_every=checkpoint_every, save_buffer=save_buffer, progress=progress,
-                        validation_episodes=validation_episodes, validate_every=validate_every)
+    return runner.train_on(algorithm, vec, config, **options)
