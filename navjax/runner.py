@@ -152,7 +152,7 @@ def train(algorithm: Algorithm, *, env: NavEnv, eval_env: NavEnv | None, config:
         if saved is None:
             (run_dir / "config.json").write_text(json.dumps(
                 {"algorithm": algorithm.name, "seed": seed, "env": env_spec,
-                 "env_config": _config_json(env.config), "learner": _config_json(config)}, indent=2))
+                 "env_config": _config_json(getattr(env, "config", None)), "learner": _config_json(config)}, indent=2))
     elif resume:
         raise RunError("--resume needs --run-dir")
 
@@ -160,7 +160,7 @@ def train(algorithm: Algorithm, *, env: NavEnv, eval_env: NavEnv | None, config:
     chunk = 0
     mngr = ckpt.manager(run_dir) if run_dir is not None else None
     meta = {"algorithm": algorithm.name, "network": algorithm.network, "observation_size": env.observation_size,
-            "action_size": env.action_size, "env": env_spec, "env_config": _config_json(env.config)}
+            "action_size": env.action_size, "env": env_spec, "env_config": _config_json(getattr(env, "config", None))}
     split = algorithm.buffer is not None and algorithm.with_buffer is not None
     best = {"score": None, "env_steps": None, "policy": None}
     validate = validation_episodes > 0 and eval_env is not None

@@ -137,7 +137,8 @@ class BraxVecEnv(Env):
 
     def reset(self, rng: jax.Array) -> State:
         state = jax.vmap(self._reset_one)(jax.random.split(rng, self.num_envs))
-        state.info["last_obs"] = state.obs
+        zero = jnp.zeros(self.num_envs)
+        state.info.update(last_obs=state.obs, episode={"done": zero, "success": zero, "return": zero, "length": zero})
         return state
 
     def step(self, state: State, action: jax.Array) -> State:

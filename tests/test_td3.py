@@ -119,3 +119,19 @@ def test_run_dir_of_another_algorithm_is_refused(tmp_path):
         assert result.returncode == 2
         assert "holds a 'ddpg' run, not 'td3'" in result.stderr.strip().splitlines()[-1]
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == before
+
+
+def test_trains_on_any_brax_env(tmp_path):
+    """A brax env that is not navjax's: batched by BraxVecEnv, logged and checkpointed the same way."""
+    from brax import envs as brax_envs
+
+    from navjax.wrappers import BraxVecEnv
+
+    env = BraxVecEnv(brax_envs.get_environment("fast"), SMALL.num_envs, episode_length=50)
+    summary = td3.train(env, SMALL, seed=0, run_dir=tmp_path / "run", eval_episodes=10, progress=False)
+    assert summary == {}  # no held-out worlds outside navjax
+    rows = _rows(tmp_path / "run")
+    assert len(rows) == 4 and all(np.isfinite(float(r["critic_loss"])) for r in rows[1:])
+    assert any(float(r["episodes"]) > 0 for r in rows)  # episodes ended and were reset
+    _, meta = ckpt.read_meta(tmp_path / "run")
+    assert meta["algorithm"] == "td3" and meta["observation_size"] == env.observation_size
