@@ -129,9 +129,9 @@ class EnvConfig:
     control_dt: float = 0.2
     """Period of one env step (s); 5 Hz is the LDS-01 scan rate."""
     physics_dt: float = 0.02
-    """MuJoCo timestep of the `wheels` dynamics (s); control_dt must be a multiple of it. 0.02 s
-    keeps the explicit wheel servo below its stability limit (see assets/turtlebot3_burger.xml)
-    and the speed tracking within 5 % (tests/test_physics.py); a larger step would not."""
+    """MuJoCo timestep of the `wheels` dynamics (s); control_dt must be a multiple of it. At 0.02 s
+    the explicitly integrated wheel servo does not overshoot (timestep * kv / wheel inertia = 0.98,
+    see assets/turtlebot3_burger.xml) and speeds track within 5 % (tests/test_physics.py)."""
     time_limit: float = 50.0
     """Episode timeout (s), as in turtlebot3_drlnav. A timeout is a truncation."""
     goal_radius: float = 0.2

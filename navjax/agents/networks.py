@@ -47,3 +47,44 @@ class QEnsemble(nn.Module):
             out_axes=0, axis_size=self.num_critics,
         )((*self.hidden, 1))
         return q(jnp.concatenate([obs, action], axis=-1))[..., 0]
+
+
+LOG_STD_MIN = -5.0
+LOG_STD_MAX = 2.0
+
+
+class TanhGaussianActor(nn.Module):
+    """obs -> (mean, log_std) of a diagonal Gaussian over pre-squash actions u; action = tanh(u).
+
+    Used by SAC and PPO. Its only submodule is `MLP((*hidden, 2 * action_size))` (so its params
+    are `{'params': {'MLP_0': <that MLP's params>}}`); the first `action_size` outputs are the
+    mean, the last `action_size` are squashed into `[log_std_min, log_std_max]` with a tanh
+    (bounded log-std, smooth gradients). The deterministic action is `tanh(mean)`, which is what
+    inference runs (policy meta `{'kind': 'tanh_gaussian_mlp', 'hidden': [...], ...}`).
+    """
+
+    hidden: Sequence[int]
+    action_size: int
+    log_std_min: float = LOG_STD_MIN
+    log_std_max: float = LOG_STD_MAX
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        out = MLP((*self.hidden, 2 * self.action_size))(obs)
+        mean, raw = jnp.split(out, 2, axis=-1)
+        log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (jnp.tanh(raw) + 1.0)
+        return mean, log_std
+
+    def deterministic(self, params, obs: jax.Array) -> jax.Array:
+        """tanh(mean): the action inference uses."""
+        return jnp.tanh(self.apply(params, obs)[0])
+
+
+class ValueMLP(nn.Module):
+    """obs -> V(obs), a scalar per observation (PPO's critic)."""
+
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        return MLP((*self.hidden, 1))(obs)[..., 0]

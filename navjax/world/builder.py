@@ -51,8 +51,8 @@ def build_spec(config: EnvConfig, lidar: bool = True) -> mujoco.MjSpec:
     # - Euler without implicit joint damping: the wheel servo is explicit and stable, since
     #   timestep * kv / wheel inertia < 1; MJX's implicitfast would also differentiate the servo
     #   while its force is clamped (native MuJoCo skips clamped actuators), slowing MJX spin-ups.
-    # - Newton stops at a relative tolerance of 1e-6, which float32 can still resolve (1e-8 only
-    #   forces an extra confirming iteration in MJX); the wheel-floor problem is nearly quadratic,
+    # - Newton stops at a relative tolerance of 1e-6, which float32 can still resolve (at 1e-8
+    #   MJX's batch runs extra iterations for no change); the wheel-floor problem is nearly quadratic,
     #   so it converges in 1-2 iterations and 1 line-search refinement (MJX always runs all
     #   ls_iterations of every world in a batch). Trajectories match a fully converged solve.
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER

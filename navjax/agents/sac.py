@@ -1,0 +1,168 @@
+"""SAC (Haarnoja et al., 2018; paper 003): twin critics, a tanh-squashed Gaussian policy and an
+automatically tuned temperature, on the off-policy loop TD3 and DDPG use (`navjax.agents.offpolicy`).
+
+    a' ~ pi(.|s'),  target = r + gamma * discount * (min_i Q'_i(s', a') - alpha * log pi(a'|s'))
+    critic loss = sum_i L(Q_i(s, a), target)
+    actor loss  = mean(alpha * log pi(a~|s) - min_i Q_i(s, a~)),  a~ ~ pi(.|s) reparameterised
+    alpha loss  = -mean(log_alpha * (log pi(a~|s) + target_entropy)),  target_entropy = -|A|
+
+`discount` is 0 only at a real termination, so time-outs bootstrap from the true last observation
+(the loop stores `info['last_obs']`). The critic targets track the critics by Polyak averaging
+(`tau`). The policy's log-std is bounded (`networks.TanhGaussianActor`) and the squashed
+log-density uses the stable tanh Jacobian of `navjax.agents.distributions`. Inference runs the
+deterministic action tanh(mean).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from navjax.agents import distributions as dist
+from navjax.agents.losses import make_optimizer, polyak, regression
+from navjax.agents.networks import QEnsemble, TanhGaussianActor
+from navjax.agents.offpolicy import Learner, OffPolicyConfig
+from navjax.agents.replay import Transition
+
+
+@dataclasses.dataclass(frozen=True)
+class SACConfig(OffPolicyConfig):
+    """SAC with the defaults that reach the README's held-out success on `arena`
+    (`python train/sac.py`: about 5 minutes on a quiet 2-core CPU).
+
+    Fewer worlds and larger batches than TD3's main job: with 512 worlds and batches of 256 each
+    transition is replayed only ~0.5 times, and SAC's deterministic success on `arena` peaked near
+    99 % and then drifted down to 88-93 % (corner cutting once collisions got rare in the data);
+    256 worlds with batches of 512 (replay ratio 2) held 95-99.6 % from 2M steps on.
+    """
+
+    num_envs: int = 256
+    total_steps: int = 256 * 24_000
+    warmup_steps: int = 10_000
+    batch_size: int = 512
+    buffer_capacity: int = 1_048_576
+    actor_hidden: tuple[int, ...] = (128, 128)
+    critic_hidden: tuple[int, ...] = (256, 256)
+    actor_lr: float = 1e-3
+    critic_lr: float = 1e-3
+    lr_final_fraction: float = 0.1
+    normalize_obs: bool = True
+    chunk_iterations: int = 1000
+    alpha_lr: float = 1e-3
+    """Learning rate of log(alpha)."""
+    init_alpha: float = 0.1
+    """Initial temperature."""
+    autotune_alpha: bool = True
+    """Tune alpha toward `target_entropy`; False keeps `init_alpha` fixed."""
+    target_entropy: float | None = -4.0
+    """Target entropy of the squashed policy (nats); None means the usual -|A| (-2 here). -4 keeps
+    the policy a little sharper (and alpha smaller), which learned faster and held up better."""
+    num_critics: int = 2
+    target_update_every: int = 1
+    """Gradient steps between Polyak updates of the critic targets."""
+
+
+@struct.dataclass
+class SACState:
+    actor: Any
+    critic: Any
+    target_critic: Any
+    log_alpha: jax.Array
+    actor_opt: Any
+    critic_opt: Any
+    alpha_opt: Any
+    updates: jax.Array
+
+
+def make_learner(config: SACConfig, obs_size: int, action_size: int) -> Learner:
+    actor = TanhGaussianActor(hidden=config.actor_hidden, action_size=action_size)
+    critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics)
+    updates = config.total_updates
+    actor_tx = make_optimizer(config.optimizer, config.actor_lr, config.weight_decay, config.max_grad_norm,
+                              config.lr_final_fraction, updates)
+    critic_tx = make_optimizer(config.optimizer, config.critic_lr, config.weight_decay, config.max_grad_norm,
+                               config.lr_final_fraction, updates)
+    alpha_tx = optax.adam(config.alpha_lr)
+    target_entropy = -float(action_size) if config.target_entropy is None else float(config.target_entropy)
+
+    def init(key):
+        actor_key, critic_key = jax.random.split(key)
+        obs, act = jnp.zeros((1, obs_size)), jnp.zeros((1, action_size))
+        actor_params = actor.init(actor_key, obs)
+        critic_params = critic.init(critic_key, obs, act)
+        log_alpha = jnp.log(jnp.asarray(config.init_alpha, jnp.float32))
+        return SACState(actor=actor_params, critic=critic_params, target_critic=critic_params, log_alpha=log_alpha,
+                        actor_opt=actor_tx.init(actor_params), critic_opt=critic_tx.init(critic_params),
+                        alpha_opt=alpha_tx.init(log_alpha), updates=jnp.zeros((), jnp.int32))
+
+    def sample(params, obs, key):
+        mean, log_std = actor.apply(params, obs)
+        action, logp, _ = dist.sample(key, mean, log_std)
+        return action, logp
+
+    def act(state, obs, key, exploration_state):
+        return sample(state.actor, obs, key)[0], exploration_state
+
+    def critic_loss(critic_params, state, batch: Transition, key):
+        alpha = jnp.exp(state.log_alpha)
+        next_action, next_logp = sample(state.actor, batch.next_obs, key)
+        next_q = jnp.min(critic.apply(state.target_critic, batch.next_obs, next_action), axis=0)
+        target = jax.lax.stop_gradient(batch.reward + config.gamma * batch.discount * (next_q - alpha * next_logp))
+        q = critic.apply(critic_params, batch.obs, batch.action)
+        loss = sum(regression(q[i], target, config.critic_loss) for i in range(config.num_critics))
+        return loss, jnp.mean(q[0])
+
+    def actor_loss(actor_params, critic_params, alpha, obs, key):
+        action, logp = sample(actor_params, obs, key)
+        q = jnp.min(critic.apply(critic_params, obs, action), axis=0)
+        return jnp.mean(alpha * logp - q), logp
+
+    def update(state: SACState, batch: Transition, key):
+        critic_key, actor_key = jax.random.split(key)
+        (c_loss, q_mean), grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic, state, batch, critic_key)
+        updates, critic_opt = critic_tx.update(grads, state.critic_opt, state.critic)
+        critic_params = optax.apply_updates(state.critic, updates)
+
+        alpha = jnp.exp(state.log_alpha)
+        (a_loss, logp), grads = jax.value_and_grad(actor_loss, has_aux=True)(
+            state.actor, critic_params, alpha, batch.obs, actor_key)
+        updates, actor_opt = actor_tx.update(grads, state.actor_opt, state.actor)
+        actor_params = optax.apply_updates(state.actor, updates)
+
+        entropy = -jnp.mean(logp)
+        if config.autotune_alpha:
+            def alpha_loss(log_alpha):
+                return log_alpha * jax.lax.stop_gradient(entropy - target_entropy)
+
+            grad = jax.grad(alpha_loss)(state.log_alpha)
+            updates, alpha_opt = alpha_tx.update(grad, state.alpha_opt, state.log_alpha)
+            log_alpha = optax.apply_updates(state.log_alpha, updates)
+        else:
+            log_alpha, alpha_opt = state.log_alpha, state.alpha_opt
+
+        do_target = state.updates % config.target_update_every == 0
+        target_critic = jax.tree.map(lambda new, old: jnp.where(do_target, new, old),
+                                     polyak(state.target_critic, critic_params, config.tau), state.target_critic)
+        state = SACState(actor=actor_params, critic=critic_params, target_critic=target_critic, log_alpha=log_alpha,
+                         actor_opt=actor_opt, critic_opt=critic_opt, alpha_opt=alpha_opt,
+                         updates=state.updates + 1)
+        return state, {"critic_loss": c_loss, "actor_loss": a_loss, "q": q_mean, "alpha": jnp.exp(log_alpha),
+                       "entropy": entropy}
+
+    network = {"kind": "tanh_gaussian_mlp", "hidden": list(config.actor_hidden),
+               "normalize_obs": bool(config.normalize_obs)}
+    return Learner(init=init, act=act, update=update, init_exploration=lambda n: jnp.zeros(()),
+                   reset_exploration=lambda s, done: s, policy=actor.deterministic,
+                   policy_params=lambda s: s.actor, network=network)
+
+
+def train(env, config: SACConfig = SACConfig(), **kwargs) -> dict:
+    """Train SAC on any brax-API env; see `navjax.agents.offpolicy.train` for the keyword options."""
+    from navjax.agents import offpolicy
+
+    return offpolicy.train("sac", make_learner, env, config, **kwargs)

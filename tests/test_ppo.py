@@ -1,0 +1,184 @@
+"""PPO: GAE by hand, time-outs in the rollout, learning, exact resume, checkpoints, CLI, brax envs."""
+
+import csv
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from brax import envs as brax_envs
+
+import navjax
+from navjax import checkpoint as ckpt
+from navjax.agents import ppo
+from navjax.controllers import run_episodes
+from navjax.wrappers import BraxVecEnv, as_vec_env
+from navjax.world.layout import eval_keys
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SMALL = ppo.PPOConfig(num_envs=32, unroll_length=8, total_steps=32 * 8 * 4 * 4, chunk_iterations=4,
+                      num_minibatches=4, update_epochs=2, policy_hidden=(16, 16), value_hidden=(16, 16))
+
+
+def test_gae_matches_hand_computed_example_with_termination_and_truncation():
+    gamma, lam = 0.9, 0.5
+    rewards = jnp.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    values = jnp.array([0.5, 1.0, 1.5, 2.0, 2.5])
+    # V of the true next observation; at step 3 (a time-out) that is V(last_obs) = 7, not V(obs_4).
+    next_values = jnp.array([1.0, 9.0, 2.0, 7.0, 3.0])
+    terminations = jnp.array([0.0, 1.0, 0.0, 0.0, 0.0])  # step 1 ends its episode for real
+    truncations = jnp.array([0.0, 0.0, 0.0, 1.0, 0.0])  # step 3 ends its episode by a time-out
+    # By hand: deltas r + gamma (1 - term) V' - V
+    d0 = 1 + 0.9 * 1.0 - 0.5  # 1.4
+    d1 = 2 + 0.0 - 1.0  # 1.0: no bootstrap at the termination (the 9.0 is ignored)
+    d2 = 3 + 0.9 * 2.0 - 1.5  # 3.3
+    d3 = 4 + 0.9 * 7.0 - 2.0  # 8.3: bootstrap from V(last_obs) at the time-out
+    d4 = 5 + 0.9 * 3.0 - 2.5  # 5.2: the rollout's end bootstraps from V(obs_5)
+    a4 = d4
+    a3 = d3  # the trace stops at the time-out: step 4 is another episode
+    a2 = d2 + gamma * lam * a3  # 7.035
+    a1 = d1  # and at the termination
+    a0 = d0 + gamma * lam * a1  # 1.85
+    expected = np.array([a0, a1, a2, a3, a4])
+    advantages, returns = ppo.gae(rewards, values, next_values, terminations, truncations, gamma, lam)
+    np.testing.assert_allclose(advantages, expected, rtol=1e-6)
+    np.testing.assert_allclose(returns, expected + np.asarray(values), rtol=1e-6)
+    np.testing.assert_allclose(expected, [1.85, 1.0, 7.035, 8.3, 5.2], rtol=1e-9)
+    # Batched over worlds on the trailing axis: two identical columns give the same answer.
+    stack = lambda x: jnp.stack([x, x], axis=1)  # noqa: E731
+    batched, _ = ppo.gae(stack(rewards), stack(values), stack(next_values), stack(terminations),
+                         stack(truncations), gamma, lam)
+    np.testing.assert_allclose(batched[:, 1], expected, rtol=1e-6)
+
+
+def test_rollout_marks_timeouts_and_keeps_the_true_last_observation():
+    env = navjax.make_env("empty", time_limit=1.0)  # 5 steps per episode
+    config = dataclasses.replace(SMALL, num_envs=8, unroll_length=12)
+    trainer = ppo.PPOTrainer(as_vec_env(env, config.num_envs), config)
+    state = trainer.init(jax.random.PRNGKey(0))
+    rollout = jax.jit(lambda s, k: trainer._rollout(s.params, s.normalizer, s.env_state, k))
+    _, data, episodes = rollout(state, jax.random.PRNGKey(1))
+    ended = np.asarray(data.truncation + data.termination) > 0
+    assert np.asarray(data.truncation).sum() > 0
+    assert np.all(np.asarray(data.truncation) * np.asarray(data.termination) == 0)
+    obs, next_obs = np.asarray(data.obs), np.asarray(data.next_obs)
+    # Within an episode next_obs is the following observation; where one ended it is the final
+    # observation of that episode, not the first one of the next.
+    np.testing.assert_array_equal(next_obs[:-1][~ended[:-1]], obs[1:][~ended[:-1]])
+    assert np.all(np.any(next_obs[:-1][ended[:-1]] != obs[1:][ended[:-1]], axis=-1))
+    assert float(episodes["episodes"]) == ended.sum()
+
+
+def _rows(run_dir: Path) -> list[dict]:
+    with (run_dir / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def _same_rows(a: list[dict], b: list[dict]) -> None:
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b):
+        for key in ra:
+            if key not in ("wall_time", "steps_per_second"):
+                assert ra[key] == rb[key], (key, ra[key], rb[key])
+
+
+def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path):
+    env = navjax.make_env("empty")
+    full, part = tmp_path / "full", tmp_path / "part"
+    ppo.train(env, SMALL, seed=3, run_dir=full, eval_episodes=0, progress=False)
+    half = dataclasses.replace(SMALL, total_steps=SMALL.total_steps // 2)
+    ppo.train(env, half, seed=3, run_dir=part, eval_episodes=0, progress=False)
+    _same_rows(_rows(full)[:2], _rows(part))  # same seed, same numbers
+    ppo.train(env, SMALL, seed=3, run_dir=part, resume=True, eval_episodes=0, progress=False)
+    _same_rows(_rows(full), _rows(part))  # the resumed run continues exactly
+    assert len(_rows(part)) == 4
+    assert "policy_loss" in _rows(part)[0] and "approx_kl" in _rows(part)[0]
+
+
+def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
+    env = navjax.make_env("empty")
+    algorithm, vec = ppo.make_algorithm(env, SMALL)
+    assert algorithm.buffer is None
+    assert algorithm.network == {"kind": "tanh_gaussian_mlp", "hidden": [16, 16], "normalize_obs": True}
+    state = algorithm.init(jax.random.PRNGKey(0))
+    state, _ = algorithm.run_chunk(state)
+    mngr = ckpt.manager(tmp_path)
+    policy = algorithm.policy(state)
+    ckpt.save(mngr, 1, state, policy, {"algorithm": "ppo", "network": algorithm.network,
+                                        "observation_size": env.observation_size, "action_size": env.action_size})
+    step, restored, _ = ckpt.restore_training(mngr, algorithm.init(jax.random.PRNGKey(1)), None)
+    assert step == 1
+    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(restored)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    obs = state.env_state.obs
+    actions = algorithm.act(policy, obs)
+    np.testing.assert_array_equal(actions, algorithm.act(algorithm.policy(restored), obs))
+    again = ckpt.restore_policy(tmp_path, policy)
+    np.testing.assert_array_equal(actions, algorithm.act(again, obs))
+    from navjax.inference import load_policy
+
+    # The evaluator's loader rebuilds the same deterministic policy from the checkpoint's meta.
+    np.testing.assert_allclose(load_policy(tmp_path)(obs), actions, atol=1e-6)
+
+
+def _random_success(env, episodes=200):
+    def policy(obs, key):
+        return jax.random.uniform(key, (obs.shape[0], 2), minval=-1, maxval=1)
+
+    final = run_episodes(env, policy, eval_keys(episodes, 0))
+    return float(jnp.mean(final.info["outcome"] == navjax.Outcome.SUCCESS))
+
+
+def test_short_training_beats_random_policy():
+    env = navjax.make_env("empty")
+    config = dataclasses.replace(ppo.PPOConfig(), num_envs=256, total_steps=256 * 32 * 24, chunk_iterations=24)
+    summary = ppo.train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
+    random = _random_success(env)
+    assert summary["success_rate"] >= random + 0.4, (summary["success_rate"], random)
+
+
+def test_trains_on_any_brax_env(tmp_path):
+    """A brax env that is not navjax's: batched by BraxVecEnv, logged and checkpointed the same way."""
+    env = BraxVecEnv(brax_envs.get_environment("fast"), SMALL.num_envs, episode_length=50)
+    summary = ppo.train(env, SMALL, seed=0, run_dir=tmp_path / "run", eval_episodes=10, progress=False)
+    assert summary == {}  # no held-out worlds outside navjax
+    rows = _rows(tmp_path / "run")
+    assert len(rows) == 4 and all(np.isfinite(float(r["value_loss"])) for r in rows[1:])
+    assert any(float(r["episodes"]) > 0 for r in rows)  # episodes ended (time-outs) and were reset
+    _, meta = ckpt.read_meta(tmp_path / "run")
+    assert meta["algorithm"] == "ppo" and meta["observation_size"] == env.observation_size
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "train/ppo.py", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600)
+
+
+def test_cli_writes_run_dir_and_refuses_bad_input(tmp_path):
+    run = tmp_path / "run"
+    flags = ["--scenario", "empty", "--num-envs", "32", "--unroll-length", "8", "--num-minibatches", "4",
+             "--total-steps", str(32 * 8 * 4), "--chunk-iterations", "2", "--policy-hidden", "16", "16",
+             "--value-hidden", "16", "16", "--eval-episodes", "20", "--no-progress"]
+    result = _cli("--run-dir", str(run), *flags)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert len(_rows(run)) == 2
+    summary = json.loads((run / "eval.json").read_text())
+    assert summary["episodes"] == 20 and 0.0 <= summary["success_rate"] <= 1.0
+    assert (run / "tensorboard").is_dir() and any((run / "tensorboard").iterdir())
+    assert json.loads((run / "config.json").read_text())["algorithm"] == "ppo"
+    _, meta = ckpt.read_meta(run)
+    assert meta["network"]["kind"] == "tanh_gaussian_mlp"
+    again = _cli("--run-dir", str(run), *flags)  # a fresh run into a used dir is refused
+    assert again.returncode == 2 and "already holds checkpoints" in again.stderr.strip().splitlines()[-1]
+    bad = _cli("--run-dir", str(tmp_path / "bad"), "--num-envs", "24", "--unroll-length", "5",
+               "--num-minibatches", "7", "--total-steps", "1000")
+    assert bad.returncode == 2
+    lines = [l for l in bad.stderr.strip().splitlines() if not l.startswith("Failed to import")]
+    assert len(lines) == 1 and "num-minibatches=7" in lines[0], bad.stderr
+    assert not (tmp_path / "bad" / "checkpoints").exists()
