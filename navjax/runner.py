@@ -131,7 +131,7 @@ def summarize_chunk(metrics: dict, env_steps: int, elapsed: float, steps_per_sec
 
 
 def train(algorithm: Algorithm, *, env: NavEnv, eval_env: NavEnv | None, config: Any, env_spec: dict,
-          seed: int, run_dir: str | Path | None, resume: bool = False, eval_episodes: int = 1000,
+          seed: int = 0, run_dir: str | Path | None = None, resume: bool = False, eval_episodes: int = 1000,
           checkpoint_every: int = 0, save_buffer: bool = True, progress: bool = True,
           validation_episodes: int = 0, validate_every: int = 0) -> dict:
     """Train to the end (or until Ctrl-C), checkpoint, evaluate; return the evaluation summary.
