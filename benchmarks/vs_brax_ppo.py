@@ -134,7 +134,8 @@ def run_brax(env, config: ppo.PPOConfig, seed: int, total_steps: int) -> tuple[d
     marks = []
     start = time.time()
     make_policy, params, _ = brax_ppo.train(
-        environment=env, num_timesteps=total_steps, episode_length=env.config.max_steps, wrap_env_fn=nav_training_wrapper,
+        environment=env, num_timesteps=total_steps, episode_length=env.config.max_steps,
+        wrap_env_fn=nav_training_wrapper,
         num_envs=config.num_envs, unroll_length=config.unroll_length,
         batch_size=config.num_envs // config.num_minibatches, num_minibatches=config.num_minibatches,
         num_updates_per_batch=config.update_epochs, learning_rate=config.learning_rate,
@@ -176,7 +177,9 @@ def main(args: Args) -> dict:
         summary = evaluate_policy(env, act, args.eval_episodes, args.seed)
         results[name] = {**{k: round(v, 1) if isinstance(v, float) else v for k, v in timing.items()},
                          "success_rate": summary["success_rate"], "success_ci95": summary["success_ci95"],
-                         "collision_rate": summary["collision_rate"], "timeout_rate": summary["timeout_rate"]}
+                         "collision_rate": summary["collision_rate"], "timeout_rate": summary["timeout_rate"],
+                         "mean_return": summary["mean_return"], "path_length_success": summary["path_length_success"],
+                         "travel_time_success": summary["travel_time_success"]}
         print(f"  {name}: {results[name]}", flush=True)
     print(table(results))
     if args.json:

@@ -4,6 +4,7 @@ import csv
 import dataclasses
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +12,6 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 from brax import envs as brax_envs
 
 import navjax
@@ -91,17 +91,20 @@ def _same_rows(a: list[dict], b: list[dict]) -> None:
                 assert ra[key] == rb[key], (key, ra[key], rb[key])
 
 
-@pytest.mark.xfail(reason="known defect (issue 4 open): a resumed SAC run drifts from the uninterrupted one "
-                          "in the 5th significant digit of episode_return", strict=False)
 def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path):
+    # Interrupted = the same full-length run cut back to its mid-run checkpoint: the learning-rate
+    # schedule depends on total_steps, so a shorter run would not be the same run.
     env = navjax.make_env("empty")
     full, part = tmp_path / "full", tmp_path / "part"
+    half = SMALL.total_steps // 2
     sac.train(env, SMALL, seed=3, run_dir=full, eval_episodes=0, progress=False)
-    half = dataclasses.replace(SMALL, total_steps=SMALL.total_steps // 2)
-    sac.train(env, half, seed=3, run_dir=part, eval_episodes=0, progress=False)
-    _same_rows(_rows(full)[:2], _rows(part))  # same seed, same numbers
+    sac.train(env, SMALL, seed=3, run_dir=part, eval_episodes=0, progress=False, checkpoint_every=half)
+    _same_rows(_rows(full), _rows(part))  # same seed, same numbers (checkpointing changes nothing)
+    steps = sorted(int(p.name) for p in (part / "checkpoints").iterdir() if p.name.isdigit())
+    assert steps == [half, SMALL.total_steps]
+    shutil.rmtree(part / "checkpoints" / str(SMALL.total_steps))  # as if stopped at half-time
     sac.train(env, SMALL, seed=3, run_dir=part, resume=True, eval_episodes=0, progress=False)
-    _same_rows(_rows(full), _rows(part))  # the resumed run continues exactly (buffer included)
+    _same_rows(_rows(full), _rows(part))  # the resumed run continues exactly (replay buffer included)
     assert len(_rows(part)) == 4
     assert {"alpha", "entropy", "critic_loss"} <= set(_rows(part)[0])
 
@@ -139,12 +142,12 @@ def _random_success(env, episodes=200):
     return float(jnp.mean(final.info["outcome"] == navjax.Outcome.SUCCESS))
 
 
-@pytest.mark.xfail(reason="known defect (issue 4 open): SAC's short run on `empty` does not yet beat a random "
-                          "policy by the required margin", strict=False)
 def test_short_training_beats_random_policy():
     env = navjax.make_env("empty")
-    config = dataclasses.replace(sac.SACConfig(), num_envs=64, total_steps=64 * 1600, warmup_steps=3200,
-                                 chunk_iterations=400, batch_size=128, buffer_capacity=65536,
+    # SAC needs more gradient steps than TD3's test gives it (alpha starts at 0.1 and takes ~2k
+    # updates to come down): two updates of 256 per step of 64 worlds.
+    config = dataclasses.replace(sac.SACConfig(), num_envs=64, total_steps=64 * 2400, warmup_steps=3200,
+                                 chunk_iterations=800, batch_size=256, updates_per_step=2, buffer_capacity=65536,
                                  actor_hidden=(64, 64), critic_hidden=(128, 128))
     summary = sac.train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
     random = _random_success(env)
