@@ -157,7 +157,12 @@ class NavEnv(Env):
         """Lidar readings (m), one per beam."""
         origin, rot = self.dynamics.lidar_frame(nav.robot)
         scene = lidar.make_scene(self.config, nav.obstacles)
-        return lidar.ranges(lidar.cast(origin, self.beams @ rot.T, scene), self.config.lidar, key)
+        if self.dynamics.planar:  # rot is a pure yaw: rotate the beams' (cos, sin) elementwise
+            c, s, bx, by = rot[0, 0], rot[1, 0], self.beams[:, 0], self.beams[:, 1]
+            distances = lidar.cast_planar(origin, jnp.stack([c * bx - s * by, s * bx + c * by], -1), scene)
+        else:
+            distances = lidar.cast(origin, self.beams @ rot.T, scene)
+        return lidar.ranges(distances, self.config.lidar, key)
 
     def _sense(self, nav: NavState, key: jax.Array) -> dict[str, jax.Array]:
         cfg = self.config

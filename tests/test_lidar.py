@@ -86,6 +86,34 @@ def test_tilted_beams_match_mj_ray():
     assert floor_hits > 10
 
 
+def test_planar_cast_equals_3d_cast_at_any_height():
+    """The kinematic robot's horizontal-beam caster agrees with the 3D one, also where a beam
+    crosses a capsule's rounded top or passes over every obstacle."""
+    env = make_env("arena", num_rays=60)
+    cfg = env.config
+    nav = jax.jit(env.reset)(jax.random.PRNGKey(5)).pipeline_state
+    scene = lidar.make_scene(cfg, nav.obstacles)
+    planar, full = jax.jit(lidar.cast_planar), jax.jit(lidar.cast)
+    angles = np.asarray(cfg.lidar.angles())
+    rng = np.random.default_rng(2)
+    top = cfg.world.obstacle_height
+    heights = np.concatenate([rng.uniform(0.02, top, 10), rng.uniform(top, top + 0.27, 10), [top + 0.3]])
+    finite = 0
+    for z in heights:
+        origin = np.array([*rng.uniform(-1.8, 1.8, 2), z], np.float32)
+        if clearance(jnp.asarray(origin[:2]), nav.obstacles, cfg.world)[1] < 0.01:
+            continue
+        yaw = rng.uniform(-np.pi, np.pi)
+        cos_sin = np.stack([np.cos(angles + yaw), np.sin(angles + yaw)], -1).astype(np.float32)
+        dirs = np.concatenate([cos_sin, np.zeros((len(angles), 1), np.float32)], -1)
+        ours = np.asarray(planar(jnp.asarray(origin), jnp.asarray(cos_sin), scene))
+        expected = np.asarray(full(jnp.asarray(origin), jnp.asarray(dirs), scene))
+        np.testing.assert_array_equal(np.isinf(ours), np.isinf(expected))
+        np.testing.assert_allclose(ours[np.isfinite(ours)], expected[np.isfinite(expected)], atol=1e-4)
+        finite += int(np.sum(np.isfinite(ours) & (ours < 3.5)))
+    assert finite > 300
+
+
 def test_noise_and_clipping():
     env = make_env("empty", num_rays=8, noise_std=0.05)
     distances = jnp.array([0.05, 1.0, 3.4, jnp.inf, 10.0, 2.0, 2.0, 2.0])

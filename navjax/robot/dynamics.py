@@ -41,6 +41,9 @@ class PlanarState:
 
 
 class KinematicDynamics:
+    planar = True
+    """The base never tilts: lidar beams stay horizontal (`lidar.cast_planar`)."""
+
     def __init__(self, config: EnvConfig):
         self.config = config
 
@@ -75,6 +78,8 @@ class KinematicDynamics:
 
 
 class WheelDynamics:
+    planar = False
+
     def __init__(self, config: EnvConfig):
         self.config = config
         # Sensors are left out: the lidar is cast once per control step by navjax.sensors.

@@ -2,9 +2,13 @@
 
 MJX's rangefinder tests every geom inside every physics substep and is slow on a CPU
 (REFERENCE.md). The scene here has only oriented boxes (walls, box obstacles), vertical capsules
-and the floor plane, so the rays are cast analytically, once per control step, in full 3D (a
-tilted robot's beams are handled exactly). `tests/test_lidar.py` checks the result against
-MuJoCo's own rangefinders and `mj_ray` to 1e-4 m.
+and the floor plane, so the rays are cast analytically, once per control step:
+
+- `cast`: full 3D, for any beam direction (a tilted `wheels` robot's beams are handled exactly);
+- `cast_planar`: horizontal beams only (the `kinematic` robot never tilts). Each shape reduces
+  to its cross-section at the beam height, so it is exact too, at about a third of the work.
+
+`tests/test_lidar.py` checks both against MuJoCo's own rangefinders and `mj_ray` to 1e-4 m.
 """
 
 from __future__ import annotations
@@ -112,6 +116,40 @@ def cast(origin: jax.Array, dirs: jax.Array, scene: RayScene) -> jax.Array:
     floor = jnp.where(dirs[:, 2] < 0, -origin[2] / jnp.minimum(dirs[:, 2], -_EPS), jnp.inf)
     hits.append(floor)
     return jnp.min(jnp.stack(hits), axis=0)
+
+
+def cast_planar(origin: jax.Array, cos_sin: jax.Array, scene: RayScene) -> jax.Array:
+    """Distance (R,) along horizontal unit directions (R, 2) = (cos, sin) from `origin` (3,); inf on a miss.
+
+    Equals `cast` with zero z direction: a box is a rectangle if the beam height is inside its z
+    extent, a vertical capsule a circle of the radius of its cross-section there, the floor is
+    never reached.
+    """
+    z = origin[2]
+    dx, dy = cos_sin[:, None, 0], cos_sin[:, None, 1]  # (R, 1)
+    # Boxes: slab test in each box's frame, x and y only.
+    c, s = jnp.cos(scene.box_yaw), jnp.sin(scene.box_yaw)
+    rx, ry = origin[0] - scene.box_center[:, 0], origin[1] - scene.box_center[:, 1]
+    ox, oy = c * rx + s * ry, -s * rx + c * ry  # (B,)
+    hx, hy = scene.box_half[:, 0], scene.box_half[:, 1]
+    inv_x, inv_y = _safe_inverse(c * dx + s * dy), _safe_inverse(-s * dx + c * dy)  # (R, B)
+    tx1, tx2 = (-hx - ox) * inv_x, (hx - ox) * inv_x
+    ty1, ty2 = (-hy - oy) * inv_y, (hy - oy) * inv_y
+    near = jnp.maximum(jnp.minimum(tx1, tx2), jnp.minimum(ty1, ty2))
+    far = jnp.minimum(jnp.maximum(tx1, tx2), jnp.maximum(ty1, ty2))
+    level = jnp.abs(z - scene.box_center[:, 2]) <= scene.box_half[:, 2]
+    hit = jnp.min(jnp.where((far >= near) & (near >= 0) & level, near, jnp.inf), axis=-1)
+    if scene.capsule_xy.shape[0]:
+        # Vertical capsules: a circle, shrunk above the top or below the bottom of the cylinder.
+        above = jnp.maximum(jnp.maximum(scene.capsule_z[0] - z, z - scene.capsule_z[1]), 0.0)
+        radius_sq = scene.capsule_radius**2 - above**2  # (C,), negative: the beam passes over or under
+        ocx, ocy = origin[0] - scene.capsule_xy[:, 0], origin[1] - scene.capsule_xy[:, 1]
+        b = dx * ocx + dy * ocy  # (R, C)
+        disc = b**2 - (ocx**2 + ocy**2 - radius_sq)
+        t = -b - jnp.sqrt(jnp.maximum(disc, 0.0))
+        ok = (disc >= 0) & (t >= 0) & (radius_sq >= 0)
+        hit = jnp.minimum(hit, jnp.min(jnp.where(ok, t, jnp.inf), axis=-1))
+    return hit
 
 
 def ranges(distances: jax.Array, lidar: LidarConfig, key: jax.Array | None = None) -> jax.Array:
