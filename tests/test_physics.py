@@ -27,11 +27,6 @@ RANDOM_WORLDS = 9
 STEPS = 25  # control steps (5 s at 0.2 s)
 SETTLED = 10  # speeds are measured from this control step on (after 2 s of spin-up)
 TRACKING = 0.05  # relative speed tolerance of `wheels`
-SINK = 5e-4
-"""The robots start this far (m) into the floor, about their resting tyre compression. The spawn
-pose of `WheelDynamics.init` rests the wheels exactly on the floor (distance 0), where float32
-(MJX) and float64 (native) contact detection can disagree in the first substep: a wheel that
-misses its contact drops ~2 mm, and MJX and native then differ by a millimetre."""
 
 
 def _wheel_speeds(v, omega, robot) -> np.ndarray:
@@ -62,7 +57,6 @@ def _native_rollout(model, config, start, wheel_speeds) -> np.ndarray:
     """Native MuJoCo from `start` (x, y, yaw) at rest: (steps, 3) pose after each control step."""
     data = mujoco.MjData(model)
     set_pose(model, data, config, *start)
-    data.qpos[2] -= SINK
     mujoco.mj_forward(model, data)
     base = model.body("base").id
     poses = []
@@ -98,7 +92,6 @@ def wheels_run(wheels_env):
             return data, out
 
         data = dyn.init(start)
-        data = data.replace(qpos=data.qpos.at[2].add(-SINK))
         return jax.lax.scan(step, data, wheel_speeds)[1]
 
     out = jax.jit(jax.vmap(rollout))(jnp.asarray(starts, jnp.float32), jnp.asarray(ctrl, jnp.float32))
@@ -185,6 +178,20 @@ def test_wheels_random_commands_mjx(wheels_env, wheels_run):
     assert np.all(wheels_run["velocity"][random, :, 0] < 1.2 * wheels_env.config.robot.v_max)
 
 
+def test_wheels_spawn_at_rest(wheels_env):
+    """`init` puts the robot at its resting height: with the wheels held still it neither drops
+    nor bounces (a spawn exactly at wheel radius fell ~2 mm in float32)."""
+    dyn = wheels_env.dynamics
+    assert dyn.spawn_height < wheels_env.config.robot.wheel_radius
+
+    def settle(data, _):
+        data = dyn.step(data, jnp.zeros(2))
+        return data, data.qpos[2]
+
+    heights = jax.jit(lambda d: jax.lax.scan(settle, d, None, length=10)[1])(dyn.init(jnp.array([0.3, -0.2, 1.0])))
+    np.testing.assert_allclose(heights, dyn.spawn_height, atol=2e-5)
+
+
 def test_wheels_mjx_matches_native(wheels_env, wheels_run):
     """The same model, start and commands, over 1 s, in MJX (float32) and native MuJoCo."""
     cfg, dyn = wheels_env.config, wheels_env.dynamics
@@ -233,6 +240,9 @@ def test_model_mass_and_wheel_geometry(dynamics):
     model = build_model(cfg, lidar=True)
     data = mujoco.MjData(model)
     set_pose(model, data, cfg, 0.0, 0.0, 0.0)
+    if dynamics == "wheels":
+        assert data.qpos[2] == pytest.approx(robot.wheel_radius, abs=2e-3)  # spawned at its resting height
+        data.qpos[2] = robot.wheel_radius  # the geometry below: tyres touching, not compressed
     mujoco.mj_forward(model, data)
     base = model.body("base").id
     # TurtleBot3 Burger: about 1 kg in total (REFERENCE.md).

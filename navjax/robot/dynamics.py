@@ -20,7 +20,7 @@ from mujoco import mjx
 
 from navjax.config import EnvConfig
 from navjax.robot.actions import from_wheel_speeds
-from navjax.world.builder import build_model
+from navjax.world.builder import build_model, resting_height
 
 
 def _rot_z(yaw: jax.Array) -> jax.Array:
@@ -87,11 +87,12 @@ class WheelDynamics:
         self.model = mjx.put_model(self.mj_model)
         self.template = mjx.make_data(self.mj_model)
         self.base = self.mj_model.body("base").id
+        self.spawn_height = resting_height(config)
 
     def init(self, pose: jax.Array) -> mjx.Data:
         x, y, yaw = pose
         quat = jnp.stack([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
-        qpos = self.template.qpos.at[:3].set(jnp.stack([x, y, self.config.robot.wheel_radius])).at[3:7].set(quat)
+        qpos = self.template.qpos.at[:3].set(jnp.stack([x, y, jnp.full_like(x, self.spawn_height)])).at[3:7].set(quat)
         return mjx.forward(self.model, self.template.replace(qpos=qpos))
 
     def step(self, data: mjx.Data, wheel_speeds: jax.Array) -> mjx.Data:

@@ -13,6 +13,7 @@ which ends the episode on collision.
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
@@ -131,9 +132,25 @@ def set_pose(model: mujoco.MjModel, data: mujoco.MjData, config: EnvConfig, x: f
     if config.dynamics == "kinematic":
         data.qpos[:3] = [x, y, yaw]
     else:
-        data.qpos[:3] = [x, y, config.robot.wheel_radius]
+        data.qpos[:3] = [x, y, resting_height(config)]
         data.qpos[3:7] = _yaw_quat(yaw)
     data.qvel[:] = 0
+
+
+@functools.lru_cache(maxsize=16)
+def resting_height(config: EnvConfig) -> float:
+    """Base height (m) of the `wheels` robot at rest on the floor, its tyres slightly compressed.
+
+    Spawning exactly at wheel radius would leave the wheels touching the floor at distance 0,
+    where float32 contact detection (MJX) may miss the contact in the first substep and the robot
+    drops ~2 mm; spawning at the settled height starts it at rest. Found by letting the robot
+    settle for 2 s in native MuJoCo.
+    """
+    model = build_model(config, lidar=False)
+    data = mujoco.MjData(model)
+    data.qpos[2] = config.robot.wheel_radius - 1e-4  # in contact from the first step
+    mujoco.mj_step(model, data, nstep=int(round(2.0 / model.opt.timestep)))
+    return float(data.qpos[2])
 
 
 def set_obstacles(model: mujoco.MjModel, data: mujoco.MjData, positions: np.ndarray, yaws: np.ndarray,
