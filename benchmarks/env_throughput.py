@@ -33,7 +33,6 @@ import statistics
 import time
 
 import jax
-import jax.numpy as jnp
 import mujoco
 import mujoco.rollout
 import numpy as np

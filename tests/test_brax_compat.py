@@ -45,7 +45,7 @@ def _train_and_check():
     assert progress[-1][0] >= 160
     reward = float(progress[-1][1]["eval/episode_reward"])
     assert np.isfinite(reward)
-    normalizer, policy_params = params[0], params[1]
+    policy_params = params[1]
     leaves = jax.tree.leaves(policy_params)
     assert leaves and all(np.all(np.isfinite(np.asarray(leaf))) for leaf in leaves)
     # The trained policy acts on navjax observations with navjax's action size.

@@ -10,7 +10,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from navjax.scenarios import SCENARIOS
 from navjax.config import ObstacleConfig, RobotConfig
 from navjax.controllers import go_to_goal
 from navjax.env import NavEnv, Outcome, make_env

@@ -19,7 +19,7 @@ from navjax.env import Outcome
 from navjax.evaluate import (evaluate, format_per_target, format_summary, optimal_lengths, per_target_table,
                              spl_terms, summarize, wilson_interval)
 from navjax.evaluate.baselines import PlannerController, to_action
-from navjax.evaluate.episodes import Episodes, World, reset_worlds, rollout, worlds_of
+from navjax.evaluate.episodes import Episodes, World, reset_worlds, worlds_of
 from navjax.planners import OccupancyGrid, astar, occupancy_grid, polyline_length
 from navjax.robot.actions import to_velocity
 from navjax.world.layout import eval_keys
@@ -28,12 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 S, C_W, C_O, T = Outcome.SUCCESS, Outcome.COLLISION_WALL, Outcome.COLLISION_OBSTACLE, Outcome.TIMEOUT
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _fast_compiles():
-    previous = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", True)
-    yield
-    jax.config.update("jax_disable_most_optimizations", previous)
+pytestmark = pytest.mark.usefixtures("fast_compiles")
 
 
 @functools.lru_cache(maxsize=None)

@@ -22,12 +22,7 @@ TINY = td3.TD3Config(num_envs=4, total_steps=4 * 8, warmup_steps=0, chunk_iterat
                      buffer_capacity=64, actor_hidden=(16, 16), critic_hidden=(16,), normalize_obs=True)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _fast_compiles():
-    previous = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", True)
-    yield
-    jax.config.update("jax_disable_most_optimizations", previous)
+pytestmark = pytest.mark.usefixtures("fast_compiles")
 
 
 def _meta(env, network: dict) -> dict:

@@ -1,25 +1,18 @@
 """PPO: GAE by hand, time-outs in the rollout, learning, exact resume, checkpoints, CLI, brax envs."""
 
-import csv
 import dataclasses
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from brax import envs as brax_envs
+from learner_checks import (assert_same_rows, check_checkpoint_round_trip, check_trains_on_brax_env, error_lines,
+                            metrics_rows, random_success, run_cli)
 
 import navjax
 from navjax import checkpoint as ckpt
 from navjax.agents import ppo
-from navjax.controllers import run_episodes
-from navjax.wrappers import BraxVecEnv, as_vec_env
-from navjax.world.layout import eval_keys
-
-ROOT = Path(__file__).resolve().parents[1]
+from navjax.wrappers import as_vec_env
 
 SMALL = ppo.PPOConfig(num_envs=32, unroll_length=8, total_steps=32 * 8 * 4 * 4, chunk_iterations=4,
                       num_minibatches=4, update_epochs=2, policy_hidden=(16, 16), value_hidden=(16, 16))
@@ -74,89 +67,37 @@ def test_rollout_marks_timeouts_and_keeps_the_true_last_observation():
     assert float(episodes["episodes"]) == ended.sum()
 
 
-def _rows(run_dir: Path) -> list[dict]:
-    with (run_dir / "metrics.csv").open() as f:
-        return list(csv.DictReader(f))
-
-
-def _same_rows(a: list[dict], b: list[dict]) -> None:
-    assert len(a) == len(b)
-    for ra, rb in zip(a, b):
-        for key in ra:
-            if key not in ("wall_time", "steps_per_second"):
-                assert ra[key] == rb[key], (key, ra[key], rb[key])
-
-
 def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path):
     env = navjax.make_env("empty")
     full, part = tmp_path / "full", tmp_path / "part"
     ppo.train(env, SMALL, seed=3, run_dir=full, eval_episodes=0, progress=False)
     half = dataclasses.replace(SMALL, total_steps=SMALL.total_steps // 2)
     ppo.train(env, half, seed=3, run_dir=part, eval_episodes=0, progress=False)
-    _same_rows(_rows(full)[:2], _rows(part))  # same seed, same numbers
+    assert_same_rows(metrics_rows(full)[:2], metrics_rows(part))  # same seed, same numbers
     ppo.train(env, SMALL, seed=3, run_dir=part, resume=True, eval_episodes=0, progress=False)
-    _same_rows(_rows(full), _rows(part))  # the resumed run continues exactly
-    assert len(_rows(part)) == 4
-    assert "policy_loss" in _rows(part)[0] and "approx_kl" in _rows(part)[0]
+    assert_same_rows(metrics_rows(full), metrics_rows(part))  # the resumed run continues exactly
+    assert len(metrics_rows(part)) == 4
+    assert "policy_loss" in metrics_rows(part)[0] and "approx_kl" in metrics_rows(part)[0]
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
     env = navjax.make_env("empty")
-    algorithm, vec = ppo.make_algorithm(env, SMALL)
+    algorithm, _ = ppo.make_algorithm(env, SMALL)
     assert algorithm.buffer is None
     assert algorithm.network == {"kind": "tanh_gaussian_mlp", "hidden": [16, 16], "normalize_obs": True}
-    state = algorithm.init(jax.random.PRNGKey(0))
-    state, _ = algorithm.run_chunk(state)
-    mngr = ckpt.manager(tmp_path)
-    policy = algorithm.policy(state)
-    ckpt.save(mngr, 1, state, policy, {"algorithm": "ppo", "network": algorithm.network,
-                                        "observation_size": env.observation_size, "action_size": env.action_size})
-    step, restored, _ = ckpt.restore_training(mngr, algorithm.init(jax.random.PRNGKey(1)), None)
-    assert step == 1
-    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(restored)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    obs = state.env_state.obs
-    actions = algorithm.act(policy, obs)
-    np.testing.assert_array_equal(actions, algorithm.act(algorithm.policy(restored), obs))
-    again = ckpt.restore_policy(tmp_path, policy)
-    np.testing.assert_array_equal(actions, algorithm.act(again, obs))
-    from navjax.inference import load_policy
-
-    # The evaluator's loader rebuilds the same deterministic policy from the checkpoint's meta.
-    np.testing.assert_allclose(load_policy(tmp_path)(obs), actions, atol=1e-6)
-
-
-def _random_success(env, episodes=200):
-    def policy(obs, key):
-        return jax.random.uniform(key, (obs.shape[0], 2), minval=-1, maxval=1)
-
-    final = run_episodes(env, policy, eval_keys(episodes, 0))
-    return float(jnp.mean(final.info["outcome"] == navjax.Outcome.SUCCESS))
+    check_checkpoint_round_trip(algorithm, env, tmp_path, "ppo")
 
 
 def test_short_training_beats_random_policy():
     env = navjax.make_env("empty")
     config = dataclasses.replace(ppo.PPOConfig(), num_envs=256, total_steps=256 * 32 * 24, chunk_iterations=24)
     summary = ppo.train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
-    random = _random_success(env)
+    random = random_success(env)
     assert summary["success_rate"] >= random + 0.4, (summary["success_rate"], random)
 
 
 def test_trains_on_any_brax_env(tmp_path):
-    """A brax env that is not navjax's: batched by BraxVecEnv, logged and checkpointed the same way."""
-    env = BraxVecEnv(brax_envs.get_environment("fast"), SMALL.num_envs, episode_length=50)
-    summary = ppo.train(env, SMALL, seed=0, run_dir=tmp_path / "run", eval_episodes=10, progress=False)
-    assert summary == {}  # no held-out worlds outside navjax
-    rows = _rows(tmp_path / "run")
-    assert len(rows) == 4 and all(np.isfinite(float(r["value_loss"])) for r in rows[1:])
-    assert any(float(r["episodes"]) > 0 for r in rows)  # episodes ended (time-outs) and were reset
-    _, meta = ckpt.read_meta(tmp_path / "run")
-    assert meta["algorithm"] == "ppo" and meta["observation_size"] == env.observation_size
-
-
-def _cli(*args):
-    return subprocess.run([sys.executable, "train/ppo.py", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=600)
+    check_trains_on_brax_env(ppo.train, SMALL, tmp_path / "run", "ppo", "value_loss")
 
 
 def test_cli_writes_run_dir_and_refuses_bad_input(tmp_path):
@@ -164,20 +105,20 @@ def test_cli_writes_run_dir_and_refuses_bad_input(tmp_path):
     flags = ["--scenario", "empty", "--num-envs", "32", "--unroll-length", "8", "--num-minibatches", "4",
              "--total-steps", str(32 * 8 * 4), "--chunk-iterations", "2", "--policy-hidden", "16", "16",
              "--value-hidden", "16", "16", "--eval-episodes", "20", "--no-progress"]
-    result = _cli("--run-dir", str(run), *flags)
+    result = run_cli("ppo", "--run-dir", str(run), *flags)
     assert result.returncode == 0, result.stderr[-2000:]
-    assert len(_rows(run)) == 2
+    assert len(metrics_rows(run)) == 2
     summary = json.loads((run / "eval.json").read_text())
     assert summary["episodes"] == 20 and 0.0 <= summary["success_rate"] <= 1.0
     assert (run / "tensorboard").is_dir() and any((run / "tensorboard").iterdir())
     assert json.loads((run / "config.json").read_text())["algorithm"] == "ppo"
     _, meta = ckpt.read_meta(run)
     assert meta["network"]["kind"] == "tanh_gaussian_mlp"
-    again = _cli("--run-dir", str(run), *flags)  # a fresh run into a used dir is refused
+    again = run_cli("ppo", "--run-dir", str(run), *flags)  # a fresh run into a used dir is refused
     assert again.returncode == 2 and "already holds checkpoints" in again.stderr.strip().splitlines()[-1]
-    bad = _cli("--run-dir", str(tmp_path / "bad"), "--num-envs", "24", "--unroll-length", "5",
+    bad = run_cli("ppo", "--run-dir", str(tmp_path / "bad"), "--num-envs", "24", "--unroll-length", "5",
                "--num-minibatches", "7", "--total-steps", "1000")
     assert bad.returncode == 2
-    lines = [l for l in bad.stderr.strip().splitlines() if not l.startswith("Failed to import")]
+    lines = error_lines(bad.stderr)
     assert len(lines) == 1 and "num-minibatches=7" in lines[0], bad.stderr
     assert not (tmp_path / "bad" / "checkpoints").exists()

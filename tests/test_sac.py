@@ -1,29 +1,21 @@
 """SAC: the squashed log-density against samples, learning, exact resume, checkpoints, CLI, brax envs."""
 
-import csv
 import dataclasses
 import json
 import math
 import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from brax import envs as brax_envs
+from learner_checks import (assert_same_rows, check_checkpoint_round_trip, check_trains_on_brax_env, metrics_rows,
+                            random_success, run_cli)
 
 import navjax
 from navjax import checkpoint as ckpt
 from navjax.agents import distributions as dist
 from navjax.agents import offpolicy, sac
 from navjax.agents.networks import TanhGaussianActor
-from navjax.controllers import run_episodes
-from navjax.wrappers import BraxVecEnv
-from navjax.world.layout import eval_keys
-
-ROOT = Path(__file__).resolve().parents[1]
 
 SMALL = sac.SACConfig(num_envs=32, total_steps=32 * 40 * 4, warmup_steps=640, chunk_iterations=40, batch_size=64,
                       buffer_capacity=8192, actor_hidden=(32, 32), critic_hidden=(32, 32))
@@ -78,19 +70,6 @@ def test_actor_log_std_is_bounded_and_params_are_an_mlp():
     assert float(log_std.min()) >= actor.log_std_min and float(log_std.max()) <= actor.log_std_max
 
 
-def _rows(run_dir: Path) -> list[dict]:
-    with (run_dir / "metrics.csv").open() as f:
-        return list(csv.DictReader(f))
-
-
-def _same_rows(a: list[dict], b: list[dict]) -> None:
-    assert len(a) == len(b)
-    for ra, rb in zip(a, b):
-        for key in ra:
-            if key not in ("wall_time", "steps_per_second"):
-                assert ra[key] == rb[key], (key, ra[key], rb[key])
-
-
 def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path):
     # Interrupted = the same full-length run cut back to its mid-run checkpoint: the learning-rate
     # schedule depends on total_steps, so a shorter run would not be the same run.
@@ -99,47 +78,22 @@ def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path)
     half = SMALL.total_steps // 2
     sac.train(env, SMALL, seed=3, run_dir=full, eval_episodes=0, progress=False)
     sac.train(env, SMALL, seed=3, run_dir=part, eval_episodes=0, progress=False, checkpoint_every=half)
-    _same_rows(_rows(full), _rows(part))  # same seed, same numbers (checkpointing changes nothing)
+    assert_same_rows(metrics_rows(full), metrics_rows(part))  # same seed, same numbers (checkpointing changes nothing)
     steps = sorted(int(p.name) for p in (part / "checkpoints").iterdir() if p.name.isdigit())
     assert steps == [half, SMALL.total_steps]
     shutil.rmtree(part / "checkpoints" / str(SMALL.total_steps))  # as if stopped at half-time
     sac.train(env, SMALL, seed=3, run_dir=part, resume=True, eval_episodes=0, progress=False)
-    _same_rows(_rows(full), _rows(part))  # the resumed run continues exactly (replay buffer included)
-    assert len(_rows(part)) == 4
-    assert {"alpha", "entropy", "critic_loss"} <= set(_rows(part)[0])
+    assert_same_rows(metrics_rows(full), metrics_rows(part))  # the resumed run continues exactly (replay buffer included)
+    assert len(metrics_rows(part)) == 4
+    assert {"alpha", "entropy", "critic_loss"} <= set(metrics_rows(part)[0])
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
     env = navjax.make_env("empty")
-    algorithm, vec = offpolicy.make_algorithm("sac", env, SMALL, sac.make_learner)
+    algorithm, _ = offpolicy.make_algorithm("sac", env, SMALL, sac.make_learner)
+    # The evaluator's loader rebuilds the deterministic policy, tanh(mean), from this description.
     assert algorithm.network == {"kind": "tanh_gaussian_mlp", "hidden": [32, 32], "normalize_obs": True}
-    state = algorithm.init(jax.random.PRNGKey(0))
-    state, _ = algorithm.run_chunk(state)
-    mngr = ckpt.manager(tmp_path)
-    policy = algorithm.policy(state)
-    ckpt.save(mngr, 1, state, policy, {"algorithm": "sac", "network": algorithm.network,
-                                        "observation_size": env.observation_size, "action_size": env.action_size})
-    step, restored, _ = ckpt.restore_training(mngr, algorithm.init(jax.random.PRNGKey(1)), None)
-    assert step == 1
-    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(restored)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    obs = state.env_state.obs
-    actions = algorithm.act(policy, obs)
-    np.testing.assert_array_equal(actions, algorithm.act(algorithm.policy(restored), obs))
-    again = ckpt.restore_policy(tmp_path, policy)
-    np.testing.assert_array_equal(actions, algorithm.act(again, obs))
-    from navjax.inference import load_policy
-
-    # The evaluator's loader rebuilds the same deterministic policy, tanh(mean), from the meta.
-    np.testing.assert_allclose(load_policy(tmp_path)(obs), actions, atol=1e-6)
-
-
-def _random_success(env, episodes=200):
-    def policy(obs, key):
-        return jax.random.uniform(key, (obs.shape[0], 2), minval=-1, maxval=1)
-
-    final = run_episodes(env, policy, eval_keys(episodes, 0))
-    return float(jnp.mean(final.info["outcome"] == navjax.Outcome.SUCCESS))
+    check_checkpoint_round_trip(algorithm, env, tmp_path, "sac")
 
 
 def test_short_training_beats_random_policy():
@@ -150,32 +104,22 @@ def test_short_training_beats_random_policy():
                                  chunk_iterations=800, batch_size=256, updates_per_step=2, buffer_capacity=65536,
                                  actor_hidden=(64, 64), critic_hidden=(128, 128))
     summary = sac.train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
-    random = _random_success(env)
+    random = random_success(env)
     assert summary["success_rate"] >= random + 0.4, (summary["success_rate"], random)
 
 
 def test_trains_on_any_brax_env(tmp_path):
-    """A brax env that is not navjax's: batched by BraxVecEnv, logged and checkpointed the same way."""
-    env = BraxVecEnv(brax_envs.get_environment("fast"), SMALL.num_envs, episode_length=50)
-    summary = sac.train(env, SMALL, seed=0, run_dir=tmp_path / "run", eval_episodes=10, progress=False)
-    assert summary == {}  # no held-out worlds outside navjax
-    rows = _rows(tmp_path / "run")
-    assert len(rows) == 4 and all(np.isfinite(float(r["critic_loss"])) for r in rows[1:])
-    assert any(float(r["episodes"]) > 0 for r in rows)  # episodes ended (time-outs) and were reset
-    _, meta = ckpt.read_meta(tmp_path / "run")
-    assert meta["algorithm"] == "sac" and meta["observation_size"] == env.observation_size
+    check_trains_on_brax_env(sac.train, SMALL, tmp_path / "run", "sac", "critic_loss")
 
 
 def test_cli_writes_run_dir(tmp_path):
     run = tmp_path / "run"
-    result = subprocess.run(
-        [sys.executable, "train/sac.py", "--run-dir", str(run), "--scenario", "empty", "--num-envs", "32",
-         "--total-steps", str(32 * 40 * 2), "--warmup-steps", "640", "--chunk-iterations", "40",
-         "--batch-size", "64", "--buffer-capacity", "8192", "--actor-hidden", "16", "16", "--critic-hidden",
-         "16", "16", "--eval-episodes", "20", "--no-progress"],
-        cwd=ROOT, capture_output=True, text=True, timeout=600)
+    result = run_cli(
+        "sac", "--run-dir", str(run), "--scenario", "empty", "--num-envs", "32", "--total-steps", str(32 * 40 * 2),
+        "--warmup-steps", "640", "--chunk-iterations", "40", "--batch-size", "64", "--buffer-capacity", "8192",
+        "--actor-hidden", "16", "16", "--critic-hidden", "16", "16", "--eval-episodes", "20", "--no-progress")
     assert result.returncode == 0, result.stderr[-2000:]
-    assert len(_rows(run)) == 2
+    assert len(metrics_rows(run)) == 2
     assert json.loads((run / "eval.json").read_text())["episodes"] == 20
     assert (run / "tensorboard").is_dir() and any((run / "tensorboard").iterdir())
     _, meta = ckpt.read_meta(run)

@@ -19,18 +19,23 @@ rewrite: the mesh spans `jax.devices()`, all processes' devices.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, NamedTuple
+from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 from brax.envs.base import Env
 from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from navjax.agents import normalizer as norm_lib
 from navjax.agents import replay
+from navjax.agents.losses import make_optimizer
 from navjax.agents.replay import Transition
+
+if TYPE_CHECKING:  # the run driver imports the learners
+    from navjax.runner import Algorithm
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +83,11 @@ class OffPolicyConfig:
     def total_updates(self) -> int:
         warm = -(-self.warmup_steps // self.num_envs)
         return max(1, (self.iterations - warm) * self.updates_per_step)
+
+    def make_optimizer(self, learning_rate: float, decay_steps: int) -> optax.GradientTransformation:
+        """This config's optimizer at `learning_rate`, decaying over `decay_steps` updates."""
+        return make_optimizer(self.optimizer, learning_rate, self.weight_decay, self.max_grad_norm,
+                              self.lr_final_fraction, decay_steps)
 
 
 class Learner(NamedTuple):

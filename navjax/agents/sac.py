@@ -24,7 +24,7 @@ import optax
 from flax import struct
 
 from navjax.agents import distributions as dist
-from navjax.agents.losses import make_optimizer, polyak, regression
+from navjax.agents.losses import polyak, regression
 from navjax.agents.networks import QEnsemble, TanhGaussianActor
 from navjax.agents.offpolicy import Learner, OffPolicyConfig
 from navjax.agents.replay import Transition
@@ -83,10 +83,8 @@ def make_learner(config: SACConfig, obs_size: int, action_size: int) -> Learner:
     actor = TanhGaussianActor(hidden=config.actor_hidden, action_size=action_size)
     critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics)
     updates = config.total_updates
-    actor_tx = make_optimizer(config.optimizer, config.actor_lr, config.weight_decay, config.max_grad_norm,
-                              config.lr_final_fraction, updates)
-    critic_tx = make_optimizer(config.optimizer, config.critic_lr, config.weight_decay, config.max_grad_norm,
-                               config.lr_final_fraction, updates)
+    actor_tx = config.make_optimizer(config.actor_lr, updates)
+    critic_tx = config.make_optimizer(config.critic_lr, updates)
     alpha_tx = optax.adam(config.alpha_lr)
     target_entropy = -float(action_size) if config.target_entropy is None else float(config.target_entropy)
 

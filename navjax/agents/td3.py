@@ -17,7 +17,7 @@ import optax
 from flax import struct
 
 from navjax.agents import exploration as noise
-from navjax.agents.losses import make_optimizer, polyak, regression
+from navjax.agents.losses import polyak, regression
 from navjax.agents.networks import DeterministicActor, QEnsemble
 from navjax.agents.offpolicy import Learner, OffPolicyConfig
 from navjax.agents.replay import Transition
@@ -72,10 +72,8 @@ def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
     actor = DeterministicActor(hidden=config.actor_hidden, action_size=action_size)
     critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics)
     updates = config.total_updates
-    actor_tx = make_optimizer(config.optimizer, config.actor_lr, config.weight_decay, config.max_grad_norm,
-                              config.lr_final_fraction, updates // config.policy_delay)
-    critic_tx = make_optimizer(config.optimizer, config.critic_lr, config.weight_decay, config.max_grad_norm,
-                               config.lr_final_fraction, updates)
+    actor_tx = config.make_optimizer(config.actor_lr, updates // config.policy_delay)
+    critic_tx = config.make_optimizer(config.critic_lr, updates)
     explore = noise.make(config.exploration, action_size, config.exploration_noise, config.ou_theta,
                          config.ou_sigma)
 

@@ -1,0 +1,89 @@
+"""Checks every learner's tests share: run-dir metrics, exact resume, checkpoint round trip,
+beating a random policy, training on a non-navjax brax env, and the CLI."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import navjax
+from navjax import checkpoint as ckpt
+from navjax.controllers import run_episodes
+from navjax.inference import load_policy
+from navjax.world.layout import eval_keys
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def metrics_rows(run_dir: Path) -> list[dict]:
+    with (run_dir / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def assert_same_rows(a: list[dict], b: list[dict]) -> None:
+    """Two metrics.csv logs agree on every number except the timing columns."""
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b):
+        for key in ra:
+            if key not in ("wall_time", "steps_per_second"):
+                assert ra[key] == rb[key], (key, ra[key], rb[key])
+
+
+def random_success(env, episodes: int = 200) -> float:
+    """Held-out success rate of uniform random actions."""
+
+    def policy(obs, key):
+        return jax.random.uniform(key, (obs.shape[0], 2), minval=-1, maxval=1)
+
+    final = run_episodes(env, policy, eval_keys(episodes, 0))
+    return float(jnp.mean(final.info["outcome"] == navjax.Outcome.SUCCESS))
+
+
+def check_checkpoint_round_trip(algorithm, env, directory: Path, name: str) -> None:
+    """A checkpoint restores the full training state bit for bit, and the policy saved beside it
+    (and the inference library's loader) gives the same actions."""
+    state = algorithm.init(jax.random.PRNGKey(0))
+    state, _ = algorithm.run_chunk(state)
+    mngr = ckpt.manager(directory)
+    policy = algorithm.policy(state)
+    ckpt.save(mngr, 1, state, policy, {"algorithm": name, "network": algorithm.network,
+                                        "observation_size": env.observation_size, "action_size": env.action_size})
+    step, restored, _ = ckpt.restore_training(mngr, algorithm.init(jax.random.PRNGKey(1)), None)
+    assert step == 1
+    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(restored)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    obs = state.env_state.obs
+    actions = algorithm.act(policy, obs)
+    np.testing.assert_array_equal(actions, algorithm.act(algorithm.policy(restored), obs))
+    np.testing.assert_array_equal(actions, algorithm.act(ckpt.restore_policy(directory, policy), obs))
+    np.testing.assert_allclose(load_policy(directory)(obs), actions, atol=1e-6)
+
+
+def check_trains_on_brax_env(train, config, run_dir: Path, name: str, loss: str) -> None:
+    """A brax env that is not navjax's: batched by BraxVecEnv, logged and checkpointed the same way."""
+    from brax import envs as brax_envs
+
+    from navjax.wrappers import BraxVecEnv
+
+    env = BraxVecEnv(brax_envs.get_environment("fast"), config.num_envs, episode_length=50)
+    summary = train(env, config, seed=0, run_dir=run_dir, eval_episodes=10, progress=False)
+    assert summary == {}  # no held-out worlds outside navjax
+    rows = metrics_rows(run_dir)
+    assert len(rows) == 4 and all(np.isfinite(float(r[loss])) for r in rows[1:])
+    assert any(float(r["episodes"]) > 0 for r in rows)  # episodes ended and were reset
+    _, meta = ckpt.read_meta(run_dir)
+    assert meta["algorithm"] == name and meta["observation_size"] == env.observation_size
+
+
+def run_cli(script: str, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, f"train/{script}.py", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def error_lines(stderr: str) -> list[str]:
+    """stderr without the import notices some optional backends print on start-up."""
+    return [line for line in stderr.strip().splitlines() if not line.startswith("Failed to import")]
