@@ -1,12 +1,12 @@
-"""Data parallelism over 2 devices: sharded gradients equal one-device ones, a 2-device TD3 run
-learns with its worlds and replay really split, and a num_envs the devices do not divide fails
-with one line.
+"""Data parallelism over 2 devices: sharded gradients equal one-device ones, 2-device TD3 and PPO
+runs learn with their worlds (and TD3's replay) really split, and a num_envs the devices do not
+divide fails with one line.
 
 JAX fixes the device count when it starts and this pytest process has one CPU device, so every
 check runs in a child Python under XLA_FLAGS=--xla_force_host_platform_device_count=2: this file
 doubles as the child (`python tests/test_multidevice.py gradients|training`), which prints one
-`RESULT {json}` line that the tests below judge. The slow training child is started first (module
-fixture) and runs while the quick checks run; it is killed if still running at the end.
+`RESULT {json}` line that the tests below judge. The slow training children are started first (module
+fixture) and run while the quick checks run; they are killed if still running at the end.
 """
 
 from __future__ import annotations
@@ -22,12 +22,15 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DEVICES = 2
 FLAG = f"--xla_force_host_platform_device_count={DEVICES}"
-TRAINING_TEST = "test_two_device_td3_learns_with_worlds_and_replay_sharded"
+TRAINING_TESTS = {"td3": "test_two_device_td3_learns_with_worlds_and_replay_sharded",
+                  "ppo": "test_two_device_ppo_learns_with_worlds_sharded"}
 
 # tests/test_td3.py's learning config with 4 updates per step: 100k env steps, ~6k updates.
 TRAIN = dict(num_envs=64, total_steps=64 * 1600, warmup_steps=3200, chunk_iterations=400, updates_per_step=4,
              batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64), critic_hidden=(128, 128),
              normalize_obs=True, actor_lr=1e-3, critic_lr=1e-3, exploration_noise=0.2)
+# tests/test_ppo.py's learning config: 256 worlds x 32 steps x 24 iterations, ~200k env steps.
+TRAIN_PPO = dict(num_envs=256, total_steps=256 * 32 * 24, chunk_iterations=24)
 
 
 def _env() -> dict:
@@ -35,8 +38,8 @@ def _env() -> dict:
     return {**os.environ, "XLA_FLAGS": " ".join(flags + [FLAG]), "JAX_PLATFORMS": "cpu"}
 
 
-def _spawn(check: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, __file__, check], cwd=ROOT, env=_env(), stdout=subprocess.PIPE,
+def _spawn(*check: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, __file__, *check], cwd=ROOT, env=_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 
@@ -54,14 +57,15 @@ def _result(proc: subprocess.Popen, timeout: float = 300) -> dict:
 
 
 @pytest.fixture(scope="module", autouse=True)
-def training_child(request):
-    """The 2-device training child, started before the other tests when the training test is selected."""
-    wanted = any(item.name == TRAINING_TEST for item in request.session.items)
-    proc = _spawn("training") if wanted else None
-    yield proc
-    if proc is not None and proc.poll() is None:
-        proc.kill()
-        proc.communicate()
+def training_children(request):
+    """The 2-device training children, started before the other tests for the training tests selected."""
+    selected = {item.name for item in request.session.items}
+    procs = {algo: _spawn("training", algo) for algo, test in TRAINING_TESTS.items() if test in selected}
+    yield procs
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
 
 
 @pytest.fixture(scope="module")
@@ -99,9 +103,8 @@ def test_cli_indivisible_num_envs_exits_2_with_one_line(tmp_path):
     assert not run.exists()
 
 
-def test_two_device_td3_learns_with_worlds_and_replay_sharded(training_child):
-    assert training_child is not None
-    r = _result(training_child)
+def test_two_device_td3_learns_with_worlds_and_replay_sharded(training_children):
+    r = _result(training_children["td3"], timeout=600)
     assert r["devices"] == DEVICES
     assert r["env_steps"] >= 100_000
     assert r["learned_success"] >= r["random_success"] + 0.4, r
@@ -110,6 +113,15 @@ def test_two_device_td3_learns_with_worlds_and_replay_sharded(training_child):
     assert r["buffer_shards"] == [[1, TRAIN["buffer_capacity"] // DEVICES, 44]] * DEVICES, r
     assert r["unsplit_buffer_leaves"] == [], r
     # ... the learner is replicated, and the layout survives the compiled chunks (no recompiles)
+    assert r["learner_replicated"] and r["layout_unchanged"] == [], r
+
+
+def test_two_device_ppo_learns_with_worlds_sharded(training_children):
+    r = _result(training_children["ppo"], timeout=600)
+    assert r["devices"] == DEVICES
+    assert r["env_steps"] >= 190_000
+    assert r["learned_success"] >= r["random_success"] + 0.4, r
+    assert r["split_env_leaves"] > 10 and r["unsplit_env_leaves"] == [], r
     assert r["learner_replicated"] and r["layout_unchanged"] == [], r
 
 
@@ -138,7 +150,7 @@ def child_gradients() -> dict:
         return optax.GradientTransformation(lambda p: jax.tree.map(jnp.zeros_like, p),
                                             lambda g, state, params=None: (jax.tree.map(jnp.zeros_like, g), g))
 
-    td3.make_optimizer = record_gradient
+    offpolicy.make_optimizer = record_gradient  # what OffPolicyConfig.make_optimizer calls
     mesh = Mesh(np.asarray(jax.devices()), ("data",))
     split, replicated = NamedSharding(mesh, PartitionSpec("data")), NamedSharding(mesh, PartitionSpec())
     obs_size, action_size, batch = 44, 2, 256
@@ -178,19 +190,21 @@ def child_gradients() -> dict:
     return results
 
 
-def child_training() -> dict:
-    """A short 2-device TD3 run on `empty`; held-out success of it and of a random policy; layouts."""
+def child_training(algo: str) -> dict:
+    """A short 2-device TD3 or PPO run on `empty`; held-out success of it and of a random policy; layouts."""
     import jax
     import jax.numpy as jnp
 
     import navjax
-    from navjax.agents import offpolicy, td3
+    from navjax.agents import offpolicy, ppo, td3
     from navjax.controllers import run_episodes
     from navjax.world.layout import eval_keys
 
     env = navjax.make_env("empty")
-    config = td3.TD3Config(**TRAIN)
-    algorithm, _ = offpolicy.make_algorithm("td3", env, config, td3.make_learner)
+    if algo == "td3":
+        algorithm, _ = offpolicy.make_algorithm("td3", env, td3.TD3Config(**TRAIN), td3.make_learner)
+    else:
+        algorithm, _ = ppo.make_algorithm(env, ppo.PPOConfig(**TRAIN_PPO))
     state = algorithm.init(jax.random.PRNGKey(0))
     layout = jax.tree.map(lambda x: x.sharding, state)
     for _ in range(algorithm.total_chunks):
@@ -201,7 +215,9 @@ def child_training() -> dict:
     env_leaves = [(path(p), x) for p, x in jax.tree_util.tree_leaves_with_path(state.env_state)
                   if x.ndim and x.size]
     split = lambda x: _shard_shapes(x) == [[x.shape[0] // 2, *x.shape[1:]]] * 2  # noqa: E731
-    buffer_leaves = [(path(p), x) for p, x in jax.tree_util.tree_leaves_with_path(state.buffer.data)]
+    buffer = getattr(state, "buffer", None)
+    buffer_leaves = [(path(p), x) for p, x in jax.tree_util.tree_leaves_with_path(buffer.data)] if buffer else []
+    learner = state.learner if algo == "td3" else (state.params, state.opt_state)
     changed = [path(p) for (p, before), after in zip(jax.tree_util.tree_leaves_with_path(layout),
                                                      jax.tree.leaves(jax.tree.map(lambda x: x.sharding, state)))
                if before != after]
@@ -225,15 +241,15 @@ def child_training() -> dict:
         "random_success": float(success(item, True, keys)),
         "split_env_leaves": sum(split(x) for _, x in env_leaves),
         "unsplit_env_leaves": [name for name, x in env_leaves if not split(x)],
-        "buffer_shards": _shard_shapes(state.buffer.data.obs),
+        "buffer_shards": _shard_shapes(buffer.data.obs) if buffer else [],
         "unsplit_buffer_leaves": [name for name, x in buffer_leaves
                                   if _shard_shapes(x) != [[1, *x.shape[1:]]] * 2],
         "learner_replicated": all(x.sharding.is_fully_replicated and len(x.sharding.device_set) == 2
-                                  for x in jax.tree.leaves(state.learner)),
+                                  for x in jax.tree.leaves(learner)),
         "layout_unchanged": changed,
     }
 
 
 if __name__ == "__main__":
-    result = {"gradients": child_gradients, "training": child_training}[sys.argv[1]]()
+    result = {"gradients": child_gradients, "training": child_training}[sys.argv[1]](*sys.argv[2:])
     print("RESULT " + json.dumps(result))
