@@ -2,6 +2,7 @@
 beating a random policy, training on a non-navjax brax env, and the CLI."""
 
 import csv
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -31,6 +32,20 @@ def assert_same_rows(a: list[dict], b: list[dict]) -> None:
         for key in ra:
             if key not in ("wall_time", "steps_per_second"):
                 assert ra[key] == rb[key], (key, ra[key], rb[key])
+
+
+def check_resume_is_exact(train, config, directory: Path) -> list[dict]:
+    """A run of half the steps equals the first half of a full run (same seed, same numbers), and
+    resuming it to full length reproduces the full run's metrics exactly. Returns the rows."""
+    env = navjax.make_env("empty")
+    full, part = directory / "full", directory / "part"
+    train(env, config, seed=3, run_dir=full, eval_episodes=0, progress=False)
+    half = dataclasses.replace(config, total_steps=config.total_steps // 2)
+    train(env, half, seed=3, run_dir=part, eval_episodes=0, progress=False)
+    assert_same_rows(metrics_rows(full)[:2], metrics_rows(part))
+    train(env, config, seed=3, run_dir=part, resume=True, eval_episodes=0, progress=False)
+    assert_same_rows(metrics_rows(full), metrics_rows(part))
+    return metrics_rows(part)
 
 
 def random_success(env, episodes: int = 200) -> float:

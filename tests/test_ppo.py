@@ -6,8 +6,8 @@ import json
 import jax
 import jax.numpy as jnp
 import numpy as np
-from learner_checks import (assert_same_rows, check_checkpoint_round_trip, check_trains_on_brax_env, error_lines,
-                            metrics_rows, random_success, run_cli)
+from learner_checks import (check_checkpoint_round_trip, check_resume_is_exact, check_trains_on_brax_env,
+                            error_lines, metrics_rows, random_success, run_cli)
 
 import navjax
 from navjax import checkpoint as ckpt
@@ -68,16 +68,9 @@ def test_rollout_marks_timeouts_and_keeps_the_true_last_observation():
 
 
 def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path):
-    env = navjax.make_env("empty")
-    full, part = tmp_path / "full", tmp_path / "part"
-    ppo.train(env, SMALL, seed=3, run_dir=full, eval_episodes=0, progress=False)
-    half = dataclasses.replace(SMALL, total_steps=SMALL.total_steps // 2)
-    ppo.train(env, half, seed=3, run_dir=part, eval_episodes=0, progress=False)
-    assert_same_rows(metrics_rows(full)[:2], metrics_rows(part))  # same seed, same numbers
-    ppo.train(env, SMALL, seed=3, run_dir=part, resume=True, eval_episodes=0, progress=False)
-    assert_same_rows(metrics_rows(full), metrics_rows(part))  # the resumed run continues exactly
-    assert len(metrics_rows(part)) == 4
-    assert "policy_loss" in metrics_rows(part)[0] and "approx_kl" in metrics_rows(part)[0]
+    rows = check_resume_is_exact(ppo.train, SMALL, tmp_path)
+    assert len(rows) == 4
+    assert "policy_loss" in rows[0] and "approx_kl" in rows[0]
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path):

@@ -3,8 +3,8 @@
 import dataclasses
 
 import pytest
-from learner_checks import (assert_same_rows, check_checkpoint_round_trip, check_trains_on_brax_env, error_lines,
-                            metrics_rows, random_success, run_cli)
+from learner_checks import (check_checkpoint_round_trip, check_resume_is_exact, check_trains_on_brax_env,
+                            error_lines, random_success, run_cli)
 
 import navjax
 from navjax.agents import ddpg, offpolicy, td3
@@ -14,15 +14,7 @@ SMALL = td3.TD3Config(num_envs=32, total_steps=32 * 40 * 4, warmup_steps=640, ch
 
 
 def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path):
-    env = navjax.make_env("empty")
-    full, part = tmp_path / "full", tmp_path / "part"
-    td3.train(env, SMALL, seed=3, run_dir=full, eval_episodes=0, progress=False)
-    half = dataclasses.replace(SMALL, total_steps=SMALL.total_steps // 2)
-    td3.train(env, half, seed=3, run_dir=part, eval_episodes=0, progress=False)
-    assert_same_rows(metrics_rows(full)[:2], metrics_rows(part))  # same seed, same numbers
-    td3.train(env, SMALL, seed=3, run_dir=part, resume=True, eval_episodes=0, progress=False)
-    assert_same_rows(metrics_rows(full), metrics_rows(part))  # the resumed run continues exactly
-    assert len(metrics_rows(part)) == 4
+    assert len(check_resume_is_exact(td3.train, SMALL, tmp_path)) == 4
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
