@@ -58,6 +58,14 @@ def random_success(env, episodes: int = 200) -> float:
     return float(jnp.mean(final.info["outcome"] == navjax.Outcome.SUCCESS))
 
 
+def check_beats_random(train, config, margin: float) -> None:
+    """A short run on `empty` succeeds in at least `margin` more held-out episodes than random actions."""
+    env = navjax.make_env("empty")
+    summary = train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
+    random = random_success(env)
+    assert summary["success_rate"] >= random + margin, (summary["success_rate"], random)
+
+
 def check_checkpoint_round_trip(algorithm, env, directory: Path, name: str) -> None:
     """A checkpoint restores the full training state bit for bit, and the policy saved beside it
     (and the inference library's loader) gives the same actions."""

@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from learner_checks import error_lines
 
 ROOT = Path(__file__).resolve().parents[1]
 DEVICES = 2
@@ -97,7 +98,7 @@ def test_cli_indivisible_num_envs_exits_2_with_one_line(tmp_path):
     result = subprocess.run([sys.executable, "train/td3.py", "--num-envs", "3", "--run-dir", str(run),
                              "--total-steps", "1000"], cwd=ROOT, env=_env(), capture_output=True, text=True,
                             timeout=300)
-    lines = [line for line in result.stderr.strip().splitlines() if not line.startswith("Failed to import")]
+    lines = error_lines(result.stderr)
     assert result.returncode == 2, result.stderr
     assert len(lines) == 1 and "num-envs=3" in lines[0] and "2 devices" in lines[0], result.stderr
     assert not run.exists()

@@ -6,8 +6,8 @@ import json
 import jax
 import jax.numpy as jnp
 import numpy as np
-from learner_checks import (check_checkpoint_round_trip, check_resume_is_exact, check_trains_on_brax_env,
-                            error_lines, metrics_rows, random_success, run_cli)
+from learner_checks import (check_beats_random, check_checkpoint_round_trip, check_resume_is_exact,
+                            check_trains_on_brax_env, error_lines, metrics_rows, run_cli)
 
 import navjax
 from navjax import checkpoint as ckpt
@@ -82,11 +82,8 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
 
 
 def test_short_training_beats_random_policy():
-    env = navjax.make_env("empty")
     config = dataclasses.replace(ppo.PPOConfig(), num_envs=256, total_steps=256 * 32 * 24, chunk_iterations=24)
-    summary = ppo.train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
-    random = random_success(env)
-    assert summary["success_rate"] >= random + 0.4, (summary["success_rate"], random)
+    check_beats_random(ppo.train, config, margin=0.4)
 
 
 def test_trains_on_any_brax_env(tmp_path):

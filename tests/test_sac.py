@@ -8,8 +8,8 @@ import shutil
 import jax
 import jax.numpy as jnp
 import numpy as np
-from learner_checks import (assert_same_rows, check_checkpoint_round_trip, check_trains_on_brax_env, metrics_rows,
-                            random_success, run_cli)
+from learner_checks import (assert_same_rows, check_beats_random, check_checkpoint_round_trip,
+                            check_trains_on_brax_env, metrics_rows, run_cli)
 
 import navjax
 from navjax import checkpoint as ckpt
@@ -83,7 +83,8 @@ def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path)
     assert steps == [half, SMALL.total_steps]
     shutil.rmtree(part / "checkpoints" / str(SMALL.total_steps))  # as if stopped at half-time
     sac.train(env, SMALL, seed=3, run_dir=part, resume=True, eval_episodes=0, progress=False)
-    assert_same_rows(metrics_rows(full), metrics_rows(part))  # the resumed run continues exactly (replay buffer included)
+    # The resumed run continues exactly (replay buffer included).
+    assert_same_rows(metrics_rows(full), metrics_rows(part))
     assert len(metrics_rows(part)) == 4
     assert {"alpha", "entropy", "critic_loss"} <= set(metrics_rows(part)[0])
 
@@ -97,15 +98,12 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
 
 
 def test_short_training_beats_random_policy():
-    env = navjax.make_env("empty")
     # SAC needs more gradient steps than TD3's test gives it (alpha starts at 0.1 and takes ~2k
     # updates to come down): two updates of 256 per step of 64 worlds.
     config = dataclasses.replace(sac.SACConfig(), num_envs=64, total_steps=64 * 2400, warmup_steps=3200,
                                  chunk_iterations=800, batch_size=256, updates_per_step=2, buffer_capacity=65536,
                                  actor_hidden=(64, 64), critic_hidden=(128, 128))
-    summary = sac.train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
-    random = random_success(env)
-    assert summary["success_rate"] >= random + 0.4, (summary["success_rate"], random)
+    check_beats_random(sac.train, config, margin=0.4)
 
 
 def test_trains_on_any_brax_env(tmp_path):

@@ -3,8 +3,8 @@
 import dataclasses
 
 import pytest
-from learner_checks import (check_checkpoint_round_trip, check_resume_is_exact, check_trains_on_brax_env,
-                            error_lines, random_success, run_cli)
+from learner_checks import (check_beats_random, check_checkpoint_round_trip, check_resume_is_exact,
+                            check_trains_on_brax_env, error_lines, run_cli)
 
 import navjax
 from navjax.agents import ddpg, offpolicy, td3
@@ -26,15 +26,12 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
 
 @pytest.mark.parametrize("module", [td3, ddpg])
 def test_short_training_beats_random_policy(module):
-    env = navjax.make_env("empty")
     base = module.DDPGConfig() if module is ddpg else module.TD3Config()
     config = dataclasses.replace(base, num_envs=64, total_steps=64 * 1600, warmup_steps=3200, chunk_iterations=400,
                                  updates_per_step=4, batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64),
                                  critic_hidden=(128, 128), normalize_obs=True, actor_lr=1e-3, critic_lr=1e-3,
                                  exploration_noise=0.2)
-    summary = module.train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
-    random = random_success(env)
-    assert summary["success_rate"] >= random + 0.3, (summary["success_rate"], random)
+    check_beats_random(module.train, config, margin=0.3)
 
 
 @pytest.mark.parametrize("args, needle", [
