@@ -32,7 +32,7 @@ def main() -> None:
         results[name] = rollout_success(name, args.episodes, args.seed, go_to_goal)
         results[name]["seconds"] = round(time.perf_counter() - start, 2)
     if "arena" in results:
-        results["arena_cluttered_enough"] = results["arena"]["success"] <= ARENA_MAX_SUCCESS
+        results["arena_cluttered_enough"] = results["arena"]["success_rate"] <= ARENA_MAX_SUCCESS
 
     if args.json:
         print(json.dumps({"controller": "go_to_goal", "episodes": args.episodes, "seed": args.seed,
@@ -42,8 +42,9 @@ def main() -> None:
     print(f"{'scenario':<10} {'success':>8} {'wall':>8} {'obstacle':>9} {'timeout':>8} {'steps':>7} {'s':>6}")
     for name in args.scenarios:
         r = results[name]
-        print(f"{name:<10} {r['success']:>8.3f} {r['collision_wall']:>8.3f} {r['collision_obstacle']:>9.3f} "
-              f"{r['timeout']:>8.3f} {r['mean_length']:>7.1f} {r['seconds']:>6.1f}")
+        print(f"{name:<10} {r['success_rate']:>8.3f} {r['collision_wall_rate']:>8.3f} "
+              f"{r['collision_obstacle_rate']:>9.3f} {r['timeout_rate']:>8.3f} {r['mean_length']:>7.1f} "
+              f"{r['seconds']:>6.1f}")
     if "arena" in results:
         verdict = "holds" if results["arena_cluttered_enough"] else "FAILS"
         print(f"arena success <= {ARENA_MAX_SUCCESS:.0%}: {verdict}")

@@ -24,6 +24,8 @@ class RunArgs:
     observation: str = "drlnav44"
     """Observation preset: drlnav44 (40 rays over 360 deg + 4) or front14 (10 rays over 180 deg + 4)."""
     seed: int = 0
+    seeds: int = 1
+    """Independent seeds trained side by side in one program (seed values seed .. seed+seeds-1)."""
     run_dir: str = ""
     """Run directory; default runs/ALGO-SCENARIO-sSEED-TIME."""
     resume: bool = False
@@ -48,12 +50,14 @@ def fail(message: str) -> None:
     raise SystemExit(2)
 
 
-def main(name: str, config_cls: type, train_fn: Callable[..., dict], argv: list[str] | None = None) -> dict:
-    """Parse flags into (RunArgs, config_cls), build the env and train; bad input exits with one line."""
+def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list[str] | None = None) -> dict:
+    """Parse flags into (RunArgs, config_cls), build the env and the agent (`make_agent(env, config)`)
+    and train it with `navjax.training.train`; bad input exits with one line."""
     import json
 
     from navjax.checkpoint import CheckpointError
     from navjax.env import make_env
+    from navjax.training import train
 
     Args = dataclasses.make_dataclass("Args", [
         ("run", RunArgs, dataclasses.field(default_factory=RunArgs)),
@@ -68,16 +72,18 @@ def main(name: str, config_cls: type, train_fn: Callable[..., dict], argv: list[
         if run.resume:
             saved = _saved_config(run_dir, name)
             run = dataclasses.replace(run, **{k: v for k, v in saved["env"].items() if hasattr(run, k)},
-                                      seed=saved["seed"])
+                                      seed=saved["seed"], seeds=saved.get("seeds", 1))
             agent = _from_json(config_cls, saved["learner"])
         if agent.num_envs < 1:
             fail(f"--num-envs={agent.num_envs}; must be >= 1")
+        if run.seeds < 1:
+            fail(f"--seeds={run.seeds}; must be >= 1")
         env_spec = {"scenario": run.scenario, "dynamics": run.dynamics, "observation": run.observation}
         env = make_env(run.scenario, dynamics=run.dynamics, observation=run.observation)
-        return train_fn(env, agent, seed=run.seed, run_dir=run_dir, resume=run.resume,
-                        eval_episodes=run.eval_episodes, checkpoint_every=run.checkpoint_every,
-                        validation_episodes=run.validation_episodes, validate_every=run.validate_every,
-                        save_buffer=run.save_buffer, progress=run.progress, env_spec=env_spec)
+        return train(make_agent(env, agent), seed=run.seed, seeds=run.seeds, run_dir=run_dir, resume=run.resume,
+                     eval_episodes=run.eval_episodes, checkpoint_every=run.checkpoint_every,
+                     validation_episodes=run.validation_episodes, validate_every=run.validate_every,
+                     save_buffer=run.save_buffer, progress=run.progress, env_spec=env_spec)
     except (ValueError, CheckpointError, json.JSONDecodeError) as error:
         if os.environ.get("NAVJAX_DEBUG"):
             raise
@@ -88,7 +94,7 @@ def _saved_config(run_dir: str, name: str) -> dict:
     import json
     from pathlib import Path
 
-    from navjax.runner import RunError
+    from navjax.training import RunError
 
     path = Path(run_dir) / "config.json"
     if not path.exists():

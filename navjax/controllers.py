@@ -43,7 +43,8 @@ def rollout_success(env_name: str, num_episodes: int = 1000, seed: int = 0,
                     controller: Callable[[jax.Array, EnvConfig], jax.Array] = go_to_goal,
                     **overrides) -> dict[str, float]:
     """Run `controller(obs, config) -> action` on `num_episodes` held-out worlds (`eval_keys`) of
-    scenario `env_name` and return the outcome rates (see `outcome_rates`)."""
+    scenario `env_name` and return the outcome rates (`success_rate`, `collision_rate`, ...: see
+    `outcome_rates`)."""
     env = make_env(env_name, **overrides)
     policy = _ConfigPolicy(controller, env.config)
     return outcome_rates(run_episodes(env, policy, eval_keys(num_episodes, seed), seed))

@@ -5,110 +5,34 @@
     export("runs/td3-arena-...", "td3.jaxexport")     # serialized jax.export artifact
     policy = load_exported("td3.jaxexport")           # runs without navjax's network code
 
-`load_policy` reads the checkpoint's `meta` item (algorithm, `network` description, observation
-and action sizes, env config), rebuilds the network named by `network['kind']` from the registry
-`POLICY_KINDS`, restores the `policy` item ({'params': ..., 'normalizer': Normalizer}) and returns
-a `Policy`: a callable that normalises the observation (when the run did), applies the network and
-returns the deterministic action in [-1, 1]^A. A wrong-shaped observation raises
-`ObservationError` with one line naming the expected shapes; a missing or corrupt checkpoint raises
-`navjax.checkpoint.CheckpointError`. For the lowest single-observation latency on the CPU call
-`low_latency_cpu()` first (see there).
+`load_policy` reads the checkpoint's `meta` item (algorithm, the policy's `NetworkSpec`,
+observation and action layouts, env config), restores its `policy` item into a
+`navjax.agents.policy.PolicyBundle` and returns a `Policy`: a callable that runs `bundle.act`
+(normalise when the run did, apply the registered network kind, return the deterministic action
+in [-1, 1]^A). A run trained with `--seeds K` holds K policies: `load_policy(run, seed=i)` picks
+one. A wrong-shaped observation raises `ObservationError` with one line naming the expected
+shapes; a missing or corrupt checkpoint raises `navjax.checkpoint.CheckpointError`. For the
+lowest single-observation latency on the CPU call `low_latency_cpu()` first (see there).
 
-A learner whose policy network is new registers a kind once:
-
-    register_policy_kind("my_kind", lambda network, action_size: MyFlaxModule(...))
-
-The module's `apply(params, normalised_obs)` must return the deterministic action, and its
-parameter tree must flatten (in `jax.tree.leaves` order) like the `params` the learner stores.
+New network kinds are registered in one place, `navjax.agents.policy.register_policy_kind`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from navjax import checkpoint as ckpt
-from navjax.agents import normalizer as norm_lib
-from navjax.agents.networks import MLP, DeterministicActor
+from navjax.agents import policy as policy_lib
+from navjax.agents.policy import NetworkSpec, PolicyBundle
 
 
 class ObservationError(ValueError):
     """An observation whose shape does not match the policy's layout (one-line message)."""
-
-
-# -- network kinds --------------------------------------------------------------------------------
-
-
-class TanhGaussianMean(nn.Module):
-    """The deterministic action of a tanh-squashed Gaussian policy: tanh(mean).
-
-    The MLP outputs 2*A values, the mean first (then the log std, unused here); its parameters
-    are {'params': {'MLP_0': {'Dense_0': ..., ...}}}, as a module holding one `MLP` creates.
-    """
-
-    hidden: Sequence[int]
-    action_size: int
-
-    @nn.compact
-    def __call__(self, obs: jax.Array) -> jax.Array:
-        out = MLP((*self.hidden, 2 * self.action_size))(obs)
-        return jnp.tanh(out[..., : self.action_size])
-
-
-POLICY_KINDS: dict[str, Callable[[dict, int], nn.Module]] = {
-    # TD3 / DDPG: tanh(MLP(obs)).
-    "deterministic_tanh_mlp": lambda net, a: DeterministicActor(hidden=tuple(net["hidden"]), action_size=a),
-    # SAC-style: tanh(mean) of an MLP with 2*A outputs, mean first.
-    "tanh_gaussian_mlp": lambda net, a: TanhGaussianMean(hidden=tuple(net["hidden"]), action_size=a),
-}
-"""network['kind'] -> (network meta, action size) -> flax module mapping normalised obs to the action."""
-
-
-def register_policy_kind(kind: str, make_module: Callable[[dict, int], nn.Module]) -> None:
-    """Teach `load_policy` a new `network['kind']` (see the module docstring)."""
-    POLICY_KINDS[kind] = make_module
-
-
-# -- layouts --------------------------------------------------------------------------------------
-
-
-def observation_layout(meta: dict) -> dict[str, Any]:
-    """Named slices of the observation vector, from the checkpoint's meta (see `navjax.env`)."""
-    size = int(meta["observation_size"])
-    lidar = meta.get("env_config", {}).get("lidar", {})
-    rays = int(lidar.get("num_rays", size - 4))
-    if rays + 4 != size:
-        return {"size": size}
-    return {
-        "size": size,
-        "lidar": [0, rays],
-        "lidar_fov": lidar.get("fov", 2 * math.pi),
-        "lidar_range_max": lidar.get("range_max"),
-        "goal_distance": rays,
-        "heading_error": rays + 1,
-        "previous_v": rays + 2,
-        "previous_omega": rays + 3,
-        "scaling": "lidar / range_max, goal distance / arena diagonal (clipped to 1), heading error / pi, "
-                   "previous v / v_max, previous omega / omega_max",
-    }
-
-
-def action_layout(meta: dict) -> dict[str, Any]:
-    robot = meta.get("env_config", {}).get("robot", {})
-    return {
-        "size": int(meta["action_size"]),
-        "range": [-1.0, 1.0],
-        "v": "action[0]: -1 -> v_min, +1 -> v_max" + (
-            f" ({robot['v_min']}..{robot['v_max']} m/s)" if "v_max" in robot else ""),
-        "omega": "action[1] * omega_max" + (f" ({robot['omega_max']} rad/s)" if "omega_max" in robot else ""),
-    }
 
 
 def check_observation(obs: Any, size: int) -> Any:
@@ -138,58 +62,24 @@ def _as_batch(fn: Callable, obs_size: int, action_size: int) -> Callable:
 # -- the policy -----------------------------------------------------------------------------------
 
 
-@dataclasses.dataclass(frozen=True)
-class PolicySpec:
-    """What a checkpoint says about its policy: enough to rebuild and describe it."""
-
-    algorithm: str
-    kind: str
-    network: dict
-    observation_size: int
-    action_size: int
-    normalize_obs: bool
-    step: int
-    meta: dict
-
-
-def read_spec(path: str | Path, step: int | None = None) -> PolicySpec:
-    """The policy description of a checkpoint (latest step by default); one-line errors."""
+def read_bundle_template(path: str | Path, step: int | None = None) -> tuple[int, dict, PolicyBundle]:
+    """(step, meta, zero bundle shaped like the stored one, seed axis included) of a checkpoint."""
     step, meta = ckpt.read_meta(path, step)
-    network = meta.get("network") or {}
-    kind = network.get("kind")
     folder = ckpt.checkpoint_dir(path) / str(step)
-    for field in ("observation_size", "action_size"):
-        if not isinstance(meta.get(field), int):
-            raise ckpt.CheckpointError(f"checkpoint {folder} has no {field} in its meta")
-    if kind not in POLICY_KINDS:
-        raise ckpt.CheckpointError(f"checkpoint {folder} has policy network kind {kind!r}; "
-                                   f"known kinds: {', '.join(sorted(POLICY_KINDS))}")
-    return PolicySpec(algorithm=str(meta.get("algorithm")), kind=kind, network=network,
-                      observation_size=meta["observation_size"], action_size=meta["action_size"],
-                      normalize_obs=bool(network.get("normalize_obs", False)), step=step, meta=meta)
-
-
-def policy_module(spec: PolicySpec) -> nn.Module:
-    return POLICY_KINDS[spec.kind](spec.network, spec.action_size)
-
-
-def policy_template(spec: PolicySpec) -> dict:
-    """Shapes of the stored policy item {'params', 'normalizer'} (for orbax's restore)."""
-    module = policy_module(spec)
-    params = jax.eval_shape(module.init, jax.random.PRNGKey(0), jnp.zeros((1, spec.observation_size)))
-    params = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), params)
-    return {"params": params, "normalizer": norm_lib.init(spec.observation_size)}
-
-
-def make_apply(spec: PolicySpec) -> Callable[[dict, jax.Array], jax.Array]:
-    """(policy item, raw obs (..., O)) -> action (..., A): normalise (if the run did), apply."""
-    module = policy_module(spec)
-
-    def apply(item, obs):
-        norm = item["normalizer"] if spec.normalize_obs else None
-        return module.apply(item["params"], norm_lib.apply(norm, obs))
-
-    return apply
+    try:
+        network = NetworkSpec.from_json(meta["network"])
+        policy_lib.policy_kind(network.kind)
+    except (KeyError, TypeError) as error:
+        raise ckpt.CheckpointError(f"checkpoint {folder} has no policy network description ({error})") from None
+    except ValueError as error:
+        raise ckpt.CheckpointError(f"checkpoint {folder} has {error}") from None
+    observation, action = policy_lib.layouts_from_json(meta.get("observation_layout"), meta.get("action_layout"),
+                                                       network)
+    bundle = policy_lib.template(network, observation, action)
+    seeds = int(meta.get("seeds") or 1)
+    if seeds > 1:
+        bundle = jax.tree.map(lambda x: jnp.zeros((seeds,) + x.shape, x.dtype), bundle)
+    return step, meta, bundle
 
 
 class Policy:
@@ -197,44 +87,50 @@ class Policy:
 
     Takes one observation (O,) or a batch (N, O) (numpy or jax, cast to float32) and returns the
     action (A,) or (N, A) as a jax array, from one jit-compiled function (compiled once per input
-    shape). `observation_layout` / `action_layout` name the vector entries.
+    shape). `bundle` is the `PolicyBundle`; `observation_layout` / `action_layout` name the
+    vector entries.
     """
 
-    def __init__(self, spec: PolicySpec, item: dict, source: str = ""):
-        self.spec, self.item, self.source = spec, item, source
-        self.apply = make_apply(spec)
+    def __init__(self, bundle: PolicyBundle, meta: dict | None = None, step: int = 0, source: str = "",
+                 seed: int = 0):
+        self.bundle, self.meta, self.step, self.source, self.seed = bundle, meta or {}, step, source, seed
         # The parameters are closed over (compile-time constants), as in the exported artifact:
         # the same program, so the same actions, and a cheaper call than passing the pytree.
-        self._jitted = jax.jit(_as_batch(self.batched, spec.observation_size, spec.action_size))
+        self._jitted = jax.jit(_as_batch(bundle.act, self.observation_size, self.action_size))
 
-    observation_size = property(lambda self: self.spec.observation_size)
-    action_size = property(lambda self: self.spec.action_size)
-    algorithm = property(lambda self: self.spec.algorithm)
-    step = property(lambda self: self.spec.step)
-    meta = property(lambda self: self.spec.meta)
-    observation_layout = property(lambda self: observation_layout(self.spec.meta))
-    action_layout = property(lambda self: action_layout(self.spec.meta))
+    observation_size = property(lambda self: self.bundle.network.observation_size)
+    action_size = property(lambda self: self.bundle.network.action_size)
+    network = property(lambda self: self.bundle.network)
+    algorithm = property(lambda self: str(self.meta.get("algorithm", "policy")))
+    observation_layout = property(lambda self: self.bundle.observation.to_json())
+    action_layout = property(lambda self: self.bundle.action.to_json())
 
     def __call__(self, obs: Any) -> jax.Array:
-        return self._jitted(check_observation(obs, self.spec.observation_size))
+        return self._jitted(check_observation(obs, self.observation_size))
 
     def batched(self, obs: jax.Array) -> jax.Array:
         """`self(obs)` without the shape check, for use inside other jitted code."""
-        return self.apply(self.item, obs)
+        return self.bundle.act(obs)
 
     def __repr__(self) -> str:
-        return (f"Policy({self.spec.algorithm}, {self.spec.kind} {self.spec.network.get('hidden')}, "
+        return (f"Policy({self.algorithm}, {self.network.kind} {list(self.network.hidden)}, "
                 f"obs {self.observation_size} -> action {self.action_size}, step {self.step}, {self.source})")
 
 
-def load_policy(run_dir_or_checkpoint: str | Path, step: int | None = None) -> Policy:
-    """The deterministic policy of a run dir (or its `checkpoints/` folder), latest step by default."""
+def load_policy(run_dir_or_checkpoint: str | Path, step: int | None = None, seed: int = 0) -> Policy:
+    """The deterministic policy of a run dir (or its `checkpoints/` folder), latest step by default;
+    `seed` picks one of a `--seeds K` run's policies (0 .. K-1)."""
     path = Path(run_dir_or_checkpoint)
     if not path.exists():
         raise ckpt.CheckpointError(f"no run directory or checkpoint at {path}")
-    spec = read_spec(path, step)
-    item = ckpt.restore_policy(path, policy_template(spec), spec.step)
-    return Policy(spec, item, str(path))
+    step, meta, template = read_bundle_template(path, step)
+    seeds = int(meta.get("seeds") or 1)
+    if not 0 <= seed < seeds:
+        raise ValueError(f"seed={seed}; this run holds {seeds} seed(s): 0..{seeds - 1}")
+    bundle = jax.device_get(ckpt.restore_policy(path, template, step))
+    if seeds > 1:
+        bundle = jax.tree.map(lambda x: x[seed], bundle)
+    return Policy(bundle, meta, step, str(path), seed)
 
 
 def low_latency_cpu() -> None:

@@ -114,8 +114,19 @@ class BraxVecEnv(Env):
     """Any single-world brax `Env`, batched and auto-reset the way `VecEnv` does it.
 
     Each world keeps its own key in `info['world_key']` and is reset from it when done, so
-    episodes start from fresh `reset` draws; `info['last_obs']` holds the true final observation
-    and `info['truncation']` marks time-outs (after `episode_length` steps, or when the env sets it).
+    episodes start from fresh `reset` draws; `info['last_obs']` holds the true final observation.
+
+    `info['truncation']` marks time-outs, brax's `EpisodeWrapper` convention: 1 where the episode
+    hit `episode_length` steps and the env did not end it by itself on that step (a real
+    termination on the last allowed step stays a termination, `truncation` 0), or where the env
+    itself set `info['truncation']` on a done step. As brax's `AutoResetWrapper` does, the env
+    sees `done` and `info['truncation']` as 0 at every step, so the flags reported for one step
+    never carry into the next (an env that only ever sets `done` to 1 when it terminates, or
+    never, as brax's `fast`, is done exactly when it says so or the limit is hit).
+
+    `info['episode']['success']` is the wrapped env's own success flag at the episode's final
+    step: `info['success']` if its states have one, else `metrics['success']`, else 0 (brax's
+    `State` has no standard success field; an env without one reports no successes).
     """
 
     def __init__(self, env: Env, num_envs: int, episode_length: int = 1000):
@@ -132,7 +143,7 @@ class BraxVecEnv(Env):
         state = self.env.reset(sub)
         zero = jnp.zeros(())
         state.info.update(world_key=key, steps=zero, episode_return=zero,
-                          truncation=state.info.get("truncation", zero))
+                          truncation=jnp.asarray(state.info.get("truncation", zero), jnp.float32))
         return state
 
     def reset(self, rng: jax.Array) -> State:
@@ -144,15 +155,20 @@ class BraxVecEnv(Env):
     def step(self, state: State, action: jax.Array) -> State:
         def one(s, a):
             info = s.info
-            s = self.env.step(s.replace(info={k: v for k, v in info.items()
-                                              if k not in ("world_key", "steps", "episode_return", "last_obs",
-                                                           "episode")}), a)
+            env_info = {k: v for k, v in info.items()
+                        if k not in ("world_key", "steps", "episode_return", "last_obs", "episode")}
+            env_info["truncation"] = jnp.zeros_like(info["truncation"])  # only the env's own flag comes back
+            s = self.env.step(s.replace(info=env_info, done=jnp.zeros_like(s.done)), a)
             steps, ret = info["steps"] + 1, info["episode_return"] + s.reward
-            truncation = jnp.maximum(s.info.get("truncation", jnp.zeros(())), (steps >= self.episode_length) * 1.0)
-            done = jnp.maximum(s.done, (steps >= self.episode_length) * 1.0)
-            truncation = truncation * done
+            zero = jnp.zeros(())
+            terminated = (s.done > 0).astype(jnp.float32)
+            env_truncation = (s.info.get("truncation", zero) > 0) * terminated
+            limit = (steps >= self.episode_length).astype(jnp.float32)
+            done = jnp.maximum(terminated, limit)
+            truncation = jnp.maximum(env_truncation, limit * (1.0 - terminated))
             s.info.update(world_key=info["world_key"], steps=steps, episode_return=ret, truncation=truncation)
-            episode = {"done": done, "success": jnp.zeros(()), "return": ret, "length": steps}
+            success = s.info.get("success", s.metrics.get("success", zero))
+            episode = {"done": done, "success": jnp.asarray(success, jnp.float32), "return": ret, "length": steps}
             fresh = self._reset_one(info["world_key"])
             out = _select(done > 0, fresh, s.replace(done=done))
             out.info.update(last_obs=s.obs, episode=episode, truncation=truncation)

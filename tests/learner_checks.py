@@ -15,6 +15,7 @@ import navjax
 from navjax import checkpoint as ckpt
 from navjax.controllers import run_episodes
 from navjax.inference import load_policy
+from navjax.training.program import Program
 from navjax.world.layout import eval_keys
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,23 +67,22 @@ def check_beats_random(train, config, margin: float) -> None:
     assert summary["success_rate"] >= random + margin, (summary["success_rate"], random)
 
 
-def check_checkpoint_round_trip(algorithm, env, directory: Path, name: str) -> None:
-    """A checkpoint restores the full training state bit for bit, and the policy saved beside it
-    (and the inference library's loader) gives the same actions."""
-    state = algorithm.init(jax.random.PRNGKey(0))
-    state, _ = algorithm.run_chunk(state)
+def check_checkpoint_round_trip(agent, directory: Path) -> None:
+    """A checkpoint restores the full training state bit for bit, and the policy bundle saved beside
+    it (and the inference library's loader) gives the same actions."""
+    program = Program(agent)
+    state, _ = program.train_chunk(program.init(0))
+    bundle = program.policies(state)[0]
     mngr = ckpt.manager(directory)
-    policy = algorithm.policy(state)
-    ckpt.save(mngr, 1, state, policy, {"algorithm": name, "network": algorithm.network,
-                                        "observation_size": env.observation_size, "action_size": env.action_size})
-    step, restored, _ = ckpt.restore_training(mngr, algorithm.init(jax.random.PRNGKey(1)), None)
+    ckpt.save(mngr, 1, state, bundle, {"algorithm": agent.name, **bundle.meta(), "seeds": 1})
+    step, restored, _ = ckpt.restore_training(mngr, program.init(1), None)
     assert step == 1
     for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(restored)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     obs = state.env_state.obs
-    actions = algorithm.act(policy, obs)
-    np.testing.assert_array_equal(actions, algorithm.act(algorithm.policy(restored), obs))
-    np.testing.assert_array_equal(actions, algorithm.act(ckpt.restore_policy(directory, policy), obs))
+    actions = bundle.act(obs)
+    np.testing.assert_array_equal(actions, program.policies(program.place(restored))[0].act(obs))
+    np.testing.assert_array_equal(actions, ckpt.restore_policy(directory, bundle).act(obs))
     np.testing.assert_allclose(load_policy(directory)(obs), actions, atol=1e-6)
 
 

@@ -15,7 +15,7 @@ from navjax.controllers import go_to_goal
 from navjax.env import NavEnv, Outcome, make_env
 from navjax.robot.actions import DISCRETE_ACTIONS, discrete_to_continuous, to_velocity
 from navjax.scenarios import SCENARIOS, configure
-from navjax.world.layout import clearance, eval_keys
+from navjax.world.layout import clearance, eval_keys, validation_keys
 from navjax.wrappers import VecEnv, make_vec_env
 
 DRIVE = jnp.array([1.0, 0.0])  # full speed straight ahead
@@ -139,23 +139,37 @@ def test_obstacles_separated_by_passage(scenario):
     assert wall_gap.min() >= world.passage - 1e-5
 
 
-def test_eval_keys_differ_from_training_keys():
-    a = np.asarray(eval_keys(N, 0))
-    np.testing.assert_array_equal(a, np.asarray(eval_keys(N, 0)))
-    np.testing.assert_array_equal(a[:10], np.asarray(eval_keys(10, 0)))
-    held_out = {tuple(k) for k in a}
-    assert len(held_out) == N
-    assert not held_out & {tuple(k) for k in np.asarray(eval_keys(N, 1))}
-    training = set()
-    for seed in range(4):
-        root = jax.random.PRNGKey(seed)
-        training |= {tuple(np.asarray(root))} | {tuple(k) for k in np.asarray(jax.random.split(root, N))}
-    assert not held_out & training
-    # And the worlds themselves differ.
+def test_held_out_worlds_are_fixed_distinct_and_never_training_worlds():
+    """The held-out evaluation worlds are fixed (the same on every call; episode i's world does not
+    depend on how many episodes are asked for), every episode has its own world, and no world is
+    shared, in any part (goal, start or obstacle layout), with the held-out worlds of the adjacent
+    seeds, with the validation worlds, or with the worlds training draws from the same seeds.
+
+    The keys of neighbouring episodes and seeds are derived from one another (fold_in of the same
+    root with adjacent integers), so an index or seed that a derivation drops or offsets shows up
+    as repeated worlds; training's first worlds, `VecEnv.reset(PRNGKey(seed))`, are
+    `vmap(reset)(split(PRNGKey(seed), N))` (see test_vec_env_auto_reset_last_obs_and_episode_stats).
+    """
     env = env_of("arena")
-    held_goals = np.asarray(jitted(env, "vreset")(eval_keys(N, 0)).pipeline_state.goal)
-    train_goals = np.asarray(jitted(env, "vreset")(keys(N, 0)).pipeline_state.goal)
-    assert np.min(np.linalg.norm(held_goals[:, None] - train_goals[None], axis=-1)) > 1e-4
+    reset = jitted(env, "vreset")
+
+    def worlds(key_batch):
+        nav = numpy(reset(key_batch).pipeline_state)
+        return {"goal": nav.goal, "start": footprint(env, nav),
+                "obstacles": np.concatenate([nav.obstacles.pos.reshape(N, -1), nav.obstacles.yaw], -1)}
+
+    held_out = worlds(eval_keys(N, 0))
+    for again in (worlds(eval_keys(N, 0)), worlds(jnp.concatenate([eval_keys(10, 0), eval_keys(N, 0)[10:]]))):
+        for part in held_out:
+            np.testing.assert_array_equal(again[part], held_out[part])
+    streams = {"held-out seed 0": held_out, "held-out seed 1": worlds(eval_keys(N, 1)),
+               "held-out seed 2": worlds(eval_keys(N, 2)), "validation seed 0": worlds(validation_keys(N, 0)),
+               "training seed 0": worlds(keys(N, 0)), "training seed 1": worlds(keys(N, 1))}
+    for part in held_out:
+        rows = np.concatenate([w[part] for w in streams.values()]).round(6)
+        _, first, counts = np.unique(rows, axis=0, return_index=True, return_counts=True)
+        repeated = sorted({list(streams)[i // N] for i in first[counts > 1]})
+        assert counts.max() == 1, f"{part}: {np.sum(counts > 1)} values repeated, first seen in {repeated}"
 
 
 def test_dynamic_obstacles_move_at_speed_and_bounce_inside():

@@ -18,10 +18,10 @@ from navjax.controllers import go_to_goal, scripted_policy
 from navjax.env import Outcome
 from navjax.evaluate import (evaluate, format_per_target, format_summary, optimal_lengths, per_target_table,
                              spl_terms, summarize, wilson_interval)
-from navjax.evaluate.baselines import PlannerController, to_action
+from navjax.evaluate.baselines import PlannerController
 from navjax.evaluate.episodes import Episodes, World, reset_worlds, worlds_of
 from navjax.planners import OccupancyGrid, astar, occupancy_grid, polyline_length
-from navjax.robot.actions import to_velocity
+from navjax.robot.actions import from_velocity
 from navjax.world.layout import eval_keys
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -202,7 +202,7 @@ class ExactPathDriver:
                 omega[i] = np.clip(error / dt, -cfg.robot.omega_max, cfg.robot.omega_max)
             else:
                 v[i] = min(cfg.robot.v_max, float(np.linalg.norm(delta)) / dt)
-        return to_action(v, omega, cfg)
+        return from_velocity(v, omega, cfg.robot)
 
 
 def test_spl_is_one_for_a_policy_that_drives_the_astar_path():
@@ -218,14 +218,6 @@ def test_spl_is_one_for_a_policy_that_drives_the_astar_path():
     lopt = optimal_lengths(env, ep)[success]
     assert np.all(ep.path_length[success] <= lopt + 1e-4)
     assert np.all(ep.path_length[success] >= lopt - env.config.goal_radius - 1e-3)
-
-
-def test_action_conversion_inverts_to_velocity():
-    cfg = env_of("arena").config
-    v, omega = np.array([0.0, 0.1, 0.22]), np.array([-2.0, 0.3, 1.0])
-    got_v, got_w = to_velocity(to_action(v, omega, cfg), cfg.robot)
-    np.testing.assert_allclose(np.asarray(got_v), v, atol=1e-7)
-    np.testing.assert_allclose(np.asarray(got_w), omega, atol=1e-7)
 
 
 # -- runners, baselines, targets ------------------------------------------------------------------
@@ -307,20 +299,20 @@ def test_fixed_targets_replace_the_goal_and_keep_the_start_rules():
 def run_dir(tmp_path_factory):
     """A tiny untrained TD3 checkpoint laid out as the run driver writes it, and a metrics.csv.
     (tests/test_inference.py builds one through the trainer; here the learner alone is enough.)"""
-    from navjax.agents import normalizer, td3
-    from navjax.runner import _config_json
+    from navjax.agents import td3
+    from navjax.agents.policy import layouts_of, template
+    from navjax.training.rundir import to_json
 
     env = navjax.make_env("empty")
-    config = td3.TD3Config(actor_hidden=(8,), critic_hidden=(8,))
+    config = td3.TD3Config(actor_hidden=(8,), critic_hidden=(8,), normalize_obs=False)
     learner = td3.make_learner(config, 44, 2)
     state = learner.init(jax.random.PRNGKey(0))
-    item = {"params": learner.policy_params(state), "normalizer": normalizer.init(44)}
+    bundle = template(learner.network, *layouts_of(env)).replace(params=learner.policy_params(state))
     path = tmp_path_factory.mktemp("evalrun")
-    meta = {"algorithm": "td3", "network": {"kind": "deterministic_tanh_mlp", "hidden": [8], "normalize_obs": False},
-            "observation_size": 44, "action_size": 2,
+    meta = {"algorithm": "td3", **bundle.meta(), "observation_size": 44, "action_size": 2, "seeds": 1,
             "env": {"scenario": "empty", "dynamics": "kinematic", "observation": "drlnav44"},
-            "env_config": _config_json(env.config)}
-    ckpt.save(ckpt.manager(path), 8, state, item, meta)
+            "env_config": to_json(env.config)}
+    ckpt.save(ckpt.manager(path), 8, state, bundle, meta)
     (path / "metrics.csv").write_text("env_steps,episode_success,episode_return,critic_loss\n"
                                       "100,0.0,-5.0,1.0\n200,0.2,-1.0,0.5\n300,nan,2.0,0.25\n")
     return path

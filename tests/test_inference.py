@@ -14,9 +14,11 @@ import pytest
 import navjax
 from navjax import checkpoint as ckpt
 from navjax.agents import normalizer as norm_lib
-from navjax.agents import offpolicy, td3
-from navjax.inference import (POLICY_KINDS, ObservationError, TanhGaussianMean, export, load_exported,
-                              load_policy, register_policy_kind)
+from navjax.agents import policy as policy_lib
+from navjax.agents import td3
+from navjax.agents.policy import NetworkSpec, PolicyBundle
+from navjax.inference import ObservationError, export, load_exported, load_policy
+from navjax.training.program import Program
 
 TINY = td3.TD3Config(num_envs=4, total_steps=4 * 8, warmup_steps=0, chunk_iterations=8, batch_size=8,
                      buffer_capacity=64, actor_hidden=(16, 16), critic_hidden=(16,), normalize_obs=True)
@@ -25,28 +27,24 @@ TINY = td3.TD3Config(num_envs=4, total_steps=4 * 8, warmup_steps=0, chunk_iterat
 pytestmark = pytest.mark.usefixtures("fast_compiles")
 
 
-def _meta(env, network: dict) -> dict:
-    return {"algorithm": "td3", "network": network, "observation_size": env.observation_size,
-            "action_size": env.action_size, "env": {"scenario": "empty", "dynamics": "kinematic",
-                                                    "observation": "drlnav44"},
-            "env_config": {"lidar": {"num_rays": env.config.lidar.num_rays, "fov": env.config.lidar.fov,
-                                     "range_max": env.config.lidar.range_max},
-                           "robot": dataclasses.asdict(env.config.robot)}}
+def _meta(bundle: PolicyBundle, algorithm: str = "td3") -> dict:
+    return {"algorithm": algorithm, **bundle.meta(), "seeds": 1,
+            "env": {"scenario": "empty", "dynamics": "kinematic", "observation": "drlnav44"}}
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     """A TD3 checkpoint written the way the run driver writes it (one chunk of real training, so
-    the normaliser is not the identity), plus the trainer's own act and a batch of observations."""
+    the normaliser is not the identity), plus the trained bundle's own act and a batch of observations."""
     env = navjax.make_env("empty")
-    algorithm, _ = offpolicy.make_algorithm("td3", env, TINY, td3.make_learner)
-    state, _ = algorithm.run_chunk(algorithm.init(jax.random.PRNGKey(0)))
+    program = Program(td3.make_agent(env, TINY))
+    state, _ = program.train_chunk(program.init(0))
     run_dir = tmp_path_factory.mktemp("run")
-    item = algorithm.policy(state)
-    ckpt.save(ckpt.manager(run_dir), 32, state, item, _meta(env, algorithm.network))
+    bundle = program.policies(state)[0]
+    ckpt.save(ckpt.manager(run_dir), 32, state, bundle, _meta(bundle))
     obs = np.asarray(state.env_state.obs)
     obs = np.concatenate([obs, np.random.default_rng(0).uniform(0, 1, (12, obs.shape[1]))]).astype(np.float32)
-    return {"dir": run_dir, "act": lambda o: algorithm.act(item, o), "obs": obs, "env": env}
+    return {"dir": run_dir, "act": bundle.act, "obs": obs, "env": env}
 
 
 def test_load_act_export_load_exported_give_identical_actions(run, tmp_path):
@@ -88,7 +86,9 @@ def test_policy_knows_its_layout(run):
     layout = policy.observation_layout
     assert layout["lidar"] == [0, 40] and layout["goal_distance"] == 40 and layout["heading_error"] == 41
     assert layout["previous_v"] == 42 and layout["previous_omega"] == 43
-    assert policy.action_layout["size"] == 2 and "0.22" in policy.action_layout["v"]
+    assert policy.action_layout["size"] == 2
+    assert policy.action_layout["v"] == {"at_minus_1": 0.0, "at_plus_1": 0.22}  # TurtleBot3 Burger's top speed
+    assert policy.action_layout["omega"]["at_plus_1"] == -policy.action_layout["omega"]["at_minus_1"] > 0
     assert "deterministic_tanh_mlp" in repr(policy)
 
 
@@ -159,33 +159,62 @@ def test_corrupt_export_and_unknown_kind_are_one_line(run, tmp_path):
     assert "'mystery_net'" in message and "deterministic_tanh_mlp" in message
 
 
-def test_tanh_gaussian_kind_acts_with_tanh_of_the_mean(tmp_path):
-    """SAC-style checkpoints: an MLP with 2*A outputs, mean first; the action is tanh(mean)."""
-    env = navjax.make_env("empty")
-    hidden = (8, 8)
-    module = TanhGaussianMean(hidden=hidden, action_size=2)
-    params = module.init(jax.random.PRNGKey(1), jnp.zeros((1, 44)))
-    rng = np.random.default_rng(2)
-    norm = norm_lib.Normalizer(mean=jnp.asarray(rng.uniform(0, 1, 44), jnp.float32),
+def _dense_forward(mlp: dict, x: np.ndarray, layers: int) -> np.ndarray:
+    for i in range(layers):
+        x = x @ np.asarray(mlp[f"Dense_{i}"]["kernel"]) + np.asarray(mlp[f"Dense_{i}"]["bias"])
+        x = np.maximum(x, 0) if i < layers - 1 else x
+    return x
+
+
+def _random_normalizer(rng) -> norm_lib.Normalizer:
+    return norm_lib.Normalizer(mean=jnp.asarray(rng.uniform(0, 1, 44), jnp.float32),
                                var=jnp.asarray(rng.uniform(0.1, 1, 44), jnp.float32), count=jnp.array(50.0))
-    item = {"params": params, "normalizer": norm}
-    network = {"kind": "tanh_gaussian_mlp", "hidden": list(hidden), "normalize_obs": True}
-    ckpt.save(ckpt.manager(tmp_path), 7, {"x": jnp.zeros(3)}, item, {**_meta(env, network), "algorithm": "sac"})
+
+
+def _normalised(obs: np.ndarray, norm: norm_lib.Normalizer) -> np.ndarray:
+    return np.clip((obs - np.asarray(norm.mean)) / np.sqrt(np.asarray(norm.var) + 1e-8), -10, 10)
+
+
+def test_tanh_gaussian_kind_acts_with_tanh_of_the_mean(tmp_path):
+    """SAC/PPO checkpoints: an MLP with 2*A outputs, mean first; the action is tanh(mean)."""
+    spec = NetworkSpec(kind="tanh_gaussian_mlp", hidden=(8, 8), observation_size=44, action_size=2,
+                       normalize_obs=True)
+    params = policy_lib.build_module(spec).init(jax.random.PRNGKey(1), jnp.zeros((1, 44)))
+    rng = np.random.default_rng(2)
+    norm = _random_normalizer(rng)
+    bundle = dataclasses.replace(policy_lib.template(spec), params=params, normalizer=norm)
+    ckpt.save(ckpt.manager(tmp_path), 7, {"x": jnp.zeros(3)}, bundle, _meta(bundle, "sac"))
     policy = load_policy(tmp_path)
     obs = rng.uniform(0, 1, (5, 44)).astype(np.float32)
     # By hand: normalise, dense layers with ReLU, keep the first A outputs, tanh.
-    x = np.clip((obs - np.asarray(norm.mean)) / np.sqrt(np.asarray(norm.var) + 1e-8), -10, 10)
-    mlp = params["params"]["MLP_0"]
-    for i in range(3):
-        x = x @ np.asarray(mlp[f"Dense_{i}"]["kernel"]) + np.asarray(mlp[f"Dense_{i}"]["bias"])
-        x = np.maximum(x, 0) if i < 2 else x
+    x = _dense_forward(params["params"]["MLP_0"], _normalised(obs, norm), 3)
     np.testing.assert_allclose(np.asarray(policy(obs)), np.tanh(x[:, :2]), atol=1e-5)
     assert policy.algorithm == "sac"
 
 
-def test_registering_a_new_kind():
-    register_policy_kind("test_kind", POLICY_KINDS["deterministic_tanh_mlp"])
+def test_a_new_kind_is_registered_in_one_place_and_loads(tmp_path):
+    """One registration makes a kind buildable by learners and loadable by inference and export."""
+    import flax.linen as nn
+
+    class Linear(nn.Module):
+        action_size: int
+
+        @nn.compact
+        def __call__(self, obs):
+            return nn.Dense(self.action_size)(obs)
+
+    policy_lib.register_policy_kind("test_linear_clip", build=lambda s: Linear(s.action_size),
+                                    act=lambda module, params, obs: jnp.clip(module.apply(params, obs), -1, 1))
     try:
-        assert "test_kind" in POLICY_KINDS
+        spec = NetworkSpec(kind="test_linear_clip", hidden=(), observation_size=44, action_size=2)
+        params = policy_lib.build_module(spec).init(jax.random.PRNGKey(3), jnp.zeros((1, 44)))
+        bundle = dataclasses.replace(policy_lib.template(spec), params=params)
+        ckpt.save(ckpt.manager(tmp_path / "run"), 1, {"x": jnp.zeros(1)}, bundle, _meta(bundle))
+        obs = np.random.default_rng(4).uniform(0, 1, (6, 44)).astype(np.float32)
+        dense = params["params"]["Dense_0"]
+        expected = np.clip(obs @ np.asarray(dense["kernel"]) + np.asarray(dense["bias"]), -1, 1)
+        np.testing.assert_allclose(np.asarray(load_policy(tmp_path / "run")(obs)), expected, atol=1e-5)
+        exported = load_exported(export(tmp_path / "run", tmp_path / "linear.jaxexport"))
+        np.testing.assert_allclose(np.asarray(exported(obs)), expected, atol=1e-5)
     finally:
-        POLICY_KINDS.pop("test_kind")
+        policy_lib.POLICY_KINDS.pop("test_linear_clip")

@@ -107,7 +107,7 @@ def test_cli_indivisible_num_envs_exits_2_with_one_line(tmp_path):
 def test_two_device_td3_learns_with_worlds_and_replay_sharded(training_children):
     r = _result(training_children["td3"], timeout=600)
     assert r["devices"] == DEVICES
-    assert r["env_steps"] >= 100_000
+    assert r["env_steps"] == 64 * 1600  # every iteration ran (the state's own counter)
     assert r["learned_success"] >= r["random_success"] + 0.4, r
     # every non-empty world / replay leaf is split in two along its leading axis ...
     assert r["split_env_leaves"] > 10 and r["unsplit_env_leaves"] == [], r
@@ -120,7 +120,7 @@ def test_two_device_td3_learns_with_worlds_and_replay_sharded(training_children)
 def test_two_device_ppo_learns_with_worlds_sharded(training_children):
     r = _result(training_children["ppo"], timeout=600)
     assert r["devices"] == DEVICES
-    assert r["env_steps"] >= 190_000
+    assert r["env_steps"] == 256 * 32 * 24
     assert r["learned_success"] >= r["random_success"] + 0.4, r
     assert r["split_env_leaves"] > 10 and r["unsplit_env_leaves"] == [], r
     assert r["learner_replicated"] and r["layout_unchanged"] == [], r
@@ -184,7 +184,7 @@ def child_gradients() -> dict:
         results[name] = r
 
     try:
-        offpolicy.make_algorithm("td3", navjax.make_env("empty"), td3.TD3Config(num_envs=3), td3.make_learner)
+        td3.make_agent(navjax.make_env("empty"), td3.TD3Config(num_envs=3))
         results["indivisible"] = {"type": None, "text": ""}
     except Exception as error:  # noqa: BLE001 - the test judges the type
         results["indivisible"] = {"type": type(error).__name__, "text": str(error)}
@@ -197,19 +197,21 @@ def child_training(algo: str) -> dict:
     import jax.numpy as jnp
 
     import navjax
-    from navjax.agents import offpolicy, ppo, td3
+    from navjax.agents import ppo, td3
     from navjax.controllers import run_episodes
+    from navjax.training.program import Program
     from navjax.world.layout import eval_keys
 
     env = navjax.make_env("empty")
     if algo == "td3":
-        algorithm, _ = offpolicy.make_algorithm("td3", env, td3.TD3Config(**TRAIN), td3.make_learner)
+        agent = td3.make_agent(env, td3.TD3Config(**TRAIN))
     else:
-        algorithm, _ = ppo.make_algorithm(env, ppo.PPOConfig(**TRAIN_PPO))
-    state = algorithm.init(jax.random.PRNGKey(0))
+        agent = ppo.make_agent(env, ppo.PPOConfig(**TRAIN_PPO))
+    program = Program(agent)
+    state = program.init(0)
     layout = jax.tree.map(lambda x: x.sharding, state)
-    for _ in range(algorithm.total_chunks):
-        state, metrics = algorithm.run_chunk(state)
+    for _ in range(agent.total_chunks):
+        state, metrics = program.train_chunk(state)
     jax.block_until_ready(state)
 
     path = lambda p: jax.tree_util.keystr(p)  # noqa: E731
@@ -224,19 +226,20 @@ def child_training(algo: str) -> dict:
                if before != after]
 
     @jax.jit
-    def success(item, random, keys):
+    def success(bundle, random, keys):
         # held-out worlds; one compile serves the learned and the uniformly random policy
         def policy(obs, key):
-            learned = algorithm.act(item, obs)
+            learned = bundle.act(obs)
             return jnp.where(random, jax.random.uniform(key, learned.shape, minval=-1, maxval=1), learned)
 
         return jnp.mean(run_episodes(env, policy, keys).info["outcome"] == navjax.Outcome.SUCCESS)
 
     keys = eval_keys(200, 0)
-    item = algorithm.policy(state)
+    item = program.policies(state)[0]
+    per_iteration = agent.config.num_envs * getattr(agent.config, "unroll_length", 1)
     return {
         "devices": len(jax.devices()),
-        "env_steps": algorithm.total_chunks * algorithm.steps_per_chunk,
+        "env_steps": int(state.iteration) * per_iteration,  # counted by the trained state itself
         "train_success_last_chunk": float(metrics["success"] / jnp.maximum(metrics["episodes"], 1)),
         "learned_success": float(success(item, False, keys)),
         "random_success": float(success(item, True, keys)),

@@ -6,7 +6,8 @@
   native MuJoCo (same model) and a shorter batch in MJX.
 - MJX and native MuJoCo give the same trajectory, and the solver settings chosen for speed give
   the same trajectory as a fully converged solve.
-- The compiled model has the TurtleBot3 Burger's mass and the configured wheel geometry.
+- The compiled model has the TurtleBot3 Burger's mass and the configured wheel geometry, and the
+  `wheels` robot spawns at rest, level on both wheels and the caster.
 
 All MJX work is one jitted batch (`wheels_run`), so the module compiles MJX once.
 """
@@ -240,9 +241,6 @@ def test_model_mass_and_wheel_geometry(dynamics):
     model = build_model(cfg, lidar=True)
     data = mujoco.MjData(model)
     set_pose(model, data, cfg, 0.0, 0.0, 0.0)
-    if dynamics == "wheels":
-        assert data.qpos[2] == pytest.approx(robot.wheel_radius, abs=2e-3)  # spawned at its resting height
-        data.qpos[2] = robot.wheel_radius  # the geometry below: tyres touching, not compressed
     mujoco.mj_forward(model, data)
     base = model.body("base").id
     # TurtleBot3 Burger: about 1 kg in total (REFERENCE.md).
@@ -254,10 +252,34 @@ def test_model_mass_and_wheel_geometry(dynamics):
     # Wheels on the axle, L apart, symmetric about the body frame (the axle midpoint).
     np.testing.assert_allclose(data.xpos[left] - data.xpos[right], [0, robot.wheel_separation, 0], atol=1e-9)
     np.testing.assert_allclose((data.xpos[left] + data.xpos[right]) / 2, data.xpos[base], atol=1e-9)
-    # Standing on the floor: the axle one wheel radius up, the caster's bottom on the floor too.
-    assert data.xpos[base][2] == pytest.approx(robot.wheel_radius, abs=1e-9)
+    # The caster's bottom level with the tyres' bottoms, one wheel radius below the axle: the robot
+    # stands level on all three. The lidar's scan plane where the config says, above the tyres' bottoms.
     caster = model.geom("caster").id
-    assert data.geom_xpos[caster][2] - model.geom_size[caster][0] == pytest.approx(0.0, abs=1e-6)
-    # The lidar's scan plane where the config says.
+    tyre_bottom = data.xpos[base][2] - robot.wheel_radius
+    assert data.geom_xpos[caster][2] - model.geom_size[caster][0] == pytest.approx(tyre_bottom, abs=1e-6)
     np.testing.assert_allclose(data.site_xpos[model.site("beam_0").id],
-                               [robot.footprint_offset, 0, robot.lidar_height], atol=1e-6)
+                               [robot.footprint_offset, 0, tyre_bottom + robot.lidar_height], atol=1e-6)
+    if dynamics == "kinematic":  # no vertical freedom: the model itself holds the axle one radius up
+        assert data.xpos[base][2] == pytest.approx(robot.wheel_radius, abs=1e-9)
+        return
+    # `wheels`: gravity and contacts decide the height. Spawned at rest: with the wheels held
+    # still, 2 s of native MuJoCo neither drop nor lift the base (< 10 um); in its first step it
+    # pitches by ~0.2 degrees (the caster, carrying less of the weight, sinks less than the
+    # tyres), which moves the axle a tenth of a millimetre, and then stands still, its tyres
+    # compressed by under 2 mm, level to 0.6 degrees, with both wheels and the caster on the floor.
+    spawn = data.qpos[:3].copy()
+    data.ctrl[:] = 0.0
+    poses = []
+    for _ in range(int(round(2.0 / cfg.control_dt))):
+        mujoco.mj_step(model, data, nstep=cfg.substeps)
+        poses.append(data.qpos[:3].copy())
+    poses = np.array(poses)
+    np.testing.assert_allclose(poses[:, 2], spawn[2], atol=1e-5)
+    assert np.abs(poses[:, :2] - spawn[:2]).max() < 2e-4
+    assert np.abs(poses[1:] - poses[-1]).max() < 1e-6  # at rest after the first 0.2 s
+    assert 0.0 < robot.wheel_radius - data.qpos[2] < 2e-3
+    assert _tilt(data, base) < 0.01
+    floor = model.geom("floor").id
+    touching = {model.geom(int(g)).name for c in data.contact[:data.ncon] for g in (c.geom1, c.geom2)
+                if floor in (c.geom1, c.geom2) and c.dist < 1e-6}
+    assert touching == {"floor", "wheel_left", "wheel_right", "caster"}, touching

@@ -3,10 +3,14 @@
 import math
 import time
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from navjax.planners import (
+    BOX,
+    CAPSULE,
     OccupancyGrid,
     PathFollower,
     astar,
@@ -16,6 +20,7 @@ from navjax.planners import (
     optimal_path_length,
     rrt_star,
 )
+from navjax.world import geometry
 
 SQRT2 = math.sqrt(2.0)
 
@@ -182,6 +187,24 @@ def test_clearance_hand_computed():
     assert np.allclose(mixed, 0.3)  # box is sqrt(0.5^2+0.25^2)=0.559 away
     # No obstacles: distance to nearest wall.
     assert np.allclose(clearance([[1.5, -0.2]], h, [], np.zeros((0, 2)), [], np.zeros((0, 2))), 0.5)
+
+
+def test_env_and_planners_share_one_signed_distance():
+    """`navjax.world.geometry` gives numpy in float64 for the planners and JAX (jitted too) for the env."""
+    rng = np.random.default_rng(0)
+    is_box = np.array([True, False, True, False])
+    pos, yaw = rng.uniform(-1.5, 1.5, (4, 2)), rng.uniform(-np.pi, np.pi, 4)
+    size = rng.uniform(0.1, 0.4, (4, 2))
+    pts = rng.uniform(-2.2, 2.2, (5, 40, 2))
+    host = geometry.surface_distance(pts, 2.0, is_box, pos, yaw, size)
+    assert isinstance(host, np.ndarray) and host.dtype == np.float64 and host.shape == (5, 40)
+    np.testing.assert_array_equal(clearance(pts, 2.0, np.where(is_box, BOX, CAPSULE), pos, yaw, size), host)
+    device = jax.jit(lambda p, q, r: geometry.surface_distance(p, 2.0, is_box, q, r, size))(
+        jnp.asarray(pts, jnp.float32), jnp.asarray(pos, jnp.float32), jnp.asarray(yaw, jnp.float32))
+    assert isinstance(device, jax.Array)
+    np.testing.assert_allclose(np.asarray(device), host, atol=2e-6)
+    empty = geometry.obstacle_distance(jnp.zeros((3, 2)), np.zeros(0, bool), jnp.zeros((0, 2)), jnp.zeros(0), size[:0])
+    assert empty.shape == (3,) and np.all(np.isinf(np.asarray(empty)))
 
 
 def cell_of(grid, xy):

@@ -12,7 +12,6 @@ from learner_checks import (check_beats_random, check_checkpoint_round_trip, che
 import navjax
 from navjax import checkpoint as ckpt
 from navjax.agents import ppo
-from navjax.wrappers import as_vec_env
 
 SMALL = ppo.PPOConfig(num_envs=32, unroll_length=8, total_steps=32 * 8 * 4 * 4, chunk_iterations=4,
                       num_minibatches=4, update_epochs=2, policy_hidden=(16, 16), value_hidden=(16, 16))
@@ -52,9 +51,10 @@ def test_gae_matches_hand_computed_example_with_termination_and_truncation():
 def test_rollout_marks_timeouts_and_keeps_the_true_last_observation():
     env = navjax.make_env("empty", time_limit=1.0)  # 5 steps per episode
     config = dataclasses.replace(SMALL, num_envs=8, unroll_length=12)
-    trainer = ppo.PPOTrainer(as_vec_env(env, config.num_envs), config)
-    state = trainer.init(jax.random.PRNGKey(0))
-    rollout = jax.jit(lambda s, k: trainer._rollout(s.params, s.normalizer, s.env_state, k))
+    agent = ppo.make_agent(env, config)
+    state = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    actor = ppo.build_module(ppo.policy_network(config, env.observation_size, env.action_size))
+    rollout = jax.jit(lambda s, k: ppo.rollout(agent.env, actor, config, s.params, s.normalizer, s.env_state, k))
     _, data, episodes = rollout(state, jax.random.PRNGKey(1))
     ended = np.asarray(data.truncation + data.termination) > 0
     assert np.asarray(data.truncation).sum() > 0
@@ -74,11 +74,9 @@ def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path)
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
-    env = navjax.make_env("empty")
-    algorithm, _ = ppo.make_algorithm(env, SMALL)
-    assert algorithm.buffer is None
-    assert algorithm.network == {"kind": "tanh_gaussian_mlp", "hidden": [16, 16], "normalize_obs": True}
-    check_checkpoint_round_trip(algorithm, env, tmp_path, "ppo")
+    agent = ppo.make_agent(navjax.make_env("empty"), SMALL)
+    assert agent.replay is None
+    check_checkpoint_round_trip(agent, tmp_path)
 
 
 def test_short_training_beats_random_policy():

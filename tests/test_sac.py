@@ -14,7 +14,7 @@ from learner_checks import (assert_same_rows, check_beats_random, check_checkpoi
 import navjax
 from navjax import checkpoint as ckpt
 from navjax.agents import distributions as dist
-from navjax.agents import offpolicy, sac
+from navjax.agents import sac
 from navjax.agents.networks import TanhGaussianActor
 
 SMALL = sac.SACConfig(num_envs=32, total_steps=32 * 40 * 4, warmup_steps=640, chunk_iterations=40, batch_size=64,
@@ -27,7 +27,12 @@ def test_log_prob_matches_a_finite_sample_estimate_of_the_squashed_density():
     n, half = 4_000_000, 0.01
     actions, logp, u = dist.sample(jax.random.PRNGKey(0), jnp.broadcast_to(mean, (n, 1)),
                                    jnp.broadcast_to(log_std, (n, 1)))
-    np.testing.assert_allclose(logp, dist.log_prob(u, mean, log_std), rtol=1e-5, atol=1e-5)
+    # The sample's log-density against the closed form in float64: Gaussian at u minus log(1 - tanh(u)^2).
+    u64 = np.asarray(u[:1000, 0], np.float64)
+    closed = (-0.5 * ((u64 - 0.4) / 0.8) ** 2 - math.log(0.8) - 0.5 * math.log(2 * math.pi)
+              - np.log1p(-np.tanh(u64) ** 2))
+    np.testing.assert_allclose(np.asarray(logp[:1000]), closed, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(actions[:1000, 0]), np.tanh(u64), atol=1e-6)
     a = np.asarray(actions[:, 0])
     for centre in (-0.9, -0.5, 0.0, 0.3, 0.7, 0.95):
         estimate = np.mean(np.abs(a - centre) < half) / (2 * half)
@@ -90,11 +95,7 @@ def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path)
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
-    env = navjax.make_env("empty")
-    algorithm, _ = offpolicy.make_algorithm("sac", env, SMALL, sac.make_learner)
-    # The evaluator's loader rebuilds the deterministic policy, tanh(mean), from this description.
-    assert algorithm.network == {"kind": "tanh_gaussian_mlp", "hidden": [32, 32], "normalize_obs": True}
-    check_checkpoint_round_trip(algorithm, env, tmp_path, "sac")
+    check_checkpoint_round_trip(sac.make_agent(navjax.make_env("empty"), SMALL), tmp_path)
 
 
 def test_short_training_beats_random_policy():

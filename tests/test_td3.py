@@ -18,10 +18,8 @@ def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path)
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
-    env = navjax.make_env("empty")
-    algorithm, _ = offpolicy.make_algorithm("td3", env, SMALL, td3.make_learner)
-    assert algorithm.network == {"kind": "deterministic_tanh_mlp", "hidden": [32, 32], "normalize_obs": True}
-    check_checkpoint_round_trip(algorithm, env, tmp_path, "td3")
+    agent = td3.make_agent(navjax.make_env("empty"), SMALL)
+    check_checkpoint_round_trip(agent, tmp_path)
 
 
 @pytest.mark.parametrize("module", [td3, ddpg])

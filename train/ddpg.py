@@ -4,4 +4,4 @@ from navjax.agents import ddpg
 from navjax.cli import main
 
 if __name__ == "__main__":
-    main("ddpg", ddpg.DDPGConfig, ddpg.train)
+    main("ddpg", ddpg.DDPGConfig, ddpg.make_agent)

@@ -4,4 +4,4 @@ from navjax.agents import ppo
 from navjax.cli import main
 
 if __name__ == "__main__":
-    main("ppo", ppo.PPOConfig, ppo.train)
+    main("ppo", ppo.PPOConfig, ppo.make_agent)

@@ -4,4 +4,4 @@ from navjax.agents import sac
 from navjax.cli import main
 
 if __name__ == "__main__":
-    main("sac", sac.SACConfig, sac.train)
+    main("sac", sac.SACConfig, sac.make_agent)

@@ -4,4 +4,4 @@ from navjax.agents import td3
 from navjax.cli import main
 
 if __name__ == "__main__":
-    main("td3", td3.TD3Config, td3.train)
+    main("td3", td3.TD3Config, td3.make_agent)

@@ -22,8 +22,13 @@ class DDPGConfig(td3.TD3Config):
 make_learner = td3.make_learner
 
 
-def train(env, config: DDPGConfig = DDPGConfig(), **kwargs) -> dict:
-    """Train DDPG on any brax-API env; see `navjax.agents.offpolicy.train` for the keyword options."""
-    from navjax.agents import offpolicy
+def make_agent(env, config: DDPGConfig = DDPGConfig()):
+    """DDPG on any brax-API env, as an `Agent` for `navjax.training.train`."""
+    return td3.make_agent(env, config, name="ddpg")
 
-    return offpolicy.train("ddpg", make_learner, env, config, **kwargs)
+
+def train(env, config: DDPGConfig = DDPGConfig(), **options) -> dict:
+    """Train DDPG on `env` and return the held-out evaluation; `options` are `navjax.training.train`'s."""
+    from navjax.training import train as run
+
+    return run(make_agent(env, config), **options)

@@ -1,41 +1,35 @@
-"""The off-policy training loop shared by TD3, DDPG and SAC.
+"""The off-policy loop TD3, DDPG and SAC share, as an `Agent` (`navjax.agents.base`).
 
 One iteration steps all `num_envs` worlds once, stores the transitions in the replay buffer and
-runs `updates_per_step` gradient updates. `Trainer.run_chunk` runs `chunk_iterations` of them in
-one `lax.scan` inside one `jax.jit`; the host only sees the state between chunks (for logging and
-checkpoints), so the whole training loop is compiled once.
+runs `updates_per_step` gradient updates; `train_chunk` is `chunk_iterations` of them in one
+`lax.scan`. Until the buffer holds `warmup_steps` transitions the worlds act uniformly at random
+and nothing is updated (so a resume without a saved buffer warms up again).
 
-A learner plugs in through four pure functions (see `Learner`). Time-outs bootstrap: the stored
-`next_obs` is the true last observation (`info['last_obs']`) and `discount` is 0 only at a real
-termination (`done` and not `truncation`).
+Time-outs bootstrap: the stored `next_obs` is the true last observation (`info['last_obs']`) and
+`discount` is 0 only at a real termination (`done` and not `truncation`).
 
-Data parallelism: worlds and replay shards are split across `jax.devices()` along their leading
-axis; learner parameters are replicated. The loss is a mean over the global batch, so under
-`jit` XLA inserts the all-reduce that averages the gradients. Nothing else changes with the
-device count, which is why a multi-host mesh (after `jax.distributed.initialize()`) needs no
-rewrite: the mesh spans `jax.devices()`, all processes' devices.
+A learner supplies its algorithm through `Learner`: init, an exploring action, one gradient
+update, exploration noise state, and its policy network.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 from brax.envs.base import Env
 from flax import struct
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from navjax.agents import normalizer as norm_lib
 from navjax.agents import replay
+from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, leading_axis_is_worlds,
+                                reduce_chunk, replicated)
 from navjax.agents.losses import make_optimizer
+from navjax.agents.policy import NetworkSpec, PolicyBundle, layouts_of
 from navjax.agents.replay import Transition
-
-if TYPE_CHECKING:  # the run driver imports the learners
-    from navjax.runner import Algorithm
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,7 +41,7 @@ class OffPolicyConfig:
     total_steps: int = 1_000_000
     """Environment steps (transitions, summed over worlds) to train for."""
     warmup_steps: int = 25_000
-    """Steps of uniformly random actions before the policy acts."""
+    """Transitions of uniformly random actions collected before the first update."""
     updates_per_step: int = 1
     """Gradient updates per vectorised env step (update-to-data ratio = this * batch / num_envs)."""
     batch_size: int = 256
@@ -91,25 +85,22 @@ class OffPolicyConfig:
 
 
 class Learner(NamedTuple):
-    """The algorithm-specific part, as pure functions."""
+    """The algorithm-specific part of an off-policy agent, as pure functions."""
 
     init: Callable[[jax.Array], Any]
     """key -> learner state (params, targets, optimiser states, counters)."""
     act: Callable[[Any, jax.Array, jax.Array, Any], tuple[jax.Array, Any]]
-    """(learner state, normalised obs (N, O), key, exploration state) -> (actions (N, A), exploration state)."""
+    """(learner state, normalised obs (N, O), key, exploration state) -> (exploring actions (N, A), exploration state)."""
     update: Callable[[Any, Transition, jax.Array], tuple[Any, dict]]
-    """(learner state, normalised batch, key) -> (learner state, scalar metrics)."""
+    """(learner state, normalised batch, key) -> (learner state, scalar metrics; NaN for a part not updated)."""
     init_exploration: Callable[[int], Any]
     """num_envs -> exploration state (e.g. Ornstein-Uhlenbeck noise), reset per episode."""
     reset_exploration: Callable[[Any, jax.Array], Any]
     """(exploration state, done mask (N,)) -> exploration state."""
-    policy: Callable[[Any, jax.Array], jax.Array]
-    """(policy params, normalised obs) -> deterministic action; what inference exports."""
+    network: NetworkSpec
+    """The policy network (a registered kind, `navjax.agents.policy`)."""
     policy_params: Callable[[Any], Any]
-    """learner state -> the params `policy` needs."""
-    network: dict | None = None
-    """JSON description of the policy network for inference; None means TD3/DDPG's
-    `{'kind': 'deterministic_tanh_mlp', 'hidden': actor_hidden, 'normalize_obs': ...}`."""
+    """learner state -> the params of `network`."""
 
 
 @struct.dataclass
@@ -123,159 +114,88 @@ class TrainState:
     iteration: jax.Array
 
 
-def check_divisible(config: OffPolicyConfig, devices: int) -> None:
-    for name in ("num_envs", "batch_size", "buffer_capacity"):
-        value = getattr(config, name)
-        if value % devices:
-            raise ValueError(f"{name.replace('_', '-')}={value} does not divide by the {devices} devices")
+def make_agent(name: str, env: Env, config: OffPolicyConfig,
+               make_learner: Callable[[Any, int, int], Learner]) -> Agent:
+    """An off-policy `Agent` on `env` (a NavEnv, a batched env or any brax Env)."""
+    from navjax.wrappers import as_vec_env
 
+    check_positive(config, "num_envs", "chunk_iterations", "updates_per_step", "batch_size")
+    shards = jax.device_count()
+    check_divisible(config, shards, "num_envs", "batch_size", "buffer_capacity")
+    if config.warmup_steps > config.buffer_capacity:
+        raise ValueError(f"warmup-steps={config.warmup_steps} exceeds buffer-capacity={config.buffer_capacity}: "
+                         f"warm-up would never end")
+    vec = as_vec_env(env, config.num_envs)
+    learner = make_learner(config, vec.observation_size, vec.action_size)
+    observation_layout, action_layout = layouts_of(vec)
+    cfg = config
 
-def episode_metrics(info: dict, reward: jax.Array) -> dict[str, jax.Array]:
-    """Sums over worlds of the episodes that ended this step (divided by `episodes` later)."""
-    if "episode" in info:
-        ep = info["episode"]
-        done = ep["done"]
-        return {"episodes": jnp.sum(done), "success": jnp.sum(done * ep["success"]),
-                "return": jnp.sum(done * ep["return"]), "length": jnp.sum(done * ep["length"])}
-    zero = jnp.zeros(())
-    return {"episodes": zero, "success": zero, "return": zero, "length": zero}
-
-
-class Trainer:
-    """Compiled pieces of the off-policy loop for one env, config and learner."""
-
-    def __init__(self, env: Env, config: OffPolicyConfig, learner: Learner, num_envs: int):
-        self.env, self.config, self.learner = env, config, learner
-        self.num_envs = num_envs
-        devices = jax.devices()
-        check_divisible(config, len(devices))
-        self.mesh = Mesh(np.asarray(devices), ("data",))
-        self.shards = len(devices)
-        self.run_chunk = jax.jit(self._chunk, donate_argnums=0)
-
-    # -- sharding -------------------------------------------------------------------------------
-    def shardings(self, state: TrainState) -> TrainState:
-        """Worlds and replay shards split over devices on their leading axis; the rest replicated."""
-        split = NamedSharding(self.mesh, PartitionSpec("data"))
-        replicated = NamedSharding(self.mesh, PartitionSpec())
-        # Zero-size leaves (e.g. an empty scenario's (N, 0, 2) obstacles) stay replicated: jit returns
-        # them replicated whatever they came in as, and a changed input sharding recompiles run_chunk.
-        batched = lambda tree: jax.tree.map(lambda x: split if jnp.ndim(x) and jnp.size(x) else replicated, tree)
-        return TrainState(
-            learner=jax.tree.map(lambda _: replicated, state.learner),
-            buffer=replay.ReplayBuffer(data=batched(state.buffer.data), position=replicated, size=replicated),
-            env_state=batched(state.env_state),
-            normalizer=jax.tree.map(lambda _: replicated, state.normalizer),
-            exploration=batched(state.exploration),
-            key=replicated,
-            iteration=replicated,
-        )
-
-    def init(self, key: jax.Array) -> TrainState:
+    def init(key: jax.Array) -> TrainState:
         learner_key, env_key, key = jax.random.split(key, 3)
-        env_state = jax.jit(self.env.reset)(env_key)
+        env_state = vec.reset(env_key)
         obs_size = env_state.obs.shape[-1]
-        action_size = self.env.action_size
-        example = Transition(obs=jnp.zeros(obs_size), action=jnp.zeros(action_size), reward=jnp.zeros(()),
+        example = Transition(obs=jnp.zeros(obs_size), action=jnp.zeros(vec.action_size), reward=jnp.zeros(()),
                              discount=jnp.zeros(()), next_obs=jnp.zeros(obs_size))
-        state = TrainState(
-            learner=jax.jit(self.learner.init)(learner_key),
-            buffer=replay.init(example, self.config.buffer_capacity, self.shards),
-            env_state=env_state,
-            normalizer=norm_lib.init(obs_size),
-            exploration=self.learner.init_exploration(self.num_envs),
-            key=key,
-            iteration=jnp.zeros((), jnp.int32),
-        )
-        return jax.device_put(state, self.shardings(state))
+        return TrainState(learner=learner.init(learner_key), buffer=replay.init(example, cfg.buffer_capacity, shards),
+                          env_state=env_state, normalizer=norm_lib.init(obs_size),
+                          exploration=learner.init_exploration(cfg.num_envs), key=key,
+                          iteration=jnp.zeros((), jnp.int32))
 
-    def normalizer_or_none(self, state: TrainState):
-        return state.normalizer if self.config.normalize_obs else None
+    def normalizer(state: TrainState):
+        return state.normalizer if cfg.normalize_obs else None
 
-    # -- the loop -------------------------------------------------------------------------------
-    def _iteration(self, state: TrainState, _) -> tuple[TrainState, dict]:
-        cfg = self.config
+    def iteration(state: TrainState, _) -> tuple[TrainState, dict]:
         key, act_key, random_key, update_key = jax.random.split(state.key, 4)
-        norm = self.normalizer_or_none(state)
+        norm = normalizer(state)
         obs = state.env_state.obs
-        policy_action, exploration = self.learner.act(state.learner, norm_lib.apply(norm, obs), act_key,
-                                                      state.exploration)
+        policy_action, exploration = learner.act(state.learner, norm_lib.apply(norm, obs), act_key, state.exploration)
         random_action = jax.random.uniform(random_key, policy_action.shape, minval=-1.0, maxval=1.0)
-        warm = state.iteration * self.num_envs < cfg.warmup_steps
+        warm = state.buffer.size * shards < cfg.warmup_steps
         action = jnp.where(warm, random_action, policy_action)
 
-        env_state = self.env.step(state.env_state, action)
+        env_state = vec.step(state.env_state, action)
         done = env_state.done
         truncated = env_state.info.get("truncation", jnp.zeros_like(done))
-        next_obs = env_state.info.get("last_obs", env_state.obs)
-        batch = Transition(obs=obs, action=action, reward=env_state.reward,
-                           discount=1.0 - done * (1.0 - truncated), next_obs=next_obs)
+        batch = Transition(obs=obs, action=action, reward=env_state.reward, discount=1.0 - done * (1.0 - truncated),
+                           next_obs=env_state.info.get("last_obs", env_state.obs))
         buffer = replay.add(state.buffer, batch)
-        normalizer = norm_lib.update(state.normalizer, obs) if cfg.normalize_obs else state.normalizer
-        exploration = self.learner.reset_exploration(exploration, done)
+        new_normalizer = norm_lib.update(state.normalizer, obs) if cfg.normalize_obs else state.normalizer
+        exploration = learner.reset_exploration(exploration, done)
 
-        def gradient_step(learner, k):
+        def gradient_step(learner_state, k):
             sample_key, step_key = jax.random.split(k)
             sample = replay.sample(buffer, sample_key, cfg.batch_size)
             sample = sample.replace(obs=norm_lib.apply(norm, sample.obs), next_obs=norm_lib.apply(norm, sample.next_obs))
-            return self.learner.update(learner, sample, step_key)
+            return learner.update(learner_state, sample, step_key)
 
-        def train(learner):
-            return jax.lax.scan(gradient_step, learner, jax.random.split(update_key, cfg.updates_per_step))
+        def train(learner_state):
+            return jax.lax.scan(gradient_step, learner_state, jax.random.split(update_key, cfg.updates_per_step))
 
-        learner, losses = jax.lax.cond(
-            warm, lambda l: (l, jax.tree.map(jnp.zeros_like, jax.eval_shape(train, l)[1])), train, state.learner)
-        metrics = {**episode_metrics(env_state.info, env_state.reward),
-                   **jax.tree.map(jnp.mean, losses), "warm": warm.astype(jnp.float32)}
-        state = TrainState(learner=learner, buffer=buffer, env_state=env_state, normalizer=normalizer,
+        def skip(learner_state):  # warm-up: nothing trained, every loss NaN
+            losses = jax.eval_shape(train, learner_state)[1]
+            return learner_state, jax.tree.map(lambda s: jnp.full(s.shape, jnp.nan, s.dtype), losses)
+
+        learner_state, losses = jax.lax.cond(warm, skip, train, state.learner)
+        state = TrainState(learner=learner_state, buffer=buffer, env_state=env_state, normalizer=new_normalizer,
                            exploration=exploration, key=key, iteration=state.iteration + 1)
-        return state, metrics
+        return state, {**episode_metrics(env_state.info), **losses}
 
-    def _chunk(self, state: TrainState) -> tuple[TrainState, dict]:
-        state, metrics = jax.lax.scan(self._iteration, state, None, length=self.config.chunk_iterations)
-        summed = {k: jnp.sum(v) for k, v in metrics.items() if k in ("episodes", "success", "return", "length")}
-        trained = jnp.maximum(jnp.sum(1.0 - metrics["warm"]), 1.0)
-        means = {k: jnp.sum(v * (1.0 - metrics["warm"])) / trained for k, v in metrics.items()
-                 if k not in summed and k != "warm"}
-        return state, {**summed, **means}
+    def train_chunk(state: TrainState) -> tuple[TrainState, dict]:
+        state, metrics = jax.lax.scan(iteration, state, None, length=cfg.chunk_iterations)
+        return state, reduce_chunk(metrics)
 
+    def policy(state: TrainState) -> PolicyBundle:
+        return PolicyBundle(params=learner.policy_params(state.learner), normalizer=state.normalizer,
+                            network=learner.network, observation=observation_layout, action=action_layout)
 
-def make_algorithm(name: str, env: Env, config: OffPolicyConfig, make_learner) -> tuple["Algorithm", Env]:
-    """Wire an off-policy learner into the run driver (`navjax.runner`)."""
-    from navjax.runner import Algorithm, RunError
-    from navjax.wrappers import as_vec_env
+    def world_axis(state: TrainState) -> TrainState:
+        return TrainState(learner=replicated(state.learner),
+                          buffer=replay.ReplayBuffer(data=leading_axis_is_worlds(state.buffer.data), position=False,
+                                                     size=False),
+                          env_state=leading_axis_is_worlds(state.env_state), normalizer=replicated(state.normalizer),
+                          exploration=leading_axis_is_worlds(state.exploration), key=False, iteration=False)
 
-    if config.num_envs < 1:
-        raise RunError(f"num-envs={config.num_envs}; must be >= 1")
-    if config.chunk_iterations < 1 or config.updates_per_step < 1 or config.batch_size < 1:
-        raise RunError("chunk-iterations, updates-per-step and batch-size must be >= 1")
-    vec = as_vec_env(env, config.num_envs)
-    learner = make_learner(config, vec.observation_size, vec.action_size)
-    trainer = Trainer(vec, config, learner, config.num_envs)
-    steps_per_chunk = config.chunk_iterations * config.num_envs
-    use_norm = config.normalize_obs
-
-    def policy(state: TrainState):
-        return {"params": learner.policy_params(state.learner), "normalizer": state.normalizer}
-
-    def act(item, obs):
-        return learner.policy(item["params"], norm_lib.apply(item["normalizer"] if use_norm else None, obs))
-
-    algorithm = Algorithm(
-        name=name, init=trainer.init, run_chunk=trainer.run_chunk, steps_per_chunk=steps_per_chunk,
-        total_chunks=max(1, -(-config.total_steps // steps_per_chunk)), policy=policy, act=act,
-        buffer=lambda s: s.buffer, with_buffer=lambda s, b: s.replace(buffer=b),
-        network=learner.network or {"kind": "deterministic_tanh_mlp", "hidden": list(config.actor_hidden),
-                                    "normalize_obs": use_norm},
-    )
-    return algorithm, vec
-
-
-def train(name: str, make_learner, env: Env, config: OffPolicyConfig, **options) -> dict:
-    """Train `make_learner`'s algorithm on `env` (any brax-API env) and return the held-out
-    evaluation; `options` are `navjax.runner.train`'s (seed, run_dir, resume, eval_episodes,
-    checkpoint_every, save_buffer, progress, env_spec, validation_episodes, validate_every)."""
-    from navjax import runner
-
-    algorithm, vec = make_algorithm(name, env, config, make_learner)
-    return runner.train_on(algorithm, vec, config, **options)
+    steps_per_chunk = cfg.chunk_iterations * cfg.num_envs
+    return Agent(name=name, config=config, env=vec, init=init, train_chunk=train_chunk, policy=policy,
+                 steps_per_chunk=steps_per_chunk, total_chunks=max(1, -(-cfg.total_steps // steps_per_chunk)),
+                 world_axis=world_axis, replay=lambda s: s.buffer, with_replay=lambda s, b: s.replace(buffer=b))

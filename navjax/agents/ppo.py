@@ -16,9 +16,10 @@ One iteration:
 The policy ratio is taken on the pre-squash sample u: the tanh Jacobian is the same under the old
 and the new policy and cancels. The entropy bonus is the pre-squash Gaussian's entropy.
 
-`make_algorithm` returns a `navjax.runner.Algorithm` (no replay buffer), so run directories,
-`metrics.csv`, TensorBoard, orbax checkpoints, `--resume` and the final held-out `eval.json`
-are the same code as TD3's. Any brax-API env works (`navjax.wrappers.as_vec_env`).
+`make_agent` returns an `Agent` (`navjax.agents.base`, no replay buffer), so run directories,
+`metrics.csv`, TensorBoard, orbax checkpoints, `--resume`, `--seeds` and the final held-out
+`eval.json` are the same code as TD3's. Any brax-API env works (`navjax.wrappers.as_vec_env`).
+The file reads: config, GAE, networks, rollout, loss, update, agent.
 """
 
 from __future__ import annotations
@@ -28,16 +29,16 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 from brax.envs.base import Env
 from flax import struct
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from navjax.agents import distributions as dist
 from navjax.agents import normalizer as norm_lib
-from navjax.agents.networks import TanhGaussianActor, ValueMLP
-from navjax.agents.offpolicy import episode_metrics
+from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, leading_axis_is_worlds,
+                                reduce_chunk, replicated)
+from navjax.agents.networks import ValueMLP
+from navjax.agents.policy import NetworkSpec, PolicyBundle, build_module, layouts_of
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,7 +125,13 @@ def gae(rewards: jax.Array, values: jax.Array, next_values: jax.Array, terminati
     return advantages, advantages + values
 
 
-# --------------------------------------------------------------------------------------- the trainer
+# ------------------------------------------------------------------------------------------ networks
+
+
+def policy_network(config: PPOConfig, obs_size: int, action_size: int) -> NetworkSpec:
+    return NetworkSpec(kind="tanh_gaussian_mlp", hidden=tuple(config.policy_hidden), observation_size=obs_size,
+                       action_size=action_size, normalize_obs=config.normalize_obs,
+                       options=(("log_std_max", config.log_std_max), ("log_std_min", config.log_std_min)))
 
 
 def scale_last_layer(params, scale: float):
@@ -136,7 +143,6 @@ def scale_last_layer(params, scale: float):
     return {**params, "params": {**params["params"], "MLP_0": {**mlp, last: layer}}}
 
 
-
 @struct.dataclass
 class PPOState:
     params: Any  # {'policy': actor params, 'value': critic params}
@@ -145,6 +151,9 @@ class PPOState:
     normalizer: norm_lib.Normalizer
     key: jax.Array
     iteration: jax.Array
+
+
+# ------------------------------------------------------------------------------------------- rollout
 
 
 @struct.dataclass
@@ -158,111 +167,100 @@ class Rollout:
     next_obs: jax.Array  # info['last_obs']
 
 
-class PPOTrainer:
-    """Compiled PPO iterations for one batched env and config."""
+def rollout(env: Env, actor, config: PPOConfig, params, norm, env_state, key):
+    """`unroll_length` steps of every world with the stochastic policy -> (env state, Rollout (T, N, ...),
+    summed episode metrics)."""
 
-    def __init__(self, env: Env, config: PPOConfig):
-        cfg = self.config = config
-        self.env = env
-        self.actor = TanhGaussianActor(hidden=cfg.policy_hidden, action_size=env.action_size,
-                                       log_std_min=cfg.log_std_min, log_std_max=cfg.log_std_max)
-        self.critic = ValueMLP(hidden=cfg.value_hidden)
-        adam = optax.adam(cfg.learning_rate, eps=1e-5)
-        self.tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), adam) if cfg.max_grad_norm > 0 else adam
-        devices = jax.devices()
-        if cfg.num_envs % len(devices):
-            raise ValueError(f"num-envs={cfg.num_envs} does not divide by the {len(devices)} devices")
-        if cfg.steps_per_iteration % cfg.num_minibatches:
-            raise ValueError(f"num-envs * unroll-length = {cfg.steps_per_iteration} does not divide into "
-                             f"num-minibatches={cfg.num_minibatches}")
-        self.mesh = Mesh(np.asarray(devices), ("data",))
-        self.run_chunk = jax.jit(self._chunk, donate_argnums=0)
+    def step(env_state, k):
+        obs = env_state.obs
+        mean, log_std = actor.apply(params["policy"], normalize(config, norm, obs))
+        u = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
+        env_state = env.step(env_state, jnp.tanh(u))
+        done = env_state.done
+        truncation = env_state.info.get("truncation", jnp.zeros_like(done)) * done
+        data = Rollout(obs=obs, raw_action=u, log_prob=dist.gaussian_log_prob(u, mean, log_std),
+                       reward=env_state.reward, termination=done * (1.0 - truncation), truncation=truncation,
+                       next_obs=env_state.info.get("last_obs", env_state.obs))
+        return env_state, (data, episode_metrics(env_state.info))
 
-    # -- state ----------------------------------------------------------------------------------
-    def shardings(self, state: PPOState) -> PPOState:
-        """Worlds split over devices on their leading axis; everything else replicated (zero-size
-        leaves too, e.g. `empty`'s (N, 0, 2) obstacles: jit returns those replicated anyway)."""
-        split = NamedSharding(self.mesh, PartitionSpec("data"))
-        replicated = NamedSharding(self.mesh, PartitionSpec())
-        everywhere = lambda tree: jax.tree.map(lambda _: replicated, tree)  # noqa: E731
-        worlds = lambda x: split if jnp.ndim(x) and jnp.size(x) else replicated  # noqa: E731
-        return PPOState(params=everywhere(state.params), opt_state=everywhere(state.opt_state),
-                        env_state=jax.tree.map(worlds, state.env_state),
-                        normalizer=everywhere(state.normalizer), key=replicated, iteration=replicated)
+    env_state, (data, episodes) = jax.lax.scan(step, env_state, jax.random.split(key, config.unroll_length))
+    return env_state, data, jax.tree.map(jnp.sum, episodes)
 
-    def init(self, key: jax.Array) -> PPOState:
-        actor_key, critic_key, env_key, key = jax.random.split(key, 4)
-        env_state = jax.jit(self.env.reset)(env_key)
-        obs = jnp.zeros((1, env_state.obs.shape[-1]))
-        params = {"policy": scale_last_layer(self.actor.init(actor_key, obs), self.config.policy_init_scale),
-                  "value": self.critic.init(critic_key, obs)}
-        state = PPOState(params=params, opt_state=jax.jit(self.tx.init)(params), env_state=env_state,
-                         normalizer=norm_lib.init(obs.shape[-1]), key=key, iteration=jnp.zeros((), jnp.int32))
-        return jax.device_put(state, self.shardings(state))
 
-    def normalize(self, norm: norm_lib.Normalizer, obs: jax.Array) -> jax.Array:
-        return norm_lib.apply(norm if self.config.normalize_obs else None, obs)
+def normalize(config: PPOConfig, norm: norm_lib.Normalizer, obs: jax.Array) -> jax.Array:
+    return norm_lib.apply(norm if config.normalize_obs else None, obs)
 
-    # -- one iteration --------------------------------------------------------------------------
-    def _rollout(self, params, norm, env_state, key):
-        def step(env_state, k):
-            obs = env_state.obs
-            mean, log_std = self.actor.apply(params["policy"], self.normalize(norm, obs))
-            u = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
-            log_prob = dist.gaussian_log_prob(u, mean, log_std)
-            env_state = self.env.step(env_state, jnp.tanh(u))
-            done = env_state.done
-            truncation = env_state.info.get("truncation", jnp.zeros_like(done)) * done
-            data = Rollout(obs=obs, raw_action=u, log_prob=log_prob, reward=env_state.reward,
-                           termination=done * (1.0 - truncation), truncation=truncation,
-                           next_obs=env_state.info.get("last_obs", env_state.obs))
-            return env_state, (data, episode_metrics(env_state.info, env_state.reward))
 
-        env_state, (data, episodes) = jax.lax.scan(step, env_state, jax.random.split(key, self.config.unroll_length))
-        return env_state, data, jax.tree.map(jnp.sum, episodes)
+# ---------------------------------------------------------------------------------------------- loss
 
-    def _loss(self, params, norm, batch: Rollout, advantages, returns):
-        cfg = self.config
-        obs = self.normalize(norm, batch.obs)
-        mean, log_std = self.actor.apply(params["policy"], obs)
-        log_prob = dist.gaussian_log_prob(batch.raw_action, mean, log_std)
-        log_ratio = log_prob - batch.log_prob
-        ratio = jnp.exp(log_ratio)
-        if cfg.normalize_advantage:
-            advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        surrogate = jnp.minimum(ratio * advantages,
-                                jnp.clip(ratio, 1.0 - cfg.clip_epsilon, 1.0 + cfg.clip_epsilon) * advantages)
-        policy_loss = -jnp.mean(surrogate)
-        value = self.critic.apply(params["value"], obs)
-        value_loss = 0.5 * jnp.mean((value - returns) ** 2)
-        entropy = jnp.mean(dist.gaussian_entropy(log_std))
-        loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
-        metrics = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": entropy,
+
+def loss(actor, critic, config: PPOConfig, params, norm, batch: Rollout, advantages, returns):
+    """Clipped surrogate + value loss - entropy bonus, and diagnostics."""
+    cfg = config
+    obs = normalize(cfg, norm, batch.obs)
+    mean, log_std = actor.apply(params["policy"], obs)
+    log_ratio = dist.gaussian_log_prob(batch.raw_action, mean, log_std) - batch.log_prob
+    ratio = jnp.exp(log_ratio)
+    if cfg.normalize_advantage:
+        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+    surrogate = jnp.minimum(ratio * advantages,
+                            jnp.clip(ratio, 1.0 - cfg.clip_epsilon, 1.0 + cfg.clip_epsilon) * advantages)
+    policy_loss = -jnp.mean(surrogate)
+    value_loss = 0.5 * jnp.mean((critic.apply(params["value"], obs) - returns) ** 2)
+    entropy = jnp.mean(dist.gaussian_entropy(log_std))
+    total = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+    return total, {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": entropy,
                    "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
                    "clip_fraction": jnp.mean(jnp.abs(ratio - 1.0) > cfg.clip_epsilon)}
-        return loss, metrics
 
-    def _iteration(self, state: PPOState, _) -> tuple[PPOState, dict]:
-        cfg = self.config
+
+# ------------------------------------------------------------------------------------------- the agent
+
+
+def make_agent(env: Env, config: PPOConfig = PPOConfig(), name: str = "ppo") -> Agent:
+    """PPO on `env` (a NavEnv, a batched env or any brax Env), as an `Agent`."""
+    from navjax.wrappers import as_vec_env
+
+    cfg = config
+    check_positive(cfg, "num_envs", "unroll_length", "num_minibatches", "update_epochs", "chunk_iterations")
+    check_divisible(cfg, jax.device_count(), "num_envs")
+    if cfg.steps_per_iteration % cfg.num_minibatches:
+        raise ValueError(f"num-envs * unroll-length = {cfg.steps_per_iteration} does not divide into "
+                         f"num-minibatches={cfg.num_minibatches}")
+    vec = as_vec_env(env, cfg.num_envs)
+    network = policy_network(cfg, vec.observation_size, vec.action_size)
+    actor, critic = build_module(network), ValueMLP(hidden=cfg.value_hidden)
+    adam = optax.adam(cfg.learning_rate, eps=1e-5)
+    tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), adam) if cfg.max_grad_norm > 0 else adam
+    observation_layout, action_layout = layouts_of(vec)
+
+    def init(key: jax.Array) -> PPOState:
+        actor_key, critic_key, env_key, key = jax.random.split(key, 4)
+        env_state = vec.reset(env_key)
+        obs = jnp.zeros((1, env_state.obs.shape[-1]))
+        params = {"policy": scale_last_layer(actor.init(actor_key, obs), cfg.policy_init_scale),
+                  "value": critic.init(critic_key, obs)}
+        return PPOState(params=params, opt_state=tx.init(params), env_state=env_state,
+                        normalizer=norm_lib.init(obs.shape[-1]), key=key, iteration=jnp.zeros((), jnp.int32))
+
+    def iteration(state: PPOState, _) -> tuple[PPOState, dict]:
         key, rollout_key, update_key = jax.random.split(state.key, 3)
         norm = state.normalizer
-        env_state, data, episodes = self._rollout(state.params, norm, state.env_state, rollout_key)
+        env_state, data, episodes = rollout(vec, actor, cfg, state.params, norm, state.env_state, rollout_key)
 
-        value = lambda obs: self.critic.apply(state.params["value"], self.normalize(norm, obs))  # noqa: E731
+        value = lambda obs: critic.apply(state.params["value"], normalize(cfg, norm, obs))  # noqa: E731
         advantages, returns = gae(data.reward * cfg.reward_scale, value(data.obs), value(data.next_obs),
                                   data.termination, data.truncation, cfg.gamma, cfg.gae_lambda)
-
         flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (data, advantages, returns))
-        size = cfg.steps_per_iteration
 
         def minibatch(carry, batch):
             params, opt_state = carry
-            grads, metrics = jax.grad(self._loss, has_aux=True)(params, norm, *batch)
-            updates, opt_state = self.tx.update(grads, opt_state, params)
+            grads, metrics = jax.grad(loss, argnums=3, has_aux=True)(actor, critic, cfg, params, norm, *batch)
+            updates, opt_state = tx.update(grads, opt_state, params)
             return (optax.apply_updates(params, updates), opt_state), metrics
 
         def epoch(carry, k):
-            order = jax.random.permutation(k, size)
+            order = jax.random.permutation(k, cfg.steps_per_iteration)
             shuffled = jax.tree.map(lambda x: x[order].reshape((cfg.num_minibatches, -1) + x.shape[1:]), flat)
             return jax.lax.scan(minibatch, carry, shuffled)
 
@@ -271,51 +269,30 @@ class PPOTrainer:
         normalizer = norm_lib.update(norm, data.obs.reshape(-1, data.obs.shape[-1])) if cfg.normalize_obs else norm
         state = PPOState(params=params, opt_state=opt_state, env_state=env_state, normalizer=normalizer, key=key,
                          iteration=state.iteration + 1)
-        metrics = {**episodes, **jax.tree.map(jnp.mean, metrics), "value": jnp.mean(returns - advantages)}
-        # Pin the carry to the layout `init` placed it in (else XLA may choose another and recompile).
-        return jax.lax.with_sharding_constraint(state, self.shardings(state)), metrics
+        return state, {**episodes, **jax.tree.map(jnp.mean, metrics), "value": jnp.mean(returns - advantages)}
 
-    def _chunk(self, state: PPOState) -> tuple[PPOState, dict]:
-        state, metrics = jax.lax.scan(self._iteration, state, None, length=self.config.chunk_iterations)
-        summed = ("episodes", "success", "return", "length")
-        return state, {k: jnp.sum(v) if k in summed else jnp.mean(v) for k, v in metrics.items()}
+    def train_chunk(state: PPOState) -> tuple[PPOState, dict]:
+        state, metrics = jax.lax.scan(iteration, state, None, length=cfg.chunk_iterations)
+        return state, reduce_chunk(metrics)
 
-    # -- inference --------------------------------------------------------------------------------
-    def policy(self, state: PPOState) -> dict:
-        return {"params": state.params["policy"], "normalizer": state.normalizer}
+    def policy(state: PPOState) -> PolicyBundle:
+        return PolicyBundle(params=state.params["policy"], normalizer=state.normalizer, network=network,
+                            observation=observation_layout, action=action_layout)
 
-    def act(self, item: dict, obs: jax.Array) -> jax.Array:
-        """Deterministic action tanh(mean) for raw observations."""
-        return jnp.tanh(self.actor.apply(item["params"], self.normalize(item["normalizer"], obs))[0])
+    def world_axis(state: PPOState) -> PPOState:
+        return PPOState(params=replicated(state.params), opt_state=replicated(state.opt_state),
+                        env_state=leading_axis_is_worlds(state.env_state), normalizer=replicated(state.normalizer),
+                        key=False, iteration=False)
 
-
-def make_algorithm(env: Env, config: PPOConfig, name: str = "ppo"):
-    """(runner.Algorithm, batched env) for PPO on `env` (a NavEnv, a VecEnv or any brax Env)."""
-    from navjax.runner import Algorithm, RunError
-    from navjax.wrappers import as_vec_env
-
-    if config.num_envs < 1:
-        raise RunError(f"num-envs={config.num_envs}; must be >= 1")
-    for flag in ("unroll_length", "num_minibatches", "update_epochs", "chunk_iterations"):
-        if getattr(config, flag) < 1:
-            raise RunError(f"{flag.replace('_', '-')}={getattr(config, flag)}; must be >= 1")
-    vec = as_vec_env(env, config.num_envs)
-    trainer = PPOTrainer(vec, config)
-    steps_per_chunk = config.chunk_iterations * config.steps_per_iteration
-    algorithm = Algorithm(
-        name=name, init=trainer.init, run_chunk=trainer.run_chunk, steps_per_chunk=steps_per_chunk,
-        total_chunks=max(1, -(-config.total_steps // steps_per_chunk)), policy=trainer.policy, act=trainer.act,
-        buffer=None, with_buffer=None,
-        network={"kind": "tanh_gaussian_mlp", "hidden": list(config.policy_hidden),
-                 "normalize_obs": bool(config.normalize_obs)},
-    )
-    return algorithm, vec
+    steps_per_chunk = cfg.chunk_iterations * cfg.steps_per_iteration
+    return Agent(name=name, config=cfg, env=vec, init=init, train_chunk=train_chunk, policy=policy,
+                 steps_per_chunk=steps_per_chunk, total_chunks=max(1, -(-cfg.total_steps // steps_per_chunk)),
+                 world_axis=world_axis)
 
 
 def train(env: Env, config: PPOConfig = PPOConfig(), **options) -> dict:
-    """Train PPO on any brax-API env and return the held-out evaluation; same options, run
-    directory, logging and checkpoints as TD3 (`save_buffer` is ignored: PPO keeps no replay)."""
-    from navjax import runner
+    """Train PPO on `env` and return the held-out evaluation; `options` are `navjax.training.train`'s
+    (`save_buffer` has no effect: PPO keeps no replay)."""
+    from navjax.training import train as run
 
-    algorithm, vec = make_algorithm(env, config)
-    return runner.train_on(algorithm, vec, config, **{**options, "save_buffer": False})
+    return run(make_agent(env, config), **options)

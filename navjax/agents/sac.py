@@ -24,9 +24,12 @@ import optax
 from flax import struct
 
 from navjax.agents import distributions as dist
+from navjax.agents import offpolicy
+from navjax.agents.base import Agent
 from navjax.agents.losses import polyak, regression
-from navjax.agents.networks import QEnsemble, TanhGaussianActor
+from navjax.agents.networks import QEnsemble
 from navjax.agents.offpolicy import Learner, OffPolicyConfig
+from navjax.agents.policy import NetworkSpec, build_module
 from navjax.agents.replay import Transition
 
 
@@ -80,7 +83,9 @@ class SACState:
 
 
 def make_learner(config: SACConfig, obs_size: int, action_size: int) -> Learner:
-    actor = TanhGaussianActor(hidden=config.actor_hidden, action_size=action_size)
+    network = NetworkSpec(kind="tanh_gaussian_mlp", hidden=tuple(config.actor_hidden), observation_size=obs_size,
+                          action_size=action_size, normalize_obs=config.normalize_obs)
+    actor = build_module(network)
     critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics)
     updates = config.total_updates
     actor_tx = config.make_optimizer(config.actor_lr, updates)
@@ -152,15 +157,17 @@ def make_learner(config: SACConfig, obs_size: int, action_size: int) -> Learner:
         return state, {"critic_loss": c_loss, "actor_loss": a_loss, "q": q_mean, "alpha": jnp.exp(log_alpha),
                        "entropy": entropy}
 
-    network = {"kind": "tanh_gaussian_mlp", "hidden": list(config.actor_hidden),
-               "normalize_obs": bool(config.normalize_obs)}
     return Learner(init=init, act=act, update=update, init_exploration=lambda n: jnp.zeros(()),
-                   reset_exploration=lambda s, done: s, policy=actor.deterministic,
-                   policy_params=lambda s: s.actor, network=network)
+                   reset_exploration=lambda s, done: s, network=network, policy_params=lambda s: s.actor)
 
 
-def train(env, config: SACConfig = SACConfig(), **kwargs) -> dict:
-    """Train SAC on any brax-API env; see `navjax.agents.offpolicy.train` for the keyword options."""
-    from navjax.agents import offpolicy
+def make_agent(env, config: SACConfig = SACConfig()) -> Agent:
+    """SAC on any brax-API env, as an `Agent` for `navjax.training.train`."""
+    return offpolicy.make_agent("sac", env, config, make_learner)
 
-    return offpolicy.train("sac", make_learner, env, config, **kwargs)
+
+def train(env, config: SACConfig = SACConfig(), **options) -> dict:
+    """Train SAC on `env` and return the held-out evaluation; `options` are `navjax.training.train`'s."""
+    from navjax.training import train as run
+
+    return run(make_agent(env, config), **options)

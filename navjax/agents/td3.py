@@ -4,6 +4,10 @@ no smoothing and no delay, which is why both live on `make_learner` here.
 
     target = r + gamma * discount * min_i Q'_i(s', clip(pi'(s') + clip(eps, -c, c), -1, 1))
     critic loss = sum_i L(Q_i(s, a), target);  actor loss = -mean Q_1(s, pi(s))
+
+Every `policy_delay`-th critic update also updates the actor and then moves both targets toward
+the networks just updated: pi' <- (1 - tau) pi' + tau pi_new, Q' <- (1 - tau) Q' + tau Q_new
+(Fujimoto et al.'s order). The file reads: config, networks, losses, update, agent.
 """
 
 from __future__ import annotations
@@ -17,9 +21,12 @@ import optax
 from flax import struct
 
 from navjax.agents import exploration as noise
+from navjax.agents import offpolicy
+from navjax.agents.base import Agent
 from navjax.agents.losses import polyak, regression
-from navjax.agents.networks import DeterministicActor, QEnsemble
+from navjax.agents.networks import QEnsemble
 from navjax.agents.offpolicy import Learner, OffPolicyConfig
+from navjax.agents.policy import NetworkSpec, build_module
 from navjax.agents.replay import Transition
 
 
@@ -68,8 +75,17 @@ class ActorCriticState:
     updates: jax.Array
 
 
+def smoothed_target_action(target_action: jax.Array, key: jax.Array, config: TD3Config) -> jax.Array:
+    """clip(pi'(s') + clip(eps, -c, c), -1, 1), eps ~ N(0, target_noise^2): target-policy smoothing."""
+    noise_sample = config.target_noise * jax.random.normal(key, target_action.shape)
+    smoothing = jnp.clip(noise_sample, -config.target_noise_clip, config.target_noise_clip)
+    return jnp.clip(target_action + smoothing, -1.0, 1.0)
+
+
 def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
-    actor = DeterministicActor(hidden=config.actor_hidden, action_size=action_size)
+    network = NetworkSpec(kind="deterministic_tanh_mlp", hidden=tuple(config.actor_hidden),
+                          observation_size=obs_size, action_size=action_size, normalize_obs=config.normalize_obs)
+    actor = build_module(network)
     critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics)
     updates = config.total_updates
     actor_tx = config.make_optimizer(config.actor_lr, updates // config.policy_delay)
@@ -92,10 +108,7 @@ def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
         return explore.perturb(actor.apply(state.actor, obs), key, exploration_state, scale)
 
     def critic_loss(critic_params, state, batch: Transition, key):
-        smoothing = jnp.clip(config.target_noise * jax.random.normal(key, batch.action.shape),
-                             -config.target_noise_clip, config.target_noise_clip)
-        next_action = actor.apply(state.target_actor, batch.next_obs)
-        next_action = jnp.clip(next_action + smoothing, -1.0, 1.0)
+        next_action = smoothed_target_action(actor.apply(state.target_actor, batch.next_obs), key, config)
         next_q = jnp.min(critic.apply(state.target_critic, batch.next_obs, next_action), axis=0)
         target = jax.lax.stop_gradient(batch.reward + config.gamma * batch.discount * next_q)
         q = critic.apply(critic_params, batch.obs, batch.action)
@@ -113,22 +126,29 @@ def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
         def actor_and_targets(s):
             a_loss, grads = jax.value_and_grad(actor_loss)(s.actor, s.critic, batch.obs)
             updates, actor_opt = actor_tx.update(grads, s.actor_opt, s.actor)
-            s = s.replace(actor=optax.apply_updates(s.actor, updates), actor_opt=actor_opt,
-                          target_actor=polyak(s.target_actor, s.actor, config.tau),
+            new_actor = optax.apply_updates(s.actor, updates)
+            s = s.replace(actor=new_actor, actor_opt=actor_opt,
+                          target_actor=polyak(s.target_actor, new_actor, config.tau),
                           target_critic=polyak(s.target_critic, s.critic, config.tau))
             return s, a_loss
 
+        # Steps without an actor update log no actor loss (NaN), so the logged mean is not diluted.
         state, a_loss = jax.lax.cond(state.updates % config.policy_delay == 0, actor_and_targets,
-                                     lambda s: (s, jnp.zeros(())), state)
+                                     lambda s: (s, jnp.full((), jnp.nan)), state)
         state = state.replace(updates=state.updates + 1)
         return state, {"critic_loss": c_loss, "actor_loss": a_loss, "q": q_mean}
 
     return Learner(init=init, act=act, update=update, init_exploration=explore.init,
-                   reset_exploration=explore.reset, policy=actor.apply, policy_params=lambda s: s.actor)
+                   reset_exploration=explore.reset, network=network, policy_params=lambda s: s.actor)
 
 
-def train(env, config: TD3Config = TD3Config(), **kwargs) -> dict:
-    """Train TD3 on any brax-API env; see `navjax.agents.offpolicy.train` for the keyword options."""
-    from navjax.agents import offpolicy
+def make_agent(env, config: TD3Config = TD3Config(), name: str = "td3") -> Agent:
+    """TD3 on any brax-API env, as an `Agent` for `navjax.training.train`."""
+    return offpolicy.make_agent(name, env, config, make_learner)
 
-    return offpolicy.train("td3", make_learner, env, config, **kwargs)
+
+def train(env, config: TD3Config = TD3Config(), **options) -> dict:
+    """Train TD3 on `env` and return the held-out evaluation; `options` are `navjax.training.train`'s."""
+    from navjax.training import train as run
+
+    return run(make_agent(env, config), **options)

@@ -19,16 +19,9 @@ import numpy as np
 from navjax.config import EnvConfig
 from navjax.evaluate.episodes import World
 from navjax.planners import PathFollower, PlanResult, astar, occupancy_grid, rrt_star
+from navjax.robot.actions import from_velocity
 
 PLANNERS = ("astar", "rrt_star")
-
-
-def to_action(v: np.ndarray, omega: np.ndarray, config: EnvConfig) -> np.ndarray:
-    """The [-1, 1]^2 action whose `navjax.robot.actions.to_velocity` is (v, omega)."""
-    robot = config.robot
-    span = max(robot.v_max - robot.v_min, 1e-9)
-    a0 = 2.0 * (np.asarray(v) - robot.v_min) / span - 1.0
-    return np.clip(np.stack([a0, np.asarray(omega) / robot.omega_max], axis=-1), -1.0, 1.0)
 
 
 class PlannerController:
@@ -83,4 +76,4 @@ class PlannerController:
             follower = self.followers[i]
             if follower is not None:  # no plan: stand still (the episode times out)
                 v[i], omega[i] = follower.command(float(xy[i, 0]), float(xy[i, 1]), float(yaw[i]))
-        return to_action(v, omega, self.config)
+        return from_velocity(v, omega, self.config.robot)

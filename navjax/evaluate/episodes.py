@@ -27,11 +27,41 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import State
 
+from navjax.agents.policy import PolicyBundle
 from navjax.env import NavEnv, Outcome
 from navjax.world.layout import clearance, goal_fits_arena, sample_layout_with_goal, shape_arrays
 
 Policy = Callable[[jax.Array, jax.Array], jax.Array]
-"""policy(obs (N, D), key) -> actions (N, 2) in [-1, 1]^2."""
+"""policy(obs (N, D), key) -> actions (N, 2) in [-1, 1]^2, or a `PolicyBundle` (deterministic)."""
+
+
+def _bundle_policy(bundle: PolicyBundle, obs: jax.Array, key: jax.Array) -> jax.Array:
+    return bundle.act(obs)
+
+
+class _CallablePolicy:
+    """`policy(obs, key)` in the `(argument, obs, key)` form; hashed and compared by the policy."""
+
+    def __init__(self, policy: Policy):
+        self.policy = policy
+
+    def __call__(self, _, obs: jax.Array, key: jax.Array) -> jax.Array:
+        return self.policy(obs, key)
+
+    def __hash__(self):
+        return hash(self.policy)
+
+    def __eq__(self, other):
+        return isinstance(other, _CallablePolicy) and self.policy == other.policy
+
+
+def _split_policy(policy) -> tuple[Callable, Any]:
+    """(static function, traced argument) of a policy: a bundle's arrays are an argument of the
+    compiled rollout, so every policy of one network spec reuses one compilation; a callable is
+    a jit static (compiled once per callable)."""
+    if isinstance(policy, PolicyBundle):
+        return _bundle_policy, policy
+    return _CallablePolicy(policy), None
 
 
 # -- resets ---------------------------------------------------------------------------------------
@@ -106,15 +136,15 @@ def run_episodes(env: NavEnv, policy: Policy, keys: jax.Array, seed: int = 0) ->
     terminal step of each episode: `info['outcome']`, `pipeline_state.steps`, `.episode_return`,
     `.path_length`, `.min_clearance`. Jitted; `seed` drives the policy's key.
     """
-    return _scan(env, policy, _reset(env, keys), jax.random.PRNGKey(seed), False)[0]
+    return _scan(env, *_split_policy(policy), _reset(env, keys), jax.random.PRNGKey(seed), False)[0]
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 4))
-def _scan(env: NavEnv, policy: Policy, state: State, policy_key: jax.Array, record: bool):
+@functools.partial(jax.jit, static_argnums=(0, 1, 5))
+def _scan(env: NavEnv, act: Callable, act_arg: Any, state: State, policy_key: jax.Array, record: bool):
     def body(carry, _):
         state, gap, key = carry
         key, sub = jax.random.split(key)
-        state, gap = _advance(env, state, policy(state.obs, sub), gap)
+        state, gap = _advance(env, state, act(act_arg, state.obs, sub), gap)
         return (state, gap, key), (_pose(env, state)[0] if record else None)
 
     gap = _obstacle_gap(env, state)
@@ -131,13 +161,13 @@ def outcome_rates(state: State) -> dict[str, float]:
     nav = state.pipeline_state
     return {
         "episodes": int(outcome.shape[0]),
-        "success": rate(Outcome.SUCCESS),
-        "collision": rate(Outcome.COLLISION_WALL) + rate(Outcome.COLLISION_OBSTACLE),
-        "collision_wall": rate(Outcome.COLLISION_WALL),
-        "collision_obstacle": rate(Outcome.COLLISION_OBSTACLE),
-        "timeout": rate(Outcome.TIMEOUT),
-        "tumble": rate(Outcome.TUMBLE),
-        "unfinished": rate(Outcome.RUNNING),
+        "success_rate": rate(Outcome.SUCCESS),
+        "collision_rate": rate(Outcome.COLLISION_WALL) + rate(Outcome.COLLISION_OBSTACLE),
+        "collision_wall_rate": rate(Outcome.COLLISION_WALL),
+        "collision_obstacle_rate": rate(Outcome.COLLISION_OBSTACLE),
+        "timeout_rate": rate(Outcome.TIMEOUT),
+        "tumble_rate": rate(Outcome.TUMBLE),
+        "unfinished_rate": rate(Outcome.RUNNING),
         "mean_length": float(jnp.mean(nav.steps)),
         "mean_path_length": float(jnp.mean(nav.path_length)),
     }
@@ -228,7 +258,7 @@ def rollout(env: NavEnv, policy: Policy, keys: jax.Array, seed: int = 0, goals: 
     """Run a JAX policy on the worlds of `keys` (optionally to fixed `goals`); per-episode records."""
     first = reset_worlds(env, keys, goals)
     tick = time.perf_counter()
-    final, gap, trajectory = _scan(env, policy, first, jax.random.PRNGKey(seed), record)
+    final, gap, trajectory = _scan(env, *_split_policy(policy), first, jax.random.PRNGKey(seed), record)
     jax.block_until_ready(final)
     episodes = _records(env, first, final, gap, trajectory)
     episodes.timing["rollout_seconds"] = time.perf_counter() - tick

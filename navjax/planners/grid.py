@@ -1,4 +1,4 @@
-"""Exact 2-D geometry of a navjax world and its occupancy-grid rasterisation.
+"""A navjax world as plain NumPy arrays: exact signed distances and the occupancy-grid rasterisation.
 
 The world layout (shared with the rest of navjax) is given as plain arrays:
 
@@ -9,7 +9,8 @@ The world layout (shared with the rest of navjax) is given as plain arrays:
   ``size[0]`` = capsule radius (``size[1]`` unused).
 
 Obstacles lying (partly) outside the arena are handled naturally: only what is
-inside matters, since everything outside is already wall.
+inside matters, since everything outside is already wall. The distances are
+:mod:`navjax.world.geometry`'s, the env's own, evaluated in float64.
 """
 
 from __future__ import annotations
@@ -18,45 +19,33 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from navjax.world import geometry
+
 BOX = 0
 CAPSULE = 1
 
 
-def _as_layout(kind, pos, yaw, size):
+def as_geometry(kind, pos, yaw, size) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The layout in :mod:`navjax.world.geometry`'s terms, in float64: ``(is_box, pos, yaw, size)``."""
     kind = np.asarray(kind, dtype=np.int64).reshape(-1)
     pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
     yaw = np.asarray(yaw, dtype=np.float64).reshape(-1)
     size = np.asarray(size, dtype=np.float64).reshape(-1, 2)
-    return kind, pos, yaw, size
+    return kind != CAPSULE, pos, yaw, size
 
 
 def obstacle_sdf(points, kind, pos, yaw, size) -> np.ndarray:
-    """Exact signed distance from ``points`` (..., 2) to each obstacle.
+    """Exact signed distance (..., K) from ``points`` (..., 2) to each obstacle, in float64.
 
-    Returns an array (..., K): positive outside the obstacle, negative inside.
-    Boxes use the standard exact box SDF in the box frame; capsules are discs.
+    Positive outside the obstacle, negative inside; see
+    :func:`navjax.world.geometry.obstacle_distances`.
     """
-    kind, pos, yaw, size = _as_layout(kind, pos, yaw, size)
-    p = np.asarray(points, dtype=np.float64)
-    d = p[..., None, :] - pos  # (..., K, 2)
-    # Box: rotate into the box frame (by -yaw), then exact box SDF.
-    c, s = np.cos(yaw), np.sin(yaw)
-    lx = np.abs(c * d[..., 0] + s * d[..., 1]) - size[:, 0]
-    ly = np.abs(-s * d[..., 0] + c * d[..., 1]) - size[:, 1]
-    outside = np.hypot(np.maximum(lx, 0.0), np.maximum(ly, 0.0))
-    inside = np.minimum(np.maximum(lx, ly), 0.0)
-    box = outside + inside
-    disc = np.hypot(d[..., 0], d[..., 1]) - size[:, 0]
-    return np.where(kind == CAPSULE, disc, box)
+    return geometry.obstacle_distances(np.asarray(points, dtype=np.float64), *as_geometry(kind, pos, yaw, size))
 
 
 def wall_sdf(points, half_extent: float) -> np.ndarray:
-    """Signed distance (...,) from ``points`` to the arena walls.
-
-    Exact inside the arena (distance to the nearest side); negative outside.
-    """
-    p = np.asarray(points, dtype=np.float64)
-    return half_extent - np.maximum(np.abs(p[..., 0]), np.abs(p[..., 1]))
+    """Signed distance (...,) from ``points`` to the arena walls: exact inside, negative outside."""
+    return geometry.wall_distance(np.asarray(points, dtype=np.float64), half_extent)
 
 
 def clearance(points, half_extent: float, kind, pos, yaw, size) -> np.ndarray:
@@ -66,11 +55,8 @@ def clearance(points, half_extent: float, kind, pos, yaw, size) -> np.ndarray:
     or outside the arena. A disc robot of radius ``r`` centred at ``p`` is
     collision-free iff ``clearance(p) >= r``.
     """
-    walls = wall_sdf(points, half_extent)
-    kind, pos, yaw, size = _as_layout(kind, pos, yaw, size)
-    if kind.size == 0:
-        return walls
-    return np.minimum(walls, obstacle_sdf(points, kind, pos, yaw, size).min(axis=-1))
+    return geometry.surface_distance(np.asarray(points, dtype=np.float64), half_extent,
+                                     *as_geometry(kind, pos, yaw, size))
 
 
 @dataclass(frozen=True)

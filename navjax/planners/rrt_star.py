@@ -12,7 +12,9 @@ import math
 
 import numpy as np
 
-from .grid import clearance
+from navjax.world.geometry import surface_distance
+
+from .grid import as_geometry
 from .result import PlanResult, dedupe, polyline_length
 
 
@@ -20,12 +22,12 @@ class _World:
     """Collision checker for a disc robot in a fixed layout."""
 
     def __init__(self, half_extent, kind, pos, yaw, size, robot_radius, edge_resolution):
-        self.args = (half_extent, kind, pos, yaw, size)
+        self.args = (half_extent, *as_geometry(kind, pos, yaw, size))
         self.r = robot_radius
         self.ds = edge_resolution
 
     def point_free(self, p) -> bool:
-        return bool(clearance(p, *self.args) >= self.r)
+        return bool(surface_distance(p, *self.args) >= self.r)
 
     def edges_free(self, a, bs) -> np.ndarray:
         """Whether each straight edge ``a -> bs[i]`` is collision-free, (M,)."""
@@ -35,7 +37,7 @@ class _World:
         t = np.linspace(0.0, 1.0, n)
         pts = a + t[None, :, None] * (bs - a)[:, None, :]  # (M, n, 2)
         margin = 0.5 * lengths / (n - 1)
-        return clearance(pts, *self.args).min(axis=1) >= self.r + margin
+        return surface_distance(pts, *self.args).min(axis=1) >= self.r + margin
 
 
 def rrt_star(half_extent: float, kind, pos, yaw, size, start_xy, goal_xy,

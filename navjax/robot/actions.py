@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from navjax.arrays import array_namespace
 from navjax.config import RobotConfig
 
 DISCRETE_ACTIONS = np.array([[0.3, -1.0], [0.3, -0.5], [1.0, 0.0], [0.3, 0.5], [0.3, 1.0]], np.float32)
@@ -19,12 +20,21 @@ def to_velocity(action: jax.Array, robot: RobotConfig) -> tuple[jax.Array, jax.A
     return v, a[..., 1] * robot.omega_max
 
 
+def from_velocity(v, omega, robot: RobotConfig):
+    """The action in [-1, 1]^2 whose `to_velocity` is (v, omega), clipped to [-1, 1]^2.
+
+    The inverse of `to_velocity` on its range; NumPy inputs give a NumPy array (host controllers),
+    JAX inputs a JAX array."""
+    xp = array_namespace(v, omega)
+    span = max(robot.v_max - robot.v_min, 1e-9)
+    forward = 2.0 * (xp.asarray(v) - robot.v_min) / span - 1.0
+    return xp.clip(xp.stack([forward, xp.asarray(omega) / robot.omega_max], axis=-1), -1.0, 1.0)
+
+
 def discrete_to_continuous(index: jax.Array, robot: RobotConfig) -> jax.Array:
     """The continuous action in [-1, 1]^2 that produces discrete action `index`'s (v, omega)."""
     fraction = jnp.asarray(DISCRETE_ACTIONS)[index]
-    v = fraction[..., 0] * robot.v_max
-    span = max(robot.v_max - robot.v_min, 1e-9)
-    return jnp.stack([2.0 * (v - robot.v_min) / span - 1.0, fraction[..., 1]], axis=-1)
+    return from_velocity(fraction[..., 0] * robot.v_max, fraction[..., 1] * robot.omega_max, robot)
 
 
 def to_wheel_speeds(v: jax.Array, omega: jax.Array, robot: RobotConfig) -> jax.Array:

@@ -19,6 +19,7 @@ import numpy as np
 from flax import struct
 
 from navjax.config import EnvConfig, LidarConfig
+from navjax.world.geometry import arena_walls
 from navjax.world.layout import Obstacles, shape_arrays
 
 _EPS = 1e-12
@@ -45,9 +46,9 @@ def beam_directions(lidar: LidarConfig) -> np.ndarray:
 def make_scene(config: EnvConfig, obstacles: Obstacles) -> RayScene:
     """The ray scene of one world: static walls plus this world's obstacle poses."""
     world = config.world
-    h, t, wh = world.half_extent, world.wall_thickness / 2, world.wall_height / 2
-    wall_center = np.array([[h + t, 0, wh], [-h - t, 0, wh], [0, h + t, wh], [0, -h - t, wh]], np.float32)
-    wall_half = np.array([[t, h + 2 * t, wh], [t, h + 2 * t, wh], [h + 2 * t, t, wh], [h + 2 * t, t, wh]], np.float32)
+    walls = arena_walls(world)
+    wall_center = np.array([wall.center for wall in walls], np.float32)
+    wall_half = np.array([wall.half for wall in walls], np.float32)
     is_box, size = shape_arrays(world)
     box_idx, cap_idx = np.flatnonzero(is_box), np.flatnonzero(~is_box)
     oh = world.obstacle_height / 2
@@ -56,7 +57,7 @@ def make_scene(config: EnvConfig, obstacles: Obstacles) -> RayScene:
     box_half = np.concatenate([wall_half, np.concatenate([size[box_idx], np.full((len(box_idx), 1), oh)], -1)])
     return RayScene(
         box_center=box_center,
-        box_yaw=jnp.concatenate([jnp.zeros(4), obstacles.yaw[box_idx]]),
+        box_yaw=jnp.concatenate([jnp.zeros(len(walls)), obstacles.yaw[box_idx]]),
         box_half=jnp.asarray(box_half, jnp.float32),
         capsule_xy=obstacles.pos[cap_idx],
         capsule_radius=jnp.asarray(size[cap_idx, 0]),

@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from navjax.config import EnvConfig
+from navjax.world.geometry import arena_walls
 
 ASSETS = Path(__file__).resolve().parents[2] / "assets"
 ROBOT_XML = ASSETS / "turtlebot3_burger.xml"
@@ -72,15 +73,9 @@ def build_spec(config: EnvConfig, lidar: bool = True) -> mujoco.MjSpec:
     body.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[size + 0.5, size + 0.5, 0.05],
                   material="floor", contype=0, conaffinity=0)
 
-    h, t, wh = world.half_extent, world.wall_thickness / 2, world.wall_height / 2
-    for name, pos, half in [
-        ("wall_east", [h + t, 0, wh], [t, h + 2 * t, wh]),
-        ("wall_west", [-h - t, 0, wh], [t, h + 2 * t, wh]),
-        ("wall_north", [0, h + t, wh], [h + 2 * t, t, wh]),
-        ("wall_south", [0, -h - t, wh], [h + 2 * t, t, wh]),
-    ]:
-        body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=half, material="wall",
-                      contype=0, conaffinity=0)
+    for wall in arena_walls(world):
+        body.add_geom(name=wall.name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(wall.center), size=list(wall.half),
+                      material="wall", contype=0, conaffinity=0)
 
     oh = world.obstacle_height / 2
     for i, obstacle in enumerate(world.obstacles):

@@ -15,6 +15,7 @@ import numpy as np
 from flax import struct
 
 from navjax.config import EnvConfig, WorldConfig
+from navjax.world import geometry
 
 CANDIDATES = 32
 """Start and goal candidates drawn per attempt; the first valid one is used."""
@@ -53,20 +54,13 @@ def shape_arrays(world: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
 def clearance(points: jax.Array, obstacles: Obstacles, world: WorldConfig) -> tuple[jax.Array, jax.Array]:
     """Distance (m) from points (..., 2) to the nearest wall face and to the nearest obstacle surface.
 
-    Negative inside an obstacle. Returns (wall_distance, obstacle_distance), each of shape (...).
+    Negative inside an obstacle. Returns (wall_distance, obstacle_distance), each of shape (...);
+    see `navjax.world.geometry`.
     """
-    h = world.half_extent
-    wall = h - jnp.max(jnp.abs(points), axis=-1)
-    if world.num_obstacles == 0:
-        return wall, jnp.full(wall.shape, jnp.inf)
+    points = jnp.asarray(points)
     is_box, size = shape_arrays(world)
-    rel = points[..., None, :] - obstacles.pos  # (..., K, 2)
-    c, s = jnp.cos(obstacles.yaw), jnp.sin(obstacles.yaw)
-    local = jnp.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], axis=-1)
-    q = jnp.abs(local) - size
-    box = jnp.linalg.norm(jnp.maximum(q, 0.0), axis=-1) + jnp.minimum(jnp.max(q, axis=-1), 0.0)
-    disc = jnp.linalg.norm(rel, axis=-1) - size[:, 0]
-    return wall, jnp.min(jnp.where(is_box, box, disc), axis=-1)
+    return (geometry.wall_distance(points, world.half_extent),
+            geometry.obstacle_distance(points, is_box, obstacles.pos, obstacles.yaw, size))
 
 
 def _place_obstacles(key: jax.Array, world: WorldConfig) -> Obstacles:

@@ -1,0 +1,94 @@
+"""The contract every learner implements, and the pieces of it the learners share.
+
+An `Agent` is a learner as pure functions over its own training state:
+
+    state = agent.init(key)                      # networks, optimisers, worlds, replay, PRNG key
+    state, metrics = agent.train_chunk(state)    # `steps_per_chunk` env steps and their updates
+    bundle = agent.policy(state)                 # the deterministic policy (a PolicyBundle)
+
+All three are traceable (no host side effects), so the host driver (`navjax.training`) can jit
+them, `vmap` them over K seeds' states, and shard the world axis over devices. `world_axis`
+says which leaves of the state carry worlds (or replay shards) on their leading axis: those are
+split across devices, the rest is replicated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+
+from navjax.agents.policy import PolicyBundle
+
+EPISODE_SUMS = ("episodes", "success", "return", "length")
+"""Chunk metrics that are sums over the episodes that ended (divided by `episodes` on the host)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Agent:
+    """A learner, as the host driver sees it."""
+
+    name: str
+    config: Any
+    env: Any
+    """The batched env the agent trains on."""
+    init: Callable[[jax.Array], Any]
+    """key -> training state."""
+    train_chunk: Callable[[Any], tuple[Any, dict]]
+    """state -> (state, metrics): `steps_per_chunk` env steps; metrics are scalars, the
+    `EPISODE_SUMS` summed over the chunk and the rest averaged (NaN where nothing happened)."""
+    policy: Callable[[Any], PolicyBundle]
+    """state -> the deterministic policy that state holds."""
+    steps_per_chunk: int
+    total_chunks: int
+    world_axis: Callable[[Any], Any]
+    """state -> a tree of bools, True where a leaf's leading axis is the world (or replay shard) axis."""
+    replay: Callable[[Any], Any] | None = None
+    """state -> its replay buffer, which checkpoints store as an item of its own (None: on-policy)."""
+    with_replay: Callable[[Any, Any], Any] | None = None
+    """(state, buffer) -> state holding that buffer."""
+
+
+def episode_metrics(info: dict) -> dict[str, jax.Array]:
+    """Sums over worlds of the episodes that ended this step (see `navjax.wrappers`)."""
+    if "episode" not in info:
+        zero = jnp.zeros(())
+        return {k: zero for k in EPISODE_SUMS}
+    ep = info["episode"]
+    done = ep["done"]
+    return {"episodes": jnp.sum(done), "success": jnp.sum(done * ep["success"]),
+            "return": jnp.sum(done * ep["return"]), "length": jnp.sum(done * ep["length"])}
+
+
+def reduce_chunk(metrics: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """Per-iteration metrics of a chunk -> one scalar each: episode sums add up, every other metric
+    is the mean of its non-NaN entries (a loss is NaN in iterations that did not compute it)."""
+    return {k: jnp.sum(v) if k in EPISODE_SUMS else jnp.nanmean(v) for k, v in metrics.items()}
+
+
+def check_positive(config: Any, *names: str) -> None:
+    """One-line ValueError naming the first of `names` that is below 1."""
+    for name in names:
+        value = getattr(config, name)
+        if value < 1:
+            raise ValueError(f"{name.replace('_', '-')}={value}; must be >= 1")
+
+
+def check_divisible(config: Any, devices: int, *names: str) -> None:
+    for name in names:
+        value = getattr(config, name)
+        if value % devices:
+            raise ValueError(f"{name.replace('_', '-')}={value} does not divide by the {devices} devices")
+
+
+def leading_axis_is_worlds(tree: Any) -> Any:
+    """`world_axis` for a subtree whose every array has worlds first (zero-size and scalar leaves
+    excepted: those stay replicated, e.g. an empty scenario's (N, 0, 2) obstacles)."""
+    return jax.tree.map(lambda x: len(jnp.shape(x)) > 0 and math.prod(jnp.shape(x)) > 0, tree)
+
+
+def replicated(tree: Any) -> Any:
+    return jax.tree.map(lambda _: False, tree)

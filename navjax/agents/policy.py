@@ -1,0 +1,209 @@
+"""The one policy artifact, `PolicyBundle`, and the one registry of policy network kinds.
+
+A learner's `policy(state)` returns a `PolicyBundle`: the network spec, its parameters, the
+observation normaliser and the observation and action layouts. Checkpoints store it, the
+evaluator plays it, `navjax.inference` loads it and `jax.export` exports it; all of them call
+`bundle.act(obs)`, which runs the same flax module the learner trained.
+
+A network kind is registered once, in `POLICY_KINDS`: how to build its module from a
+`NetworkSpec` and how to read the deterministic action from that module's output. The learners
+build their actor through `build_module(spec)`, so a new kind (a CNN encoder, a discrete argmax
+head) is added here and nowhere else.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, NamedTuple
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from navjax.agents import normalizer as norm_lib
+from navjax.agents.networks import LOG_STD_MAX, LOG_STD_MIN, DeterministicActor, TanhGaussianActor
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkSpec:
+    """What it takes to rebuild a policy network: its kind, sizes and kind-specific options."""
+
+    kind: str
+    hidden: tuple[int, ...]
+    observation_size: int
+    action_size: int
+    normalize_obs: bool = False
+    options: tuple[tuple[str, Any], ...] = ()
+    """Kind-specific settings as (name, value) pairs, e.g. the log-std bounds of a Gaussian head."""
+
+    def option(self, name: str, default: Any = None) -> Any:
+        return dict(self.options).get(name, default)
+
+    def to_json(self) -> dict:
+        return {"kind": self.kind, "hidden": list(self.hidden), "observation_size": self.observation_size,
+                "action_size": self.action_size, "normalize_obs": self.normalize_obs,
+                "options": {k: v for k, v in self.options}}
+
+    @classmethod
+    def from_json(cls, data: dict) -> "NetworkSpec":
+        return cls(kind=str(data["kind"]), hidden=tuple(int(h) for h in data["hidden"]),
+                   observation_size=int(data["observation_size"]), action_size=int(data["action_size"]),
+                   normalize_obs=bool(data.get("normalize_obs", False)),
+                   options=tuple(sorted((data.get("options") or {}).items())))
+
+
+class PolicyKind(NamedTuple):
+    """A registered network kind."""
+
+    build: Callable[[NetworkSpec], nn.Module]
+    """spec -> the flax module the learner trains (and inference re-creates)."""
+    act: Callable[[nn.Module, Any, jax.Array], jax.Array]
+    """(module, params, normalised obs (N, O)) -> deterministic action (N, A)."""
+
+
+POLICY_KINDS: dict[str, PolicyKind] = {
+    # TD3 / DDPG: tanh(MLP(obs)).
+    "deterministic_tanh_mlp": PolicyKind(
+        build=lambda s: DeterministicActor(hidden=s.hidden, action_size=s.action_size),
+        act=lambda module, params, obs: module.apply(params, obs)),
+    # SAC / PPO: a tanh-squashed Gaussian; the deterministic action is tanh(mean).
+    "tanh_gaussian_mlp": PolicyKind(
+        build=lambda s: TanhGaussianActor(hidden=s.hidden, action_size=s.action_size,
+                                          log_std_min=s.option("log_std_min", LOG_STD_MIN),
+                                          log_std_max=s.option("log_std_max", LOG_STD_MAX)),
+        act=lambda module, params, obs: module.deterministic(params, obs)),
+}
+
+
+def register_policy_kind(kind: str, build: Callable[[NetworkSpec], nn.Module],
+                         act: Callable[[nn.Module, Any, jax.Array], jax.Array]) -> None:
+    """Add a network kind; learners and inference then build it through `build_module`."""
+    POLICY_KINDS[kind] = PolicyKind(build, act)
+
+
+def policy_kind(kind: str) -> PolicyKind:
+    if kind not in POLICY_KINDS:
+        raise ValueError(f"policy network kind {kind!r}; known kinds: {', '.join(sorted(POLICY_KINDS))}")
+    return POLICY_KINDS[kind]
+
+
+def build_module(spec: NetworkSpec) -> nn.Module:
+    return policy_kind(spec.kind).build(spec)
+
+
+# -- layouts ----------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class ObservationLayout:
+    """Named slices `(name, start, stop)` of the observation vector and how each is scaled."""
+
+    size: int
+    slices: tuple[tuple[str, int, int], ...] = ()
+    scaling: str = ""
+    lidar_fov: float | None = None
+    lidar_range_max: float | None = None
+
+    def to_json(self) -> dict:
+        return {"size": self.size, **{name: [a, b] if b - a > 1 else a for name, a, b in self.slices},
+                "scaling": self.scaling, "lidar_fov": self.lidar_fov, "lidar_range_max": self.lidar_range_max}
+
+
+@dataclasses.dataclass(frozen=True)
+class ActionLayout:
+    """A continuous action in [-1, 1]^size and the physical command each entry maps to."""
+
+    size: int
+    names: tuple[str, ...] = ()
+    low: tuple[float, ...] = ()
+    high: tuple[float, ...] = ()
+    """Physical values at action -1 and +1 (e.g. m/s and rad/s for (v, omega))."""
+
+    def to_json(self) -> dict:
+        out = {"size": self.size, "range": [-1.0, 1.0]}
+        for name, lo, hi in zip(self.names, self.low, self.high):
+            out[name] = {"at_minus_1": lo, "at_plus_1": hi}
+        return out
+
+
+def layouts_of(env: Any) -> tuple[ObservationLayout, ActionLayout]:
+    """The layouts of a navjax env (or of the navjax env inside a batched one); sizes only for
+    other brax envs."""
+    inner = getattr(env, "env", env)
+    config = getattr(inner, "config", None)
+    lidar = getattr(config, "lidar", None)
+    obs_size, action_size = int(env.observation_size), int(env.action_size)
+    if lidar is None or lidar.num_rays + 4 != obs_size:
+        return ObservationLayout(obs_size), ActionLayout(action_size)
+    rays, robot = lidar.num_rays, config.robot
+    observation = ObservationLayout(
+        size=obs_size,
+        slices=(("lidar", 0, rays), ("goal_distance", rays, rays + 1), ("heading_error", rays + 1, rays + 2),
+                ("previous_v", rays + 2, rays + 3), ("previous_omega", rays + 3, rays + 4)),
+        scaling="lidar / range_max, goal distance / arena diagonal (clipped to 1), heading error / pi, "
+                "previous v / v_max, previous omega / omega_max",
+        lidar_fov=float(lidar.fov), lidar_range_max=float(lidar.range_max))
+    action = ActionLayout(size=action_size, names=("v", "omega"), low=(robot.v_min, -robot.omega_max),
+                          high=(robot.v_max, robot.omega_max))
+    return observation, action
+
+
+# -- the bundle -------------------------------------------------------------------------------------
+
+
+@struct.dataclass
+class PolicyBundle:
+    """A deterministic policy: `bundle.act(obs (N, O)) -> action (N, A)` in [-1, 1]^A.
+
+    `params` and `normalizer` are arrays (a pytree); the spec and layouts are static, so a
+    bundle passed into a jitted function compiles once per network spec."""
+
+    params: Any
+    normalizer: norm_lib.Normalizer
+    network: NetworkSpec = struct.field(pytree_node=False)
+    observation: ObservationLayout = struct.field(pytree_node=False)
+    action: ActionLayout = struct.field(pytree_node=False)
+
+    def act(self, obs: jax.Array) -> jax.Array:
+        norm = self.normalizer if self.network.normalize_obs else None
+        module = build_module(self.network)
+        return policy_kind(self.network.kind).act(module, self.params, norm_lib.apply(norm, obs))
+
+    def meta(self) -> dict:
+        """JSON description (what checkpoints store beside the arrays)."""
+        return {"network": self.network.to_json(), "observation_layout": self.observation.to_json(),
+                "action_layout": self.action.to_json()}
+
+
+def template(network: NetworkSpec, observation: ObservationLayout | None = None,
+             action: ActionLayout | None = None) -> PolicyBundle:
+    """A zero-valued bundle of the right shapes (what a checkpoint restore fills)."""
+    module = build_module(network)
+    shapes = jax.eval_shape(module.init, jax.random.PRNGKey(0), jnp.zeros((1, network.observation_size)))
+    return PolicyBundle(params=jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes),
+                        normalizer=norm_lib.init(network.observation_size), network=network,
+                        observation=observation or ObservationLayout(network.observation_size),
+                        action=action or ActionLayout(network.action_size))
+
+
+def layouts_from_json(observation: dict | None, action: dict | None, network: NetworkSpec
+                      ) -> tuple[ObservationLayout, ActionLayout]:
+    """Inverse of the layouts' `to_json` (for bundles restored from a checkpoint)."""
+    observation = observation or {}
+    reserved = {"size", "scaling", "lidar_fov", "lidar_range_max"}
+    slices = []
+    for name, where in observation.items():
+        if name in reserved:
+            continue
+        start, stop = (where[0], where[1]) if isinstance(where, list) else (where, where + 1)
+        slices.append((name, int(start), int(stop)))
+    obs = ObservationLayout(size=network.observation_size, slices=tuple(sorted(slices, key=lambda s: s[1])),
+                            scaling=observation.get("scaling", ""), lidar_fov=observation.get("lidar_fov"),
+                            lidar_range_max=observation.get("lidar_range_max"))
+    action = action or {}
+    names = tuple(k for k, v in action.items() if isinstance(v, dict))
+    act = ActionLayout(size=network.action_size, names=names,
+                       low=tuple(float(action[n]["at_minus_1"]) for n in names),
+                       high=tuple(float(action[n]["at_plus_1"]) for n in names))
+    return obs, act

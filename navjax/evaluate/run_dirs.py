@@ -1,0 +1,50 @@
+"""Evaluation of a run directory's checkpoint (`python -m navjax.evaluate RUN_DIR`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Sequence
+
+from navjax.env import NavEnv
+from navjax.evaluate.held_out import Evaluation, evaluate
+
+
+def env_for_run(meta: dict, scenario: str | None = None) -> NavEnv:
+    """The env a checkpoint was trained on (its meta's `env` spec), optionally on another scenario."""
+    from navjax.env import make_env
+
+    spec = dict(meta.get("env") or {})
+    name = scenario or spec.get("scenario")
+    if name is None:
+        raise ValueError("the checkpoint does not name its scenario; pass --scenario")
+    overrides = {k: spec[k] for k in ("dynamics", "observation") if spec.get(k)}
+    env = make_env(name, **overrides)
+    if env.observation_size != meta["observation_size"]:
+        raise ValueError(f"scenario {name!r} gives {env.observation_size} observations; "
+                         f"the policy takes {meta['observation_size']}")
+    return env
+
+
+def evaluate_run(run_dir: str | Path, scenario: str | None = None, episodes: int = 1000, seed: int = 0, *,
+                 targets: Sequence | None = None, per_target: int = 25, json_path: str | Path | None = None,
+                 plot_path: str | Path | None = None, plot_episodes: int = 6, spl: bool = True) -> Evaluation:
+    """Evaluate a run directory's (or checkpoint folder's) latest policy; optionally write the
+    summary as JSON and a trajectory plot as PNG."""
+    from navjax.inference import load_policy
+
+    policy = load_policy(run_dir)
+    env = env_for_run(policy.meta, scenario)
+    result = evaluate(env, policy, episodes, seed, targets=targets, per_target=per_target, spl=spl,
+                      record=plot_path is not None, name=policy.algorithm)
+    result.summary = {"run_dir": str(run_dir), "checkpoint_step": policy.step, "scenario": scenario or
+                      policy.meta.get("env", {}).get("scenario"), "seed": seed, **result.summary}
+    if json_path:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps(result.to_json(), indent=2))
+    if plot_path:
+        from navjax.evaluate.plots import plot_trajectories
+
+        plot_trajectories({result.name: result.episodes}, env.config, plot_path, episodes=plot_episodes,
+                          title=f"{result.name} on {result.summary['scenario']} (held-out worlds)")
+    return result

@@ -1,0 +1,232 @@
+"""The host driver that runs any `Agent` (`navjax.agents.base`): `train(agent, ...)`.
+
+It owns the run directory (`config.json`, `metrics.csv`, TensorBoard events, orbax checkpoints
+in `checkpoints/`, `eval.json`), calls the compiled chunk in a loop, validates and keeps each
+seed's best policy, checkpoints, stops cleanly on Ctrl-C and evaluates on held-out worlds at the
+end. It never touches the learning itself. Each step of that is one small function below.
+
+A resumed run cuts `metrics.csv` back to the restored step and continues, reproducing the
+uninterrupted run exactly (the replay buffer is checkpointed too unless `save_buffer=False`; a
+run resumed without it collects `warmup_steps` of fresh transitions before updating again).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+
+from navjax import checkpoint as ckpt
+from navjax.agents.base import Agent
+from navjax.agents.policy import PolicyBundle
+from navjax.env import NavEnv
+from navjax.training import rundir
+from navjax.training.logbook import MetricsLog, chunk_rows
+from navjax.training.program import Program, stack, unstack
+from navjax.training.summary import combine_seeds, format_seeds
+
+
+@dataclasses.dataclass
+class Selection:
+    """One seed's best policy so far by validation success (None until validated)."""
+
+    score: float | None = None
+    env_steps: int | None = None
+    bundle: PolicyBundle | None = None
+
+    def offer(self, score: float, env_steps: int, bundle: PolicyBundle) -> None:
+        if self.score is None or score > self.score:
+            self.score, self.env_steps, self.bundle = score, env_steps, bundle
+
+
+@dataclasses.dataclass
+class Run:
+    """What the loop carries between chunks."""
+
+    program: Program
+    state: Any
+    chunk: int
+    selections: list[Selection]
+    seeds: list[int]
+
+    @property
+    def env_steps(self) -> int:
+        return self.chunk * self.program.agent.steps_per_chunk
+
+    def chosen(self) -> list[PolicyBundle]:
+        """Each seed's best validated policy, or its current one where none was validated."""
+        current = self.program.policies(self.state)
+        return [s.bundle if s.bundle is not None else c for s, c in zip(self.selections, current)]
+
+
+def navjax_env(agent: Agent) -> NavEnv | None:
+    """The navjax env inside the agent's batched env (held-out worlds need one), or None."""
+    inner = getattr(agent.env, "env", None)
+    return inner if isinstance(inner, NavEnv) else None
+
+
+def is_writer() -> bool:
+    """Only process 0 writes files in a multi-process run."""
+    return jax.process_index() == 0
+
+
+def start_run_dir(run_dir: Path | None, agent: Agent, resume: bool, header: dict) -> dict | None:
+    """Check (and for a fresh run, create) the run directory; return the saved config when resuming."""
+    if run_dir is None:
+        if resume:
+            raise rundir.RunError("--resume needs --run-dir")
+        return None
+    saved = rundir.prepare(run_dir, agent.name, resume)
+    if saved is None and is_writer():
+        rundir.write_config(run_dir, {**header, "learner": rundir.to_json(agent.config)})
+    return saved
+
+
+def checkpoint_meta(run: Run, header: dict) -> dict:
+    bundle = run.chosen()[0]
+    agent = run.program.agent
+    return {**header, **bundle.meta(), "observation_size": agent.env.observation_size,
+            "action_size": agent.env.action_size, "seeds": len(run.seeds),
+            "validation_success": [s.score for s in run.selections],
+            "selected_env_steps": [s.env_steps for s in run.selections]}
+
+
+def save(run: Run, mngr, header: dict, save_buffer: bool) -> None:
+    if mngr is None:
+        return
+    agent = run.program.agent
+    split = agent.replay is not None
+    buffer = agent.replay(run.state) if split and save_buffer else None
+    state = agent.with_replay(run.state, None) if split else run.state
+    ckpt.save(mngr, run.env_steps, state, stack(run.chosen()), checkpoint_meta(run, header), buffer)
+
+
+def restore(run: Run, mngr, run_dir: Path, save_buffer: bool) -> Run:
+    """The latest checkpoint's state, chunk and policy selections."""
+    agent = run.program.agent
+    split = agent.replay is not None
+    buffer_like = agent.replay(run.state) if split and save_buffer else None
+    state_like = agent.with_replay(run.state, None) if split else run.state
+    step, restored, buffer = ckpt.restore_training(mngr, state_like, buffer_like)
+    if split:
+        restored = agent.with_replay(restored, buffer if buffer is not None else agent.replay(run.state))
+    run.state = run.program.place(restored)
+    run.chunk = step // agent.steps_per_chunk
+    _, meta = ckpt.read_meta(run_dir, step)
+    scores, steps = meta.get("validation_success") or [], meta.get("selected_env_steps") or []
+    if any(score is not None for score in scores):
+        stored = unstack(ckpt.restore_policy(run_dir, stack(run.program.policies(run.state)), step), len(run.seeds))
+        run.selections = [Selection(score, at, bundle if score is not None else None)
+                          for score, at, bundle in zip(scores, steps, stored)]
+    return run
+
+
+def validate(run: Run, env: NavEnv, episodes: int, seed: int) -> list[float]:
+    """Score each seed's current policy on the validation worlds and keep the best one."""
+    from navjax.evaluate import evaluate
+
+    scores = []
+    for selection, bundle in zip(run.selections, run.program.policies(run.state)):
+        score = evaluate(env, bundle, episodes, seed, spl=False, timing=False, record=False,
+                         validation=True).summary["success_rate"]
+        selection.offer(score, run.env_steps, bundle)
+        scores.append(score)
+    return scores
+
+
+def final_evaluation(run: Run, env: NavEnv, episodes: int, seed: int, seconds: float) -> dict:
+    """Each seed's chosen policy on the held-out worlds; one summary, or the seeds and their mean."""
+    from navjax.evaluate import evaluate_policy, format_summary
+
+    summaries = []
+    for selection, bundle, value in zip(run.selections, run.chosen(), run.seeds):
+        summary = evaluate_policy(env, bundle, episodes, seed)
+        summaries.append({"seed": value, "env_steps": run.env_steps, "train_seconds": round(seconds, 1),
+                          "policy_env_steps": selection.env_steps or run.env_steps,
+                          "validation_success": selection.score, **summary})
+    if len(summaries) == 1:
+        print(format_summary(summaries[0]))
+        return summaries[0]
+    combined = combine_seeds(summaries)
+    print(format_seeds(combined))
+    return combined
+
+
+def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | None = None, resume: bool = False,
+          eval_episodes: int = 1000, checkpoint_every: int = 0, save_buffer: bool = True, progress: bool = True,
+          validation_episodes: int = 0, validate_every: int = 0, env_spec: dict | None = None) -> dict:
+    """Train `agent` to the end (or until Ctrl-C), checkpoint, evaluate; return the evaluation summary.
+
+    `seeds` learners train side by side in one program (seed values seed, seed+1, ...). With
+    `validation_episodes`, each seed's policy is scored every `validate_every` env steps (0: every
+    chunk) on validation worlds (a key stream disjoint from training's and the held-out one's);
+    the best-scoring policy so far is what checkpoints' `policy` item holds, what inference loads
+    and what the final held-out evaluation reports.
+    """
+    from tqdm import tqdm
+
+    env = navjax_env(agent)
+    if env is None and (eval_episodes or validation_episodes):
+        print("evaluation skipped: held-out worlds need a navjax env")
+        eval_episodes = validation_episodes = 0
+    run_dir = Path(run_dir) if run_dir else None
+    header = {"algorithm": agent.name, "seed": seed, "seeds": seeds, "env": env_spec or {},
+              "env_config": rundir.to_json(getattr(env, "config", None))}
+    saved = start_run_dir(run_dir, agent, resume, header)
+    program = Program(agent, seeds)
+    run = Run(program=program, state=program.init(seed), chunk=0, selections=[Selection() for _ in range(seeds)],
+              seeds=program.seed_values(seed))
+    mngr = ckpt.manager(run_dir) if run_dir is not None else None
+    if saved is not None:
+        run = restore(run, mngr, run_dir, save_buffer)
+    log = (MetricsLog(run_dir, run.env_steps if saved else None, tag_seeds=seeds > 1)
+           if run_dir is not None and is_writer() else None)
+    validate_chunks = max(1, validate_every // agent.steps_per_chunk) if validate_every else 1
+    save_chunks = max(1, checkpoint_every // agent.steps_per_chunk) if checkpoint_every else 0
+
+    interrupted = []
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
+    total = agent.total_chunks * agent.steps_per_chunk
+    bar = tqdm(total=total, initial=run.env_steps, unit="step", unit_scale=True,
+               disable=not progress or not is_writer(), dynamic_ncols=True)
+    start = time.time()
+    try:
+        while run.chunk < agent.total_chunks and not interrupted:
+            tick = time.time()
+            run.state, metrics = program.train_chunk(run.state)
+            metrics = jax.device_get(metrics)
+            run.chunk += 1
+            rate = seeds * agent.steps_per_chunk / (time.time() - tick)
+            rows = chunk_rows(metrics, run.env_steps, time.time() - start, rate, run.seeds)
+            if validation_episodes:
+                due = run.chunk % validate_chunks == 0 or run.chunk == agent.total_chunks
+                scores = validate(run, env, validation_episodes, seed) if due else [float("nan")] * seeds
+                for row, score in zip(rows, scores):
+                    row["validation_success"] = score
+            if log:
+                log.write(rows)
+            bar.update(agent.steps_per_chunk)
+            bar.set_postfix({"steps/s": f"{rate:,.0f}", "success": f"{rows[0]['episode_success']:.2f}",
+                             "return": f"{rows[0]['episode_return']:.1f}"}, refresh=False)
+            if save_chunks and run.chunk % save_chunks == 0 and run.chunk < agent.total_chunks:
+                save(run, mngr, header, save_buffer)
+    finally:
+        bar.close()
+        signal.signal(signal.SIGINT, previous)
+    save(run, mngr, header, save_buffer)
+    if log:
+        log.close()
+    if interrupted:
+        print(f"interrupted at {run.env_steps} steps; checkpoint saved, continue with --resume")
+        return {}
+    if eval_episodes <= 0:
+        return {}
+    summary = final_evaluation(run, env, eval_episodes, seed, time.time() - start)
+    if run_dir is not None and is_writer():
+        (run_dir / "eval.json").write_text(json.dumps(summary, indent=2))
+    return summary

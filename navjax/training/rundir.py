@@ -1,0 +1,58 @@
+"""Run directories: what a fresh run writes first and what a resumed run checks.
+
+Rules, so that bad input never corrupts a run:
+- a fresh run refuses a directory that already holds checkpoints (pass `--resume` or another dir);
+- `--resume` refuses a directory whose checkpoints belong to another algorithm or that has none;
+- a resumed run takes its configuration from `config.json`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+
+class RunError(ValueError):
+    """A bad run directory or flag: one line, raised before anything is written."""
+
+
+def to_json(obj: Any) -> Any:
+    """A config dataclass (nested) as JSON-ready values."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_json(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [to_json(x) for x in obj]
+    return obj
+
+
+def has_checkpoint(run_dir: Path) -> bool:
+    folder = run_dir / "checkpoints"
+    return folder.is_dir() and any(p.name.isdigit() for p in folder.iterdir())
+
+
+def read_config(run_dir: Path) -> dict | None:
+    path = run_dir / "config.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def prepare(run_dir: Path, algorithm: str, resume: bool) -> dict | None:
+    """Check the run dir against the request; return the saved config when resuming."""
+    saved = read_config(run_dir)
+    checkpointed = has_checkpoint(run_dir)
+    if saved is not None and saved.get("algorithm") != algorithm and (checkpointed or resume):
+        raise RunError(f"run dir {run_dir} holds a {saved.get('algorithm')!r} run, not {algorithm!r}; "
+                       f"choose another --run-dir")
+    if resume:
+        if not checkpointed or saved is None:
+            raise RunError(f"--resume: no checkpoint in {run_dir / 'checkpoints'}")
+        return saved
+    if checkpointed:
+        raise RunError(f"run dir {run_dir} already holds checkpoints; pass --resume or choose another --run-dir")
+    return None
+
+
+def write_config(run_dir: Path, config: dict) -> None:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps(config, indent=2))

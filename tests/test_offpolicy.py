@@ -1,0 +1,184 @@
+"""The off-policy learners' update rules and loop, checked against hand-computed values: TD3's
+target smoothing, policy delay and Polyak order, SAC's temperature, time-outs in the replay,
+logged losses, and what a resume keeps (OU noise, the best policy, warm-up without a buffer)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from learner_checks import check_resume_is_exact, metrics_rows
+
+import navjax
+from navjax.agents import ddpg, sac, td3
+from navjax.agents.base import reduce_chunk
+from navjax.agents.replay import Transition
+from navjax.training import train
+from navjax.training.program import Program
+
+SMALL = td3.TD3Config(num_envs=32, total_steps=32 * 40 * 4, warmup_steps=640, chunk_iterations=40,
+                      batch_size=64, buffer_capacity=8192, actor_hidden=(32, 32), critic_hidden=(32, 32))
+OBS, ACT = 44, 2
+
+
+def _batch(key, n: int = 64) -> Transition:
+    k = jax.random.split(key, 4)
+    return Transition(obs=jax.random.normal(k[0], (n, OBS)), action=jax.random.uniform(k[1], (n, ACT), minval=-1),
+                      reward=jax.random.normal(k[2], (n,)), discount=jnp.ones(n), next_obs=jax.random.normal(k[3], (n, OBS)))
+
+
+def _leaves_equal(a, b) -> bool:
+    return all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+
+def test_smoothing_noise_is_clipped_before_it_is_added():
+    config = dataclasses.replace(td3.TD3Config(), target_noise=100.0, target_noise_clip=0.3)
+    pi = jnp.linspace(-0.9, 0.9, 2000).reshape(-1, 2)
+    smoothed = np.asarray(td3.smoothed_target_action(pi, jax.random.PRNGKey(0), config))
+    offset = smoothed - np.clip(np.asarray(pi), -1, 1)
+    # With noise std 100 nearly every draw hits the clip: the offset is +-0.3, then the action is
+    # clipped to [-1, 1] (so near the bounds the offset can be smaller, never larger).
+    assert np.all(np.abs(offset) <= 0.3 + 1e-6)
+    inside = np.abs(np.asarray(pi)) < 0.7
+    assert np.mean(np.isclose(np.abs(offset[inside]), 0.3, atol=1e-6)) > 0.98  # |eps| < 0.3 has p = 0.0024
+    assert np.all(np.abs(smoothed) <= 1.0)
+    quiet = dataclasses.replace(config, target_noise=0.0)
+    np.testing.assert_array_equal(np.asarray(td3.smoothed_target_action(pi, jax.random.PRNGKey(0), quiet)), pi)
+
+
+def test_policy_delay_and_polyak_toward_the_updated_actor():
+    config = dataclasses.replace(td3.TD3Config(), actor_hidden=(16,), critic_hidden=(16,), policy_delay=2, tau=0.1)
+    learner = td3.make_learner(config, OBS, ACT)
+    update = jax.jit(learner.update)
+    state = learner.init(jax.random.PRNGKey(0))
+    # A target that differs from the online actor, so the Polyak average is visible.
+    state = state.replace(target_actor=jax.tree.map(lambda x: x + 0.5, state.target_actor))
+    history = [state]
+    losses = []
+    for i in range(4):
+        state, metrics = update(state, _batch(jax.random.PRNGKey(10 + i)), jax.random.PRNGKey(20 + i))
+        history.append(state)
+        losses.append(float(metrics["actor_loss"]))
+    for i in range(4):
+        before, after = history[i], history[i + 1]
+        assert not _leaves_equal(before.critic, after.critic)  # the critic learns at every step
+        if i % 2 == 0:  # updates 0 and 2: actor, then both targets toward the networks just updated
+            assert not _leaves_equal(before.actor, after.actor)
+            expected_actor = jax.tree.map(lambda t, a: 0.9 * t + 0.1 * a, before.target_actor, after.actor)
+            expected_critic = jax.tree.map(lambda t, c: 0.9 * t + 0.1 * c, before.target_critic, after.critic)
+            for got, want in ((after.target_actor, expected_actor), (after.target_critic, expected_critic)):
+                for x, y in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
+                    np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-6, atol=1e-7)
+            assert np.isfinite(losses[i])
+        else:  # delayed: actor and targets untouched, no actor loss to log
+            assert _leaves_equal(before.actor, after.actor)
+            assert _leaves_equal(before.target_actor, after.target_actor)
+            assert _leaves_equal(before.target_critic, after.target_critic)
+            assert np.isnan(losses[i])
+
+
+def test_logged_actor_loss_averages_only_steps_that_updated_the_actor():
+    metrics = {"actor_loss": jnp.array([[2.0], [jnp.nan], [4.0], [jnp.nan]]), "episodes": jnp.array([1.0, 0, 2, 0])}
+    reduced = reduce_chunk(metrics)
+    assert float(reduced["actor_loss"]) == 3.0  # not 1.5, the mean with the skipped steps as zeros
+    assert float(reduced["episodes"]) == 3.0
+
+
+@pytest.mark.parametrize("target_entropy, direction", [(-20.0, -1), (20.0, +1)])
+def test_sac_temperature_moves_toward_the_target_entropy(target_entropy, direction):
+    # The initial policy's entropy (about -1.2 nats at log-std -1.5 after the tanh) lies between
+    # the two targets: alpha must fall when the entropy is above its target and rise below it.
+    config = dataclasses.replace(sac.SACConfig(), actor_hidden=(16,), critic_hidden=(16,), init_alpha=0.1,
+                                 target_entropy=target_entropy, alpha_lr=0.01)
+    learner = sac.make_learner(config, OBS, ACT)
+    state = learner.init(jax.random.PRNGKey(0))
+    alphas = [float(jnp.exp(state.log_alpha))]
+    for i in range(5):
+        state, metrics = learner.update(state, _batch(jax.random.PRNGKey(i)), jax.random.PRNGKey(100 + i))
+        alphas.append(float(metrics["alpha"]))
+    assert all(np.sign(b - a) == direction for a, b in zip(alphas, alphas[1:])), alphas
+
+
+def test_time_outs_are_stored_with_discount_one_and_the_true_last_observation():
+    # 5-step (1 s) episodes in an empty arena with random actions: no robot can reach a wall or
+    # its goal in 0.22 m, so every episode ends by the time limit.
+    env = navjax.make_env("empty", time_limit=1.0)
+    config = dataclasses.replace(SMALL, num_envs=8, warmup_steps=8 * 20, chunk_iterations=20, buffer_capacity=1024)
+    program = Program(td3.make_agent(env, config))
+    state, metrics = program.train_chunk(program.init(0))
+    data = jax.device_get(state.buffer.data)
+    n = 20 * 8
+    obs, action = data.obs[0, :n].reshape(20, 8, OBS), data.action[0, :n].reshape(20, 8, ACT)
+    next_obs, discount = data.next_obs[0, :n].reshape(20, 8, OBS), data.discount[0, :n].reshape(20, 8)
+    assert float(metrics["episodes"]) == 4 * 8 and float(metrics["success"]) == 0.0
+    np.testing.assert_array_equal(discount, 1.0)  # time-outs bootstrap, and nothing terminated
+    robot = env.config.robot
+    ends = np.arange(20) % 5 == 4
+    # The stored next observation is the episode's own last one: it reports the command of the
+    # last action (previous v, omega entries), unlike the next episode's first observation.
+    v = robot.v_min + (action[..., 0] + 1) / 2 * (robot.v_max - robot.v_min)
+    np.testing.assert_allclose(next_obs[..., -2], v / robot.v_max, atol=1e-5)
+    np.testing.assert_allclose(next_obs[..., -1], action[..., 1], atol=1e-5)
+    assert np.all(np.any(next_obs[ends[:-1].nonzero()[0]] != obs[ends[:-1].nonzero()[0] + 1], axis=-1))
+    np.testing.assert_array_equal(next_obs[:-1][~ends[:-1]], obs[1:][~ends[:-1]])
+
+
+def test_ornstein_uhlenbeck_noise_continues_through_a_resume(tmp_path):
+    config = dataclasses.replace(ddpg.DDPGConfig(), **{f.name: getattr(SMALL, f.name)
+                                                        for f in dataclasses.fields(td3.TD3Config)
+                                                        if f.name not in ("exploration", "policy_delay", "target_noise",
+                                                                          "target_noise_clip", "num_critics")})
+    assert config.exploration == "ou"
+    assert len(check_resume_is_exact(ddpg.train, config, tmp_path)) == 4
+
+
+def test_best_policy_selection_survives_a_resume(tmp_path):
+    env = navjax.make_env("empty")
+    config = dataclasses.replace(SMALL, total_steps=32 * 40 * 6)
+    options = dict(seed=1, eval_episodes=50, validation_episodes=50, progress=False)
+    full = train(td3.make_agent(env, config), run_dir=tmp_path / "full", **options)
+    part = tmp_path / "part"
+    train(td3.make_agent(env, config), run_dir=part, checkpoint_every=32 * 40 * 3, **options)
+    # Cut back to the mid-run checkpoint, as if stopped there, and resume.
+    import shutil
+
+    shutil.rmtree(part / "checkpoints" / str(config.total_steps))
+    resumed = train(td3.make_agent(env, config), run_dir=part, resume=True, **options)
+    scores = [float(r["validation_success"]) for r in metrics_rows(tmp_path / "full")]
+    assert full["validation_success"] == max(scores)
+    for key in ("validation_success", "policy_env_steps", "success_rate", "collision_rate"):
+        assert resumed[key] == full[key], key
+    assert json.loads((part / "eval.json").read_text())["policy_env_steps"] == full["policy_env_steps"]
+
+
+def test_resume_without_a_saved_buffer_warms_up_again(tmp_path):
+    env = navjax.make_env("empty")
+    config = dataclasses.replace(SMALL, warmup_steps=32 * 40)  # exactly the first chunk
+    run = tmp_path / "run"
+    half = dataclasses.replace(config, total_steps=config.total_steps // 2)
+    train(td3.make_agent(env, half), run_dir=run, eval_episodes=0, progress=False, save_buffer=False)
+    train(td3.make_agent(env, config), run_dir=run, resume=True, eval_episodes=0, progress=False, save_buffer=False)
+    losses = [float(r["critic_loss"]) for r in metrics_rows(run)]
+    # chunk 1 warms up, chunk 2 trains; the resume starts with an empty buffer, so chunk 3 warms
+    # up again instead of sampling empty rows, and chunk 4 trains.
+    assert np.isnan(losses[0]) and np.isfinite(losses[1]) and np.isnan(losses[2]) and np.isfinite(losses[3]), losses
+
+
+def test_validation_compiles_its_rollout_once():
+    from navjax.evaluate import episodes, evaluate
+
+    env = navjax.make_env("empty")
+    program = Program(td3.make_agent(env, SMALL))
+    state = program.init(0)
+    first = program.policies(state)[0]
+    state, _ = program.train_chunk(state)
+    second = program.policies(state)[0]
+    evaluate(env, first, 16, 0, spl=False, timing=False, record=False, validation=True)
+    compiled = episodes._scan._cache_size()
+    score = evaluate(env, second, 16, 0, spl=False, timing=False, record=False, validation=True)
+    assert episodes._scan._cache_size() == compiled  # a new policy of the same network: no recompile
+    assert 0.0 <= score.summary["success_rate"] <= 1.0
