@@ -65,27 +65,25 @@ def fresh_policy(hidden: list[int], obs_size: int = 44, action_size: int = 2, se
     import jax.numpy as jnp
 
     from navjax.agents.normalizer import Normalizer
-    from navjax.inference import Policy, PolicySpec, policy_module, policy_template
+    from navjax.agents.policy import NetworkSpec, build_module, template
+    from navjax.inference import Policy
 
-    meta = {"algorithm": "td3", "observation_size": obs_size, "action_size": action_size,
-            "network": {"kind": "deterministic_tanh_mlp", "hidden": hidden, "normalize_obs": True}}
-    spec = PolicySpec(algorithm="td3", kind="deterministic_tanh_mlp", network=meta["network"],
-                      observation_size=obs_size, action_size=action_size, normalize_obs=True, step=0, meta=meta)
-    params = policy_module(spec).init(jax.random.PRNGKey(seed), jnp.zeros((1, obs_size)))
+    spec = NetworkSpec(kind="deterministic_tanh_mlp", hidden=tuple(hidden), observation_size=obs_size,
+                       action_size=action_size, normalize_obs=True)
+    params = build_module(spec).init(jax.random.PRNGKey(seed), jnp.zeros((1, obs_size)))
     rng = np.random.default_rng(seed)
     norm = Normalizer(mean=jnp.asarray(rng.uniform(0, 1, obs_size), jnp.float32),
                       var=jnp.asarray(rng.uniform(0.05, 0.5, obs_size), jnp.float32), count=jnp.array(1e6))
-    assert jax.tree.structure(policy_template(spec)["params"]) == jax.tree.structure(params)
-    return Policy(spec, {"params": params, "normalizer": norm}, "fresh init")
+    return Policy(template(spec).replace(params=params, normalizer=norm), {"algorithm": "td3"}, source="fresh init")
 
 
 def torch_model(policy):
     """Eager PyTorch module computing exactly `policy`'s function, weights copied from JAX."""
     import torch
 
-    if policy.spec.kind != "deterministic_tanh_mlp":
-        raise SystemExit(f"error: PyTorch twin implemented for deterministic_tanh_mlp, not {policy.spec.kind}")
-    params = policy.item["params"]["params"]
+    if policy.network.kind != "deterministic_tanh_mlp":
+        raise SystemExit(f"error: PyTorch twin implemented for deterministic_tanh_mlp, not {policy.network.kind}")
+    params = policy.bundle.params["params"]
     mlp = params["MLP_0"]
     layers: list[torch.nn.Module] = []
     count = len(mlp)
@@ -100,8 +98,8 @@ def torch_model(policy):
         if i < count - 1:
             layers.append(torch.nn.ReLU())
     layers.append(torch.nn.Tanh())
-    norm = policy.item["normalizer"]
-    use_norm = policy.spec.normalize_obs
+    norm = policy.bundle.normalizer
+    use_norm = policy.network.normalize_obs
     mean = torch.from_numpy(np.asarray(norm.mean, np.float32).copy())
     std = torch.from_numpy(np.sqrt(np.asarray(norm.var, np.float32) + 1e-8).astype(np.float32))
 
@@ -193,7 +191,7 @@ def main(argv: list[str] | None = None) -> dict:
                         for p in passes for n in p if n.startswith("PyTorch"))
     jax_row = rows[0]
     result = {
-        "policy": repr(policy), "hidden": policy.spec.network.get("hidden"), "observation_size": o,
+        "policy": repr(policy), "hidden": list(policy.network.hidden), "observation_size": o,
         "jax_cpu_dispatch": "async" if args.async_dispatch else "sync (low_latency_cpu)",
         "rows": rows, "passes": [list(p.values()) for p in passes], "single_speedup_vs_torch": speedup, "batch_speedup_vs_torch": batch_speedup,
         "max_abs_diff_vs_torch": max_diff, "target_single_us": TARGET_US, "target_speedup": TARGET_SPEEDUP,

@@ -25,6 +25,14 @@ small CPU expect no speed-up from 2 of them: it measures the data-parallel overh
 
     python benchmarks/train_throughput.py [--algos td3 ddpg] [--envs 128 512 2048] [--iterations 20]
         [--repeats 3] [--devices 1 2] [--scenario arena] [--compile-workers 2] [--json PATH]
+
+`--seeds 1 4 8` measures something else instead: every learner (TD3, DDPG, SAC, PPO) with its own
+default config (warm-up 0), K seeds trained side by side in one program (`vmap` over the agent
+state, as `train/*.py --seeds K` runs them), reported as env steps/s per seed and in total, each
+the median of `--repeats` timed chunks of `--iterations` iterations (PPO: iterations of
+`unroll_length` steps) after one warm-up chunk; compile is excluded and reported.
+
+    python benchmarks/train_throughput.py --seeds 1 4 8 [--learners td3 ddpg sac ppo] [--json PATH]
 """
 
 from __future__ import annotations
@@ -58,6 +66,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--compile-workers", type=int, default=min(4, os.cpu_count() or 1),
                         help="configs initialised and compiled in parallel before any is timed")
     parser.add_argument("--json", default="", help="write all results to this file")
+    parser.add_argument("--seeds", nargs="+", type=int, default=[],
+                        help="seed counts K: measure each learner's K-seed program instead of the table above")
+    parser.add_argument("--learners", nargs="+", default=["td3", "ddpg", "sac", "ppo"],
+                        choices=["td3", "ddpg", "sac", "ppo"], help="learners of the --seeds measurement")
     parser.add_argument("--compile-cache", default="", help=argparse.SUPPRESS)
     parser.add_argument("--no-xla-flops", dest="xla_flops", action="store_false", help=argparse.SUPPRESS)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -156,16 +168,19 @@ def prepare_config(algo: str, num_envs: int, args) -> dict:
     import jax
 
     import navjax
-    from navjax.agents import offpolicy, td3
+    from navjax.agents import td3
+    from navjax.training.program import Program
 
     config = _config(algo, num_envs, args.iterations)
     tick = time.perf_counter()
-    algorithm, vec = offpolicy.make_algorithm(algo, navjax.make_env(args.scenario), config, td3.make_learner)
-    state = algorithm.init(jax.random.PRNGKey(0))
+    agent = td3.make_agent(navjax.make_env(args.scenario), config, name=algo)
+    vec = agent.env
+    program = Program(agent)
+    state = program.init(0)
     jax.block_until_ready(state)
     init_s = time.perf_counter() - tick
     tick = time.perf_counter()
-    compiled = algorithm.run_chunk.lower(state).compile()
+    compiled = program.train_chunk.lower(state).compile()
     compile_s = time.perf_counter() - tick
     return {"algo": algo, "num_envs": num_envs, "config": config, "state": state, "compiled": compiled,
             "obs_size": vec.observation_size, "action_size": vec.action_size, "init_s": init_s,
@@ -303,8 +318,53 @@ def _use_compile_cache(path: str) -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
+def measure_seeds(args) -> dict:
+    """Env steps/s of each learner's default config with K seeds in one program."""
+    import jax
+
+    import navjax
+    from navjax.agents import ddpg, ppo, sac, td3
+    from navjax.training.program import Program
+
+    modules = {"td3": (td3, td3.TD3Config), "ddpg": (ddpg, ddpg.DDPGConfig), "sac": (sac, sac.SACConfig),
+               "ppo": (ppo, ppo.PPOConfig)}
+    rows = []
+    for name in args.learners:
+        module, config_cls = modules[name]
+        overrides = {"chunk_iterations": args.iterations} if name == "ppo" else {
+            "chunk_iterations": args.iterations, "warmup_steps": 0}
+        config = dataclasses.replace(config_cls(), **overrides)
+        agent = module.make_agent(navjax.make_env(args.scenario), config)
+        for k in args.seeds:
+            tick = time.perf_counter()
+            program = Program(agent, k)
+            state = program.init(0)
+            compiled = program.train_chunk.lower(state).compile()
+            compile_s = time.perf_counter() - tick
+            median, times, state = _time_calls(compiled, state, args.repeats)
+            del state
+            per_seed = agent.steps_per_chunk / median
+            rows.append({"learner": name, "seeds": k, "num_envs": config.num_envs, "chunk_s": median,
+                         "chunk_times": times, "compile_s": round(compile_s, 1), "steps_per_s_per_seed": per_seed,
+                         "steps_per_s_total": per_seed * k})
+            print(f"  {name:<5} K={k}: {per_seed:>10,.0f} env steps/s per seed, {per_seed * k:>10,.0f} in total "
+                  f"(compile {compile_s:.0f} s)", file=sys.stderr, flush=True)
+    print(f"\n{'learner':<8}{'K':>3}{'worlds/seed':>12}{'steps/s per seed':>18}{'steps/s total':>15}{'vs K=1':>8}")
+    for r in rows:
+        base = next(b for b in rows if b["learner"] == r["learner"] and b["seeds"] == min(args.seeds))
+        print(f"{r['learner']:<8}{r['seeds']:>3}{r['num_envs']:>12}{r['steps_per_s_per_seed']:>18,.0f}"
+              f"{r['steps_per_s_total']:>15,.0f}{r['steps_per_s_total'] / base['steps_per_s_total']:>8.2f}")
+    return {"devices": len(jax.devices()), "scenario": args.scenario, "iterations": args.iterations,
+            "repeats": args.repeats, "seeds": rows}
+
+
 def main() -> None:
     args = _parser().parse_args()
+    if args.seeds:
+        result = measure_seeds(args)
+        if args.json:
+            Path(args.json).write_text(json.dumps(result, indent=2))
+        return
     if args.child:
         _use_compile_cache(args.compile_cache)
         result = measure_here(args)

@@ -44,6 +44,7 @@ import navjax  # noqa: F401  (first: restores jax.device_put_replicated for brax
 from brax.envs.base import Env, State
 from flax import linen as nn
 from navjax.agents import ppo
+from navjax.training.program import Program
 from navjax.evaluate import evaluate_policy
 from navjax.wrappers import VecEnv
 
@@ -109,19 +110,20 @@ def nav_training_wrapper(env, episode_length=None, action_repeat=1, randomizatio
 
 def run_navjax(env, config: ppo.PPOConfig, seed: int) -> tuple[dict, callable]:
     start = time.time()
-    algorithm, _ = ppo.make_algorithm(env, config)
-    state = algorithm.init(jax.random.PRNGKey(seed))
+    agent = ppo.make_agent(env, config)
+    program = Program(agent)
+    state = program.init(seed)
     marks = []
-    for _ in range(algorithm.total_chunks):
-        state, metrics = algorithm.run_chunk(state)
+    for _ in range(agent.total_chunks):
+        state, metrics = program.train_chunk(state)
         jax.block_until_ready(metrics)
         marks.append(time.time())
     wall = time.time() - start
-    steps = algorithm.total_chunks * algorithm.steps_per_chunk
-    steady = (steps - algorithm.steps_per_chunk) / (marks[-1] - marks[0]) if len(marks) > 1 else float("nan")
-    item = algorithm.policy(state)
+    steps = agent.total_chunks * agent.steps_per_chunk
+    steady = (steps - agent.steps_per_chunk) / (marks[-1] - marks[0]) if len(marks) > 1 else float("nan")
+    bundle = program.policies(state)[0]
     return {"env_steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "steady_steps_per_s": steady}, \
-        lambda obs: algorithm.act(item, obs)
+        bundle
 
 
 def run_brax(env, config: ppo.PPOConfig, seed: int, total_steps: int) -> tuple[dict, callable]:

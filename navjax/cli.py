@@ -43,6 +43,12 @@ class RunArgs:
     """Keep the replay buffer in checkpoints (needed for an exact --resume)."""
     progress: bool = True
     """Show the progress bar."""
+    coordinator: str = ""
+    """HOST:PORT of process 0 for a multi-process run (`jax.distributed.initialize`); empty: one process."""
+    num_processes: int = 1
+    """Processes of a multi-process run (one per host, or per GPU)."""
+    process_id: int = 0
+    """This process's index in a multi-process run (0 .. num-processes - 1)."""
 
 
 def fail(message: str) -> None:
@@ -67,6 +73,8 @@ def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list
     args = tyro.cli(Annotated[Args, tyro.conf.OmitArgPrefixes], args=argv,
                     description=f"Train {name.upper()} on a navjax scenario.")
     run, agent = args.run, args.agent
+    if run.coordinator:
+        start_distributed(run)
     run_dir = run.run_dir or os.path.join("runs", f"{name}-{run.scenario}-s{run.seed}-{time.strftime('%Y%m%d-%H%M%S')}")
     try:
         if run.resume:
@@ -88,6 +96,19 @@ def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list
         if os.environ.get("NAVJAX_DEBUG"):
             raise
         fail(str(error).splitlines()[0])
+
+
+def start_distributed(run: RunArgs) -> None:
+    """Join a multi-process run: must come before any other JAX computation in the process."""
+    import jax
+
+    if not 0 <= run.process_id < run.num_processes:
+        fail(f"--process-id={run.process_id}; must be in 0..{run.num_processes - 1}")
+    if not run.run_dir:
+        fail("a multi-process run needs --run-dir (a directory every process can reach)")
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(coordinator_address=run.coordinator, num_processes=run.num_processes,
+                               process_id=run.process_id)
 
 
 def _saved_config(run_dir: str, name: str) -> dict:

@@ -122,6 +122,9 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
     check_positive(config, "num_envs", "chunk_iterations", "updates_per_step", "batch_size")
     shards = jax.device_count()
     check_divisible(config, shards, "num_envs", "batch_size", "buffer_capacity")
+    if config.buffer_capacity < config.num_envs:
+        raise ValueError(f"buffer-capacity={config.buffer_capacity} is smaller than one step of "
+                         f"num-envs={config.num_envs} worlds")
     if config.warmup_steps > config.buffer_capacity:
         raise ValueError(f"warmup-steps={config.warmup_steps} exceeds buffer-capacity={config.buffer_capacity}: "
                          f"warm-up would never end")
