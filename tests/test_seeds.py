@@ -59,7 +59,7 @@ def test_k_seed_run_logs_checkpoints_resumes_and_reports_every_seed(tmp_path):
     rates = [s["success_rate"] for s in saved["per_seed"]]
     assert saved["success_rate"] == pytest.approx(np.mean(rates))
     low, high = saved["success_rate_ci95"]
-    assert low <= saved["success_rate"] <= high
+    assert 0.0 <= low <= saved["success_rate"] <= high <= 1.0  # a rate's interval stays inside [0, 1]
     for s in saved["per_seed"]:  # each seed kept its own best validated policy
         seed_rows = [r for r in rows if int(r["seed"]) == s["seed"]]
         assert s["validation_success"] == max(float(r["validation_success"]) for r in seed_rows)
@@ -75,8 +75,8 @@ def test_k_seed_run_logs_checkpoints_resumes_and_reports_every_seed(tmp_path):
     train(td3.make_agent(env, half), run_dir=part, **{**options, "eval_episodes": 0})
     resumed = train(td3.make_agent(env, SMALL), run_dir=part, resume=True, **options)
     assert_same_rows(rows, metrics_rows(part))
-    untimed = lambda summary: [{k: v for k, v in s.items() if not k.endswith(("_seconds", "_ms"))}  # noqa: E731
-                               for s in summary["per_seed"]]
+    untimed = lambda summary: json.dumps([{k: v for k, v in s.items()  # noqa: E731  (NaN-safe comparison)
+                                           if not k.endswith(("_seconds", "_ms"))} for s in summary["per_seed"]])
     assert untimed(resumed) == untimed(full)
 
 

@@ -30,6 +30,8 @@ def combine_seeds(summaries: list[dict]) -> dict:
     for field in MEAN_FIELDS:
         if all(field in s for s in summaries):
             value, low, high = mean_interval([s[field] for s in summaries])
+            if (field.endswith("_rate") or field == "spl") and math.isfinite(low):  # a proportion stays in [0, 1]
+                low, high = max(0.0, low), min(1.0, high)
             mean[field] = value
             mean[f"{field}_ci95"] = [low, high]
     return {"seeds": [s["seed"] for s in summaries], "episodes": summaries[0]["episodes"],
