@@ -107,7 +107,8 @@ def test_time_outs_are_stored_with_discount_one_and_the_true_last_observation():
     # 5-step (1 s) episodes in an empty arena with random actions: no robot can reach a wall or
     # its goal in 0.22 m, so every episode ends by the time limit.
     env = navjax.make_env("empty", time_limit=1.0)
-    config = dataclasses.replace(SMALL, num_envs=8, warmup_steps=8 * 20, chunk_iterations=20, buffer_capacity=1024)
+    config = dataclasses.replace(SMALL, num_envs=8, warmup_steps=8 * 20, chunk_iterations=20, buffer_capacity=1024,
+                                 n_step=1)
     program = Program(td3.make_agent(env, config))
     state, metrics = program.train_chunk(program.init(0))
     data = jax.device_get(state.buffer.data)
@@ -182,3 +183,42 @@ def test_validation_compiles_its_rollout_once():
     score = evaluate(env, second, 16, 0, spl=False, timing=False, record=False, validation=True)
     assert episodes._scan._cache_size() == compiled  # a new policy of the same network: no recompile
     assert 0.0 <= score.summary["success_rate"] <= 1.0
+
+
+def test_n_step_transition_matches_hand_computed_returns():
+    from navjax.agents.offpolicy import Step, nstep_transition
+
+    gamma = 0.9
+    # Three worlds, windows of 3 steps (oldest first): world 0 runs on, world 1 terminates at its
+    # second step, world 2 times out at its first step.
+    reward = np.array([[1.0, 2.0, 4.0], [1.0, 2.0, 4.0], [1.0, 2.0, 4.0]])
+    ended = np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0]], np.float32)
+    terminated = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0]], np.float32)
+    next_obs = np.arange(3 * 3 * 2, dtype=np.float32).reshape(3, 3, 2)
+    window = Step(obs=jnp.asarray(next_obs - 100), action=jnp.zeros((3, 3, 2)), reward=jnp.asarray(reward),
+                  terminated=jnp.asarray(terminated), ended=jnp.asarray(ended), next_obs=jnp.asarray(next_obs))
+    t = nstep_transition(window, gamma)
+    np.testing.assert_allclose(t.reward, [1 + 0.9 * 2 + 0.81 * 4, 1 + 0.9 * 2, 1.0], rtol=1e-6)
+    # bootstrap r + gamma * discount * Q(next_obs): gamma^3 after 3 steps, none after a termination,
+    # gamma^1 from the true last observation at a time-out
+    np.testing.assert_allclose(t.discount, [0.81, 0.0, 1.0], rtol=1e-6)
+    np.testing.assert_array_equal(t.next_obs, [next_obs[0, 2], next_obs[1, 1], next_obs[2, 0]])
+    np.testing.assert_array_equal(t.obs, next_obs[:, 0] - 100)
+    one = jax.tree.map(lambda x: x[:, :1], window)  # n = 1 is the one-step transition
+    t1 = nstep_transition(one, gamma)
+    np.testing.assert_allclose(t1.reward, reward[:, 0])
+    np.testing.assert_allclose(t1.discount, 1.0 - terminated[:, 0])
+
+
+def test_n_step_and_layer_norm_train_and_fill_the_buffer_with_n_step_returns():
+    config = dataclasses.replace(SMALL, n_step=3, critic_layer_norm=True, num_envs=8, warmup_steps=8 * 10,
+                                 chunk_iterations=20, buffer_capacity=1024)
+    env = navjax.make_env("empty", time_limit=1.0)  # 5-step episodes, every one a time-out
+    program = Program(td3.make_agent(env, config))
+    state, metrics = program.train_chunk(program.init(0))
+    assert np.isfinite(float(metrics["critic_loss"]))
+    assert int(state.buffer.size) == (20 - 2) * 8  # the first n - 1 steps wait for their window to fill
+    discount = np.asarray(state.buffer.data.discount[0, :18 * 8]).reshape(18, 8)
+    # 3 steps ahead within an episode (gamma^2 stored), fewer where the time-out cuts the window
+    np.testing.assert_allclose(np.unique(np.round(discount, 6)), sorted({1.0, 0.99, round(0.99 ** 2, 6)}))
+    assert "LayerNorm_0" in str(jax.tree_util.tree_structure(state.learner.critic))

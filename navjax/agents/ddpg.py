@@ -17,6 +17,8 @@ class DDPGConfig(td3.TD3Config):
     target_noise_clip: float = 0.0
     num_critics: int = 1
     exploration: str = "ou"
+    n_step: int = 1
+    """Classic one-step DDPG (paper 000)."""
 
 
 make_learner = td3.make_learner

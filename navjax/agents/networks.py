@@ -10,16 +10,18 @@ import jax.numpy as jnp
 
 
 class MLP(nn.Module):
-    """Dense layers with ReLU between them; no activation after the last."""
+    """Dense layers with ReLU between them (LayerNorm before each ReLU with `layer_norm`); no
+    activation after the last."""
 
     features: Sequence[int]
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for i, width in enumerate(self.features):
             x = nn.Dense(width)(x)
             if i < len(self.features) - 1:
-                x = nn.relu(x)
+                x = nn.relu(nn.LayerNorm()(x) if self.layer_norm else x)
         return x
 
 
@@ -39,13 +41,14 @@ class QEnsemble(nn.Module):
 
     hidden: Sequence[int]
     num_critics: int = 2
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
         q = nn.vmap(
             MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
             out_axes=0, axis_size=self.num_critics,
-        )((*self.hidden, 1))
+        )((*self.hidden, 1), self.layer_norm)
         return q(jnp.concatenate([obs, action], axis=-1))[..., 0]
 
 

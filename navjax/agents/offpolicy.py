@@ -52,6 +52,11 @@ class OffPolicyConfig:
     """Polyak rate of the target networks."""
     actor_hidden: tuple[int, ...] = (256, 256)
     critic_hidden: tuple[int, ...] = (256, 256)
+    critic_layer_norm: bool = False
+    """LayerNorm before each hidden ReLU of the critics."""
+    n_step: int = 1
+    """Transitions store n-step returns: sum_k gamma^k r_{t+k} over up to n steps (cut at an episode's
+    end) and bootstrap from the observation after the last of them with gamma^m (0 at a termination)."""
     actor_lr: float = 3e-4
     critic_lr: float = 3e-4
     lr_final_fraction: float = 1.0
@@ -112,6 +117,40 @@ class TrainState:
     exploration: Any
     key: jax.Array
     iteration: jax.Array
+    window: Any = None
+    """With n-step returns: the last n steps of every world (`Step`, leaves (N, n, ...), oldest first)."""
+
+
+@struct.dataclass
+class Step:
+    """One env step of every world, as the n-step window keeps it."""
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    terminated: jax.Array  # 1 where the step ended its episode for real
+    ended: jax.Array  # 1 where the step ended its episode (termination or time-out)
+    next_obs: jax.Array  # the true next observation (info['last_obs'])
+
+
+def nstep_transition(window: Step, gamma: float) -> Transition:
+    """The n-step transition that starts at the oldest step of `window` (leaves (N, n, ...)).
+
+    With m the index of the first step in the window that ends its episode (n - 1 if none does):
+    reward = sum_{k <= m} gamma^k r_k, next_obs = next_obs_m, and discount = gamma^m (0 if step m
+    terminated), so the learners' target r + gamma * discount * Q(next_obs) bootstraps with
+    gamma^(m + 1). n = 1 gives the one-step transition."""
+    n = window.reward.shape[1]
+    ended = window.ended > 0
+    alive_before = jnp.cumprod(jnp.concatenate([jnp.ones_like(window.ended[:, :1]), 1.0 - window.ended[:, :-1]],
+                                               axis=1), axis=1)
+    powers = gamma ** jnp.arange(n, dtype=jnp.float32)
+    reward = jnp.sum(powers * window.reward * alive_before, axis=1)
+    last = jnp.where(jnp.any(ended, axis=1), jnp.argmax(ended, axis=1), n - 1)
+    pick = lambda x: jnp.take_along_axis(x, last.reshape((-1, 1) + (1,) * (x.ndim - 2)), axis=1)[:, 0]  # noqa: E731
+    discount = powers[last] * (1.0 - pick(window.terminated))
+    return Transition(obs=window.obs[:, 0], action=window.action[:, 0], reward=reward, discount=discount,
+                      next_obs=pick(window.next_obs))
 
 
 def make_agent(name: str, env: Env, config: OffPolicyConfig,
@@ -119,7 +158,7 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
     """An off-policy `Agent` on `env` (a NavEnv, a batched env or any brax Env)."""
     from navjax.wrappers import as_vec_env
 
-    check_positive(config, "num_envs", "chunk_iterations", "updates_per_step", "batch_size")
+    check_positive(config, "num_envs", "chunk_iterations", "updates_per_step", "batch_size", "n_step")
     shards = jax.device_count()
     check_divisible(config, shards, "num_envs", "batch_size", "buffer_capacity")
     if config.buffer_capacity < config.num_envs:
@@ -139,10 +178,15 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
         obs_size = env_state.obs.shape[-1]
         example = Transition(obs=jnp.zeros(obs_size), action=jnp.zeros(vec.action_size), reward=jnp.zeros(()),
                              discount=jnp.zeros(()), next_obs=jnp.zeros(obs_size))
+        window = None
+        if cfg.n_step > 1:
+            zeros = lambda *shape: jnp.zeros((cfg.num_envs, cfg.n_step, *shape))  # noqa: E731
+            window = Step(obs=zeros(obs_size), action=zeros(vec.action_size), reward=zeros(), terminated=zeros(),
+                          ended=zeros(), next_obs=zeros(obs_size))
         return TrainState(learner=learner.init(learner_key), buffer=replay.init(example, cfg.buffer_capacity, shards),
                           env_state=env_state, normalizer=norm_lib.init(obs_size),
                           exploration=learner.init_exploration(cfg.num_envs), key=key,
-                          iteration=jnp.zeros((), jnp.int32))
+                          iteration=jnp.zeros((), jnp.int32), window=window)
 
     def normalizer(state: TrainState):
         return state.normalizer if cfg.normalize_obs else None
@@ -159,9 +203,18 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
         env_state = vec.step(state.env_state, action)
         done = env_state.done
         truncated = env_state.info.get("truncation", jnp.zeros_like(done))
-        batch = Transition(obs=obs, action=action, reward=env_state.reward, discount=1.0 - done * (1.0 - truncated),
-                           next_obs=env_state.info.get("last_obs", env_state.obs))
-        buffer = replay.add(state.buffer, batch)
+        next_obs = env_state.info.get("last_obs", env_state.obs)
+        window = state.window
+        if cfg.n_step == 1:
+            buffer = replay.add(state.buffer, Transition(obs=obs, action=action, reward=env_state.reward,
+                                                         discount=1.0 - done * (1.0 - truncated), next_obs=next_obs))
+        else:  # the window's oldest step gets its n-step transition once the window is full
+            step = Step(obs=obs, action=action, reward=env_state.reward, terminated=done * (1.0 - truncated),
+                        ended=done, next_obs=next_obs)
+            window = jax.tree.map(lambda w, x: jnp.concatenate([w[:, 1:], x[:, None]], axis=1), window, step)
+            batch = nstep_transition(window, cfg.gamma)
+            buffer = jax.lax.cond(state.iteration + 1 >= cfg.n_step, lambda b: replay.add(b, batch), lambda b: b,
+                                  state.buffer)
         new_normalizer = norm_lib.update(state.normalizer, obs) if cfg.normalize_obs else state.normalizer
         exploration = learner.reset_exploration(exploration, done)
 
@@ -180,7 +233,7 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
 
         learner_state, losses = jax.lax.cond(warm, skip, train, state.learner)
         state = TrainState(learner=learner_state, buffer=buffer, env_state=env_state, normalizer=new_normalizer,
-                           exploration=exploration, key=key, iteration=state.iteration + 1)
+                           exploration=exploration, key=key, iteration=state.iteration + 1, window=window)
         return state, {**episode_metrics(env_state.info), **losses}
 
     def train_chunk(state: TrainState) -> tuple[TrainState, dict]:
@@ -196,7 +249,8 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
                           buffer=replay.ReplayBuffer(data=leading_axis_is_worlds(state.buffer.data), position=False,
                                                      size=False),
                           env_state=leading_axis_is_worlds(state.env_state), normalizer=replicated(state.normalizer),
-                          exploration=leading_axis_is_worlds(state.exploration), key=False, iteration=False)
+                          exploration=leading_axis_is_worlds(state.exploration), key=False, iteration=False,
+                          window=leading_axis_is_worlds(state.window))
 
     steps_per_chunk = cfg.chunk_iterations * cfg.num_envs
     return Agent(name=name, config=config, env=vec, init=init, train_chunk=train_chunk, policy=policy,

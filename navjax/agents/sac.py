@@ -86,7 +86,8 @@ def make_learner(config: SACConfig, obs_size: int, action_size: int) -> Learner:
     network = NetworkSpec(kind="tanh_gaussian_mlp", hidden=tuple(config.actor_hidden), observation_size=obs_size,
                           action_size=action_size, normalize_obs=config.normalize_obs)
     actor = build_module(network)
-    critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics)
+    critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics,
+                       layer_norm=config.critic_layer_norm)
     updates = config.total_updates
     actor_tx = config.make_optimizer(config.actor_lr, updates)
     critic_tx = config.make_optimizer(config.critic_lr, updates)

@@ -34,7 +34,7 @@ from navjax.agents.replay import Transition
 class TD3Config(OffPolicyConfig):
     """TD3 with defaults tuned for the main job (`python train/td3.py --num-envs 512`): 16 000
     iterations of (step 512 worlds, one update at batch 256), a small actor and a wider critic,
-    normalised observations, learning rate 1e-3 and Gaussian exploration 0.2."""
+    normalised observations, 5-step returns, learning rate 1e-3 and Gaussian exploration 0.2."""
 
     num_envs: int = 512
     total_steps: int = 512 * 16_000
@@ -45,6 +45,9 @@ class TD3Config(OffPolicyConfig):
     actor_lr: float = 1e-3
     critic_lr: float = 1e-3
     normalize_obs: bool = True
+    n_step: int = 5
+    """5-step returns: on the main job 95 % validation success came 2x sooner than with 1-step
+    returns (20.5 and 23.7 s against 47-51 s, two seeds each) and stayed higher (0.99 against 0.95)."""
 
     policy_delay: int = 2
     """Critic updates per actor and target update."""
@@ -86,7 +89,8 @@ def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
     network = NetworkSpec(kind="deterministic_tanh_mlp", hidden=tuple(config.actor_hidden),
                           observation_size=obs_size, action_size=action_size, normalize_obs=config.normalize_obs)
     actor = build_module(network)
-    critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics)
+    critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics,
+                       layer_norm=config.critic_layer_norm)
     updates = config.total_updates
     actor_tx = config.make_optimizer(config.actor_lr, updates // config.policy_delay)
     critic_tx = config.make_optimizer(config.critic_lr, updates)
