@@ -56,6 +56,8 @@ class SACConfig(OffPolicyConfig):
     lr_final_fraction: float = 0.1
     normalize_obs: bool = True
     chunk_iterations: int = 1000
+    n_step: int = 5
+    """5-step returns: 95 % validation success at 35 s instead of about 70 s, then 99.6-100 %."""
     alpha_lr: float = 1e-3
     """Learning rate of log(alpha)."""
     init_alpha: float = 0.1
