@@ -1,6 +1,8 @@
 <!-- TurtleBot3 Burger-like differential-drive robot (dimensions and masses from the TurtleBot3
      Burger spec sheet: wheel radius 0.033 m, separation 0.160 m, footprint 178 x 138 mm,
      ~1 kg). The body frame sits at the midpoint of the wheel axle; x points forward.
+     This file is navjax's single source of the robot's geometry (navjax/robot/model.py lists the
+     parts it reads: base, wheel_left/right hinges and velocity actuators, chassis, lidar site).
      navjax's world builder adds the lidar rays (sites + rangefinders), the arena and the
      obstacles around this file, and swaps the free joint for planar joints in the
      `kinematic` dynamics. -->
@@ -12,13 +14,18 @@
       <!-- Contacts come only from the explicit <pair> list the world builder writes. -->
       <geom contype="0" conaffinity="0" material="burger_body"/>
       <default class="wheel">
+        <!-- solimp 0.99: a stiff tyre. MuJoCo keeps a contact's time constant at least twice the
+             timestep, so at navjax's 0.04 s timestep the default impedance (0.9-0.95) would let the
+             sphere sink 2.8 mm into the floor and roll on a 8 % smaller radius; at 0.99 it sinks
+             0.5 mm. The contact pairs the world builder writes take solimp/solref from these geoms. -->
         <geom type="sphere" size="0.033" mass="0.0285" condim="3" friction="1.0 0.005 0.0001"
-              material="burger_wheel"/>
-        <!-- armature: rotor inertia reflected through the servo gearbox (XL430, ~258:1).
+              solimp="0.99 0.99 0.001" material="burger_wheel"/>
+        <!-- armature: rotor inertia reflected through the servo gearbox (XL430-W250, 258.5:1):
+             a 1.5e-8 kg m^2 rotor gives 1e-3 kg m^2 at the wheel.
              damping: the gearbox's viscous friction, which the real servo's speed loop hides;
              kept small because with the P-only velocity servo below it costs a steady-state
              speed error of damping / (kv + damping), here 0.4 %. -->
-        <joint type="hinge" axis="0 1 0" armature="0.0005" damping="0.0001"/>
+        <joint type="hinge" axis="0 1 0" armature="0.001" damping="0.0001"/>
       </default>
     </default>
   </default>
@@ -35,11 +42,14 @@
       <!-- Chassis: 178 mm long, 138 mm wide, 10..160 mm above the floor, centred 32 mm behind the axle. -->
       <geom name="chassis" type="box" pos="-0.032 0 0.052" size="0.089 0.069 0.075" mass="0.826"/>
       <!-- Ball caster under the rear of the chassis; frictionless so that it never fights a turn. -->
-      <geom name="caster" type="sphere" pos="-0.090 0 -0.018" size="0.015" mass="0.005" condim="1"/>
+      <geom name="caster" type="sphere" pos="-0.090 0 -0.018" size="0.015" mass="0.005" condim="1"
+            solimp="0.99 0.99 0.001"/>
       <site name="imu" pos="-0.032 0 0.068" size="0.01"/>
       <body name="lidar" pos="-0.032 0 0.138">
         <!-- LDS-01: 0.114 kg, scan plane 0.171 m above the floor. -->
         <geom name="lidar_housing" type="box" size="0.035 0.035 0.01" mass="0.114" material="burger_lidar"/>
+        <!-- The scan origin: navjax reads the scan plane's height and offset from this site. -->
+        <site name="lidar" size="0.01"/>
       </body>
       <body name="wheel_left" pos="0 0.080 0">
         <joint name="wheel_left" class="wheel"/>
@@ -53,10 +63,13 @@
   </worldbody>
 
   <actuator>
-    <!-- Velocity servos on the wheels; forcerange caps the wheel force so that the acceleration (about 2.4 m/s^2) stays below the 3.3 m/s^2 at which braking would tip the robot over its caster-less front, as the TurtleBot3 firmware's velocity profile does.
+    <!-- Velocity servos on the wheels; forcerange caps the wheel torque so that the acceleration
+         (at most 2 x 0.04 N m / 0.033 m over the robot's mass plus the armature's reflected
+         1.8 kg: about 0.85 m/s^2) stays well below the 3.3 m/s^2 at which braking would tip the
+         robot over its caster-less front, as the TurtleBot3 firmware's velocity profile does.
          kv: as stiff as the explicit (Euler) integration allows with margin: timestep * kv over
-         the wheel's own inertia (armature + wheel, 5.1e-4 kg m^2) is 0.98 at the 0.02 s timestep,
-         below 1 (no overshoot) even for a wheel off the ground, and half that while it rolls.
+         the wheel's own inertia (armature + wheel, 1.01e-3 kg m^2) is 0.99 at navjax's 0.04 s
+         timestep, below 1 (no overshoot) even for a wheel off the ground, and half that while it rolls.
          Load (turning) costs load / kv of wheel speed: under 5 % of the commanded speeds. -->
     <velocity name="wheel_left" joint="wheel_left" kv="0.025" forcerange="-0.04 0.04"/>
     <velocity name="wheel_right" joint="wheel_right" kv="0.025" forcerange="-0.04 0.04"/>

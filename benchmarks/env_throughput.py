@@ -5,20 +5,26 @@ For each dynamics and world count this measures control steps per second (one st
 
 - navjax: `VecEnv.step` (physics, lidar, observation, reward, auto-reset) with uniform random
   actions, `--steps` steps in one jitted `lax.scan`. Compile time is excluded.
-- rollout: native MuJoCo on the same scene (`build_model(config, lidar=True)`: the same rays as
-  rangefinder sensors, evaluated in every `mj_step`), stepped by `mujoco.rollout.rollout` on all
-  cores (one MjData per thread), the same number of worlds, each with its own navjax layout: the
+- rollout (fair): native MuJoCo on the same scene (`build_model(config, lidar=True)`: the same
+  rays as rangefinder sensors), doing the same work as navjax: the rangefinders are evaluated
+  once per control step (sensors disabled in the first `substeps - 1` mj_steps, enabled in the
+  last), stepped by `mujoco.rollout.rollout` on all cores (one MjData per thread), the same
+  number of worlds, each with its own navjax layout: the
   robot's start in the initial state (`mj_getState`, full physics) and the obstacles and goal in
   the mocap part of the control vectors. Wheel speeds from random actions are held for `substeps`
   mujoco steps of the same timestep (`kinematic`: one step of control_dt per control step). The
   `kinematic` model's base is on contactless planar joints, so wheel speeds do not move it; it
   starts with a random planar velocity instead, which costs the same per step.
+- rollout, rays every substep: the same, but with the rangefinders evaluated in every mj_step
+  (`substeps` times per control step; the baseline this benchmark used before, kept for
+  comparison: it does more work than navjax).
 - python: a Gymnasium-style Python loop over ONE native env (`mj_step` substeps, `mj_multiRay`
   for the beams, numpy observation, reward and reset).
 
 Times are the median of `--repeats` runs. Example:
 
     python benchmarks/env_throughput.py --worlds 64 1024 --dynamics kinematic --json out.json
+    python benchmarks/env_throughput.py --worlds 1024 --dynamics wheels --devices 2   # worlds over both cores
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ import math
 import os
 import platform
 import statistics
+import sys
 import time
 
 import jax
@@ -59,8 +66,8 @@ def wheel_speeds(actions: np.ndarray, config: EnvConfig) -> np.ndarray:
     """Actions in [-1, 1]^2 (..., 2) to (left, right) wheel speeds, as navjax.robot.actions."""
     r = config.robot
     v = r.v_min + (actions[..., 0] + 1) / 2 * (r.v_max - r.v_min)
-    half = actions[..., 1] * r.omega_max * r.wheel_separation / 2
-    return np.stack([v - half, v + half], axis=-1) / r.wheel_radius
+    half = actions[..., 1] * r.omega_max * r.geometry.wheel_separation / 2
+    return np.stack([v - half, v + half], axis=-1) / r.geometry.wheel_radius
 
 
 def planar_velocity(actions: np.ndarray, yaw: np.ndarray, config: EnvConfig) -> np.ndarray:
@@ -86,9 +93,21 @@ def load_world(model, data, config: EnvConfig, worlds: dict, i: int) -> None:
 
 # -- navjax -----------------------------------------------------------------------------------
 
+def world_shardings(state, worlds: int):
+    """Split the world axis over `jax.devices()` (one per core with --devices), replicate the rest."""
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    mesh = Mesh(jax.devices(), ("worlds",))
+    return jax.tree.map(lambda x: NamedSharding(mesh, PartitionSpec("worlds" if x.ndim and x.shape[0] == worlds
+                                                                     and x.size else None)), state)
+
+
 def compile_navjax(vec: navjax.VecEnv, state, steps: int):
-    """`run(state, key) -> state`: `steps` VecEnv steps with uniform random actions, compiled."""
+    """`run(state, key) -> state`: `steps` VecEnv steps with uniform random actions, compiled, the
+    worlds split over the devices."""
     n = vec.num_envs
+    shardings = world_shardings(state, n)
+    replicated = jax.sharding.NamedSharding(jax.sharding.Mesh(jax.devices(), ("worlds",)), jax.sharding.PartitionSpec())
 
     def run(state, key):
         def body(s, k):
@@ -97,11 +116,13 @@ def compile_navjax(vec: navjax.VecEnv, state, steps: int):
         return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
 
     start = time.perf_counter()
-    compiled = jax.jit(run).lower(state, jax.random.PRNGKey(0)).compile()
+    compiled = jax.jit(run, in_shardings=(shardings, replicated), out_shardings=shardings).lower(
+        state, jax.random.PRNGKey(0)).compile()
     return compiled, time.perf_counter() - start
 
 
 def navjax_rate(run, state, worlds: int, steps: int, repeats: int, seed: int) -> dict:
+    state = jax.device_put(state, world_shardings(state, worlds))
     state = jax.block_until_ready(run(state, jax.random.PRNGKey(seed)))  # warm-up, not timed
     runs, cpu = [], []
     for r in range(repeats):
@@ -114,12 +135,16 @@ def navjax_rate(run, state, worlds: int, steps: int, repeats: int, seed: int) ->
 
 # -- native MuJoCo through mujoco.rollout -----------------------------------------------------
 
-def rollout_rate(config: EnvConfig, worlds: dict, steps: int, repeats: int, seed: int) -> dict:
+def rollout_rate(config: EnvConfig, worlds: dict, steps: int, repeats: int, seed: int,
+                 rays_every_substep: bool = False) -> dict:
     model = build_model(config, lidar=True)
+    quiet = build_model(config, lidar=True)  # the same scene with sensors off: the substeps between scans
+    quiet.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     nthread = os.cpu_count() or 1
     datas = [mujoco.MjData(model) for _ in range(nthread)]
     n = len(worlds["pose"])
     substeps = config.substeps if config.dynamics == "wheels" else 1
+    silent = 0 if rays_every_substep else substeps - 1  # mj_steps per control step without rangefinders
     rng = np.random.default_rng(seed)
     nstate = mujoco.mj_stateSize(model, STATE.mjSTATE_FULLPHYSICS)
     nmocap = mujoco.mj_stateSize(model, STATE.mjSTATE_MOCAP_POS | STATE.mjSTATE_MOCAP_QUAT)
@@ -132,27 +157,29 @@ def rollout_rate(config: EnvConfig, worlds: dict, steps: int, repeats: int, seed
         mujoco.mj_forward(model, data)
         mujoco.mj_getState(model, data, initial[i], STATE.mjSTATE_FULLPHYSICS)
         mujoco.mj_getState(model, data, mocap[i], STATE.mjSTATE_MOCAP_POS | STATE.mjSTATE_MOCAP_QUAT)
-    state_out = np.empty((n, substeps, nstate))
-    sensor_out = np.empty((n, substeps, model.nsensordata))
+    sensed = substeps - silent
+    silent_out = np.empty((n, max(silent, 1), nstate))
+    state_out, sensor_out = np.empty((n, sensed, nstate)), np.empty((n, sensed, model.nsensordata))
 
     def run():
         state = initial.copy()
         start, start_cpu = time.perf_counter(), time.process_time()
         for _ in range(steps):
-            control = np.concatenate([wheel_speeds(rng.uniform(-1, 1, (n, 2)), config), mocap], axis=1)
-            mujoco.rollout.rollout(model, datas, state, control[:, None, :], control_spec=CONTROL_SPEC,
-                                   nstep=substeps, state=state_out, sensordata=sensor_out, persistent_pool=True)
+            control = np.concatenate([wheel_speeds(rng.uniform(-1, 1, (n, 2)), config), mocap], axis=1)[:, None, :]
+            if silent:
+                mujoco.rollout.rollout(quiet, datas, state, control, control_spec=CONTROL_SPEC, nstep=silent,
+                                       state=silent_out, persistent_pool=True)
+                state[:] = silent_out[:, -1]
+            mujoco.rollout.rollout(model, datas, state, control, control_spec=CONTROL_SPEC, nstep=sensed,
+                                   state=state_out, sensordata=sensor_out, persistent_pool=True)
             state[:] = state_out[:, -1]
         return n * steps / (time.perf_counter() - start), n * steps / (time.process_time() - start_cpu)
 
     run()  # warm the thread pool
     runs, cpu = zip(*[run() for _ in range(repeats)])
-    # The rangefinders are evaluated in every mj_step: consecutive substeps of moving robots
-    # read different ranges (kinematic: one step per control step, nothing to compare).
-    moved = np.any(sensor_out[:, 1:] != sensor_out[:, :-1], axis=-1) if substeps > 1 else np.ones(1)
+    assert np.all(sensor_out > 0), "rangefinders did not run"
     return {"steps_per_s": statistics.median(runs), "runs": runs, "steps_per_cpu_s": statistics.median(cpu),
-            "threads": nthread,
-            "mj_steps_per_control_step": substeps, "substeps_with_new_ranges": float(np.mean(moved))}
+            "threads": nthread, "mj_steps_per_control_step": substeps, "rangefinder_evaluations_per_control_step": sensed}
 
 
 def mj_step_cost(config: EnvConfig, worlds: dict, nstep: int = 2000) -> dict:
@@ -181,7 +208,8 @@ class GymStyleEnv:
         self.model = build_model(config, lidar=False)
         self.data = mujoco.MjData(self.model)
         self.layouts = layouts
-        self.lidar_body = self.model.body("lidar").id
+        self.lidar_site = self.model.site("lidar").id
+        self.lidar_body = self.model.site_bodyid[self.lidar_site]
         self.beams = lidar.beam_directions(config.lidar).astype(np.float64)
         self.dist = np.empty(len(self.beams))
         self.geomid = np.empty(len(self.beams), np.int32)
@@ -223,8 +251,8 @@ class GymStyleEnv:
 
     def _observe(self):
         cfg, d = self.config, self.data
-        origin = d.xpos[self.lidar_body]
-        rot = d.xmat[self.lidar_body].reshape(3, 3)
+        origin = d.site_xpos[self.lidar_site]
+        rot = d.site_xmat[self.lidar_site].reshape(3, 3)
         mujoco.mj_multiRay(self.model, d, origin, (self.beams @ rot.T).ravel(), None, 1, self.lidar_body,
                            self.geomid, self.dist, None, len(self.beams), cfg.lidar.range_max)
         ranges = np.clip(np.where(self.dist < 0, cfg.lidar.range_max, self.dist), cfg.lidar.range_min,
@@ -245,7 +273,7 @@ class GymStyleEnv:
         obs = np.concatenate([ranges / cfg.lidar.range_max,
                               [min(distance / self.scale, 1.0), heading / math.pi,
                                self.command[0] / cfg.robot.v_max, self.command[1] / cfg.robot.omega_max]])
-        return obs, distance, min(wall, obstacle) - cfg.robot.radius
+        return obs, distance, min(wall, obstacle) - cfg.robot.geometry.radius
 
 
 def python_loop_rate(config: EnvConfig, layouts: dict, steps: int, repeats: int, seed: int) -> dict:
@@ -271,8 +299,10 @@ def python_loop_rate(config: EnvConfig, layouts: dict, steps: int, repeats: int,
 
 def _row(row: dict) -> str:
     return (f"{row['worlds']:>7} {row['dynamics']:>9} {row['navjax_steps_per_s']:>10.0f} "
-            f"{row['rollout_steps_per_s']:>10.0f} {row['python_loop_steps_per_s']:>10.0f} "
-            f"{row['ratio_navjax_rollout']:>10.2f} {row['ratio_navjax_python']:>10.1f}   "
+            f"{row['rollout_steps_per_s']:>10.0f} {row['rollout_all_substeps_steps_per_s']:>10.0f} "
+            f"{row['python_loop_steps_per_s']:>10.0f} "
+            f"{row['ratio_navjax_rollout']:>10.2f} {row['ratio_navjax_rollout_all_substeps']:>10.2f} "
+            f"{row['ratio_navjax_python']:>10.1f}   "
             f"({row['steps']} steps; navjax compile {row['navjax']['compile_s']:.0f} s)")
 
 
@@ -289,11 +319,22 @@ def main(argv=None) -> dict:
     parser.add_argument("--python-steps", type=int, default=1000, help="steps per timed run of the Python loop")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", default=None, help="write all numbers to this file")
+    parser.add_argument("--devices", type=int, default=1,
+                        help="host devices the navjax worlds are split over (XLA_FLAGS="
+                             "--xla_force_host_platform_device_count; 2 = one per core of this machine)")
     args = parser.parse_args(argv)
+    if jax.device_count() != args.devices:
+        if os.environ.get("NAVJAX_BENCH_CHILD"):
+            raise SystemExit(f"--devices={args.devices}, but jax sees {jax.device_count()} devices")
+        flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "force_host_platform_device_count" not in f]
+        env = {**os.environ, "NAVJAX_BENCH_CHILD": "1",
+               "XLA_FLAGS": " ".join(flags + [f"--xla_force_host_platform_device_count={args.devices}"])}
+        os.execve(sys.executable, [sys.executable, __file__, *(sys.argv[1:] if argv is None else argv)], env)
 
     results, native_step = [], {}
-    print(f"{'worlds':>7} {'dynamics':>9} {'navjax/s':>10} {'rollout/s':>10} {'python/s':>10} "
-          f"{'nj/rollout':>10} {'nj/python':>10}", flush=True)
+    print(f"{'worlds':>7} {'dynamics':>9} {'navjax/s':>10} {'fair/s':>10} {'allsub/s':>10} {'python/s':>10} "
+          f"{'nj/fair':>10} {'nj/allsub':>10} {'nj/python':>10}", flush=True)
+    print("(fair: native rollout with rangefinders once per control step, as navjax; allsub: in every substep)")
     for dynamics in args.dynamics:
         env = navjax.make_env(args.scenario, dynamics=dynamics)
         cfg = env.config
@@ -314,19 +355,22 @@ def main(argv=None) -> dict:
             ours = navjax_rate(compiled[n][0], state, n, steps, args.repeats, args.seed)
             ours["compile_s"] = compiled[n][1]
             native = rollout_rate(cfg, navjax_worlds(env, state), steps, args.repeats, args.seed)
+            every = rollout_rate(cfg, navjax_worlds(env, state), steps, args.repeats, args.seed, rays_every_substep=True)
             row = {
                 "worlds": n, "dynamics": dynamics, "steps": steps,
                 "navjax_steps_per_s": ours["steps_per_s"], "rollout_steps_per_s": native["steps_per_s"],
+                "rollout_all_substeps_steps_per_s": every["steps_per_s"],
                 "python_loop_steps_per_s": python["steps_per_s"],
                 "ratio_navjax_rollout": ours["steps_per_s"] / native["steps_per_s"],
+                "ratio_navjax_rollout_all_substeps": ours["steps_per_s"] / every["steps_per_s"],
                 "ratio_navjax_python": ours["steps_per_s"] / python["steps_per_s"],
-                "navjax": ours, "rollout": native, "python_loop": python,
+                "navjax": ours, "rollout": native, "rollout_all_substeps": every, "python_loop": python,
             }
             results.append(row)
             print(_row(row), flush=True)
 
     report = {
-        "scenario": args.scenario, "repeats": args.repeats, "unit": "control steps (worlds x steps) per second",
+        "scenario": args.scenario, "repeats": args.repeats, "navjax_devices": jax.device_count(), "unit": "control steps (worlds x steps) per second",
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "jax": jax.__version__,
                     "jax_backend": jax.default_backend(), "mujoco": mujoco.__version__},
         "physics": {d: {"physics_dt": navjax.configure(args.scenario, dynamics=d).physics_dt,

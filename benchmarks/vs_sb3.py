@@ -207,19 +207,21 @@ def main() -> None:
             curve = run_sb3(name, env, args.episodes, args.eval_every, args.sb3_seconds, args.seed)
         results[name] = {"curve": curve, "t90": first_time(curve, 0.90), "t95": first_time(curve, 0.95),
                          "final_success": curve[-1][2], "final_seconds": curve[-1][0], "final_steps": curve[-1][1]}
+        if args.json:  # after every method, so an interrupted run keeps what it measured
+            with open(args.json, "w") as f:
+                json.dump({"scenario": args.scenario, "episodes": args.episodes, "eval_every": args.eval_every,
+                           "sb3_seconds": args.sb3_seconds, "results": results}, f, indent=2)
 
     fmt = lambda t: f"{t:8.1f}" if t is not None else "       -"  # noqa: E731
     print(f"\n{'method':<22}{'t90 (s)':>9}{'t95 (s)':>9}{'final':>8}{'at (s)':>9}{'env steps':>12}")
     for name, r in results.items():
         print(f"{name:<22}{fmt(r['t90'])}{fmt(r['t95'])}{r['final_success']:>8.3f}{r['final_seconds']:>9.1f}"
               f"{r['final_steps']:>12,}")
-    base, ours = results.get("sb3-td3", {}).get("t95"), results.get("navjax-td3", {}).get("t95")
-    if base and ours:
-        print(f"\nnavjax TD3 (main job) reaches 95 % held-out {base / ours:.1f}x sooner than SB3 TD3")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"scenario": args.scenario, "episodes": args.episodes, "eval_every": args.eval_every,
-                       "sb3_seconds": args.sb3_seconds, "results": results}, f, indent=2)
+    print()
+    for algo in ("td3", "sac"):
+        base, ours = results.get(f"sb3-{algo}", {}).get("t95"), results.get(f"navjax-{algo}", {}).get("t95")
+        if base and ours:
+            print(f"navjax {algo.upper()} reaches 95 % held-out {base / ours:.1f}x sooner than SB3 {algo.upper()}")
 
 
 if __name__ == "__main__":

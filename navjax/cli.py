@@ -23,6 +23,20 @@ class RunArgs:
     """Robot dynamics: kinematic (fast) or wheels (MJX contact physics)."""
     observation: str = "drlnav44"
     """Observation preset: drlnav44 (40 rays over 360 deg + 4) or front14 (10 rays over 180 deg + 4)."""
+    robot: str = ""
+    """Robot MJCF (a differential drive with the parts navjax.robot.model lists); empty: the packaged
+    TurtleBot3 Burger."""
+    finetune_dynamics: str = ""
+    """Second stage: after --total-steps, fine-tune the same learner (networks, optimisers, replay)
+    on this dynamics (e.g. wheels) for --finetune-steps; empty: one stage."""
+    finetune_steps: int = 0
+    """Env steps of the second stage."""
+    eval_dynamics: tuple[str, ...] = ("kinematic", "wheels")
+    """Dynamics the kept policy is evaluated on at the end (eval.json's by_dynamics); the dynamics
+    trained on last always is, and comes first."""
+    init_from: str = ""
+    """Run directory whose latest networks and normaliser this run starts from (same algorithm and
+    network sizes), e.g. to fine-tune an env1 policy on env2 (paper 003)."""
     seed: int = 0
     seeds: int = 1
     """Independent seeds trained side by side in one program (seed values seed .. seed+seeds-1)."""
@@ -56,17 +70,20 @@ def fail(message: str) -> None:
     raise SystemExit(2)
 
 
-def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list[str] | None = None) -> dict:
+def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list[str] | None = None,
+         run_defaults: dict | None = None) -> dict:
     """Parse flags into (RunArgs, config_cls), build the env and the agent (`make_agent(env, config)`)
-    and train it with `navjax.training.train`; bad input exits with one line."""
+    and train it with `navjax.training.train`; bad input exits with one line. `run_defaults`
+    changes RunArgs' defaults for this algorithm's script."""
     import json
 
     from navjax.checkpoint import CheckpointError
     from navjax.env import make_env
     from navjax.training import train
+    from navjax.training.driver import learned_from_run
 
     Args = dataclasses.make_dataclass("Args", [
-        ("run", RunArgs, dataclasses.field(default_factory=RunArgs)),
+        ("run", RunArgs, dataclasses.field(default_factory=lambda: RunArgs(**(run_defaults or {})))),
         ("agent", config_cls, dataclasses.field(default_factory=config_cls)),
     ])
 
@@ -80,18 +97,37 @@ def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list
         if run.resume:
             saved = _saved_config(run_dir, name)
             run = dataclasses.replace(run, **{k: v for k, v in saved["env"].items() if hasattr(run, k)},
-                                      seed=saved["seed"], seeds=saved.get("seeds", 1))
+                                      seed=saved["seed"], seeds=saved.get("seeds", 1),
+                                      finetune_dynamics=saved.get("finetune", {}).get("dynamics", ""),
+                                      finetune_steps=saved.get("finetune", {}).get("env_steps", 0))
             agent = _from_json(config_cls, saved["learner"])
         if agent.num_envs < 1:
             fail(f"--num-envs={agent.num_envs}; must be >= 1")
         if run.seeds < 1:
             fail(f"--seeds={run.seeds}; must be >= 1")
-        env_spec = {"scenario": run.scenario, "dynamics": run.dynamics, "observation": run.observation}
-        env = make_env(run.scenario, dynamics=run.dynamics, observation=run.observation)
+        if run.finetune_dynamics and run.finetune_steps < 1:
+            fail(f"--finetune-steps={run.finetune_steps}; a --finetune-dynamics stage needs >= 1")
+        env_spec = {"scenario": run.scenario, "dynamics": run.dynamics, "observation": run.observation,
+                    "robot": run.robot}
+        env = make_env(run.scenario, **_env_overrides(run))
+        finetune = None
+        if run.finetune_dynamics:
+            finetune_env = make_env(run.scenario, **{**_env_overrides(run), "dynamics": run.finetune_dynamics})
+            finetune = make_agent(finetune_env, dataclasses.replace(agent, total_steps=run.finetune_steps))
+        init_from = None
+        if run.init_from and not run.resume:
+            parent = _saved_config(run.init_from, name, flag="--init-from")
+            parent_env = make_env(parent["env"]["scenario"], **_env_overrides(RunArgs(**{
+                k: v for k, v in parent["env"].items() if hasattr(RunArgs, k)})))
+            init_from = learned_from_run(make_agent(parent_env, _from_json(config_cls, parent["learner"])), run.init_from)
+        for dynamics in run.eval_dynamics:
+            if dynamics not in ("kinematic", "wheels"):
+                fail(f"--eval-dynamics {dynamics!r}; allowed: kinematic, wheels")
         return train(make_agent(env, agent), seed=run.seed, seeds=run.seeds, run_dir=run_dir, resume=run.resume,
                      eval_episodes=run.eval_episodes, checkpoint_every=run.checkpoint_every,
                      validation_episodes=run.validation_episodes, validate_every=run.validate_every,
-                     save_buffer=run.save_buffer, progress=run.progress, env_spec=env_spec)
+                     save_buffer=run.save_buffer, progress=run.progress, env_spec=env_spec,
+                     finetune=finetune, init_from=init_from, eval_dynamics=tuple(run.eval_dynamics))
     except (ValueError, CheckpointError, json.JSONDecodeError) as error:
         if os.environ.get("NAVJAX_DEBUG"):
             raise
@@ -111,7 +147,12 @@ def start_distributed(run: RunArgs) -> None:
                                process_id=run.process_id)
 
 
-def _saved_config(run_dir: str, name: str) -> dict:
+def _env_overrides(run: RunArgs) -> dict:
+    overrides = {"dynamics": run.dynamics, "observation": run.observation}
+    return {**overrides, "robot": run.robot} if run.robot else overrides
+
+
+def _saved_config(run_dir: str, name: str, flag: str = "--resume") -> dict:
     import json
     from pathlib import Path
 
@@ -119,10 +160,11 @@ def _saved_config(run_dir: str, name: str) -> dict:
 
     path = Path(run_dir) / "config.json"
     if not path.exists():
-        raise RunError(f"--resume: no run in {run_dir} (config.json missing)")
+        raise RunError(f"{flag}: no run in {run_dir} (config.json missing)")
     saved = json.loads(path.read_text())
     if saved.get("algorithm") != name:
-        raise RunError(f"run dir {run_dir} holds a {saved.get('algorithm')!r} run, not {name!r}; choose another --run-dir")
+        other = "--run-dir" if flag == "--resume" else f"{flag} directory"
+        raise RunError(f"run dir {run_dir} holds a {saved.get('algorithm')!r} run, not {name!r}; choose another {other}")
     return saved
 
 

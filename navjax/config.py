@@ -14,26 +14,35 @@ Dynamics = Literal["kinematic", "wheels"]
 ObstacleKind = Literal["box", "capsule"]
 
 
+ROBOT_OVERRIDES = ("wheel_radius", "wheel_separation", "footprint_offset")
+"""Robot geometry that a config may override: the MJCF is edited (`navjax.robot.model`), so both
+dynamics see the changed robot."""
+
+
 @dataclasses.dataclass(frozen=True)
 class RobotConfig:
-    """TurtleBot3 Burger-like differential drive (REFERENCE.md, TurtleBot3 Burger)."""
+    """The robot: its MJCF (the source of all its geometry) and the command limits it does not hold."""
 
-    wheel_radius: float = 0.033
-    """Wheel radius r (m)."""
-    wheel_separation: float = 0.160
-    """Distance L between the wheel contact points (m)."""
-    footprint_offset: float = -0.032
-    """x of the footprint centre (and of the lidar) in the axle frame (m)."""
-    radius: float = 0.113
-    """Collision disc radius around the footprint centre: half-diagonal of 178 x 138 mm (m)."""
-    lidar_height: float = 0.171
-    """Height of the LDS-01 scan plane above the floor (m)."""
+    mjcf: str = ""
+    """Path of a differential-drive robot MJCF (parts listed in `navjax.robot.model`); empty: the
+    packaged TurtleBot3 Burger, `assets/turtlebot3_burger.xml`."""
+    overrides: tuple[tuple[str, float], ...] = ()
+    """(name, value) geometry edits applied to the MJCF before anything reads it; names in
+    ROBOT_OVERRIDES."""
     v_min: float = 0.0
     """Lowest commanded linear speed (m/s)."""
     v_max: float = 0.22
     """Highest commanded linear speed (m/s); paper 004 used 0.7."""
     omega_max: float = 2.0
     """Highest commanded |yaw rate| (rad/s); the Burger's limit is 2.84, paper 004 used 1.5."""
+
+    @property
+    def geometry(self):
+        """Wheel radius and separation, footprint, lidar pose, mass and actuator limits, read from the
+        MJCF (`navjax.robot.model.RobotGeometry`, cached)."""
+        from navjax.robot.model import geometry
+
+        return geometry(self)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,21 +126,45 @@ class WorldConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class PhysicsConfig:
+    """MuJoCo solver options of the `wheels` dynamics (the timestep is EnvConfig.physics_dt).
+
+    Defaults chosen for MJX speed on a CPU without giving up accuracy (tests/test_physics.py,
+    benchmarks/mjx_levers.py)."""
+
+    integrator: Literal["euler", "implicitfast"] = "euler"
+    """`euler`: explicit, the wheel servo stable while timestep * kv / wheel inertia < 1.
+    `implicitfast`: the servo's damping integrated implicitly."""
+    solver: Literal["newton", "cg"] = "newton"
+    solver_iterations: int = 4
+    ls_iterations: int = 1
+    tolerance: float = 1e-3
+    """Newton's relative-improvement tolerance: the stiff tyre contact (solimp 0.99) would take 2-4
+    iterations to 1e-6 in every world of an MJX batch; at 1e-3 trajectories are the same to 1 mm
+    (tests/test_physics.py) and MJX is 1.1x faster."""
+    cone: Literal["pyramidal", "elliptic"] = "pyramidal"
+
+
+@dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines one navigation task."""
 
     world: WorldConfig = WorldConfig()
     lidar: LidarConfig = LidarConfig()
     robot: RobotConfig = RobotConfig()
+    physics: PhysicsConfig = PhysicsConfig()
     dynamics: Dynamics = "kinematic"
     """`kinematic`: exact differential-drive kinematics, no contacts (the TurtleBot3 fake node).
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction."""
     control_dt: float = 0.2
     """Period of one env step (s); 5 Hz is the LDS-01 scan rate."""
-    physics_dt: float = 0.02
-    """MuJoCo timestep of the `wheels` dynamics (s); control_dt must be a multiple of it. At 0.02 s
-    the explicitly integrated wheel servo does not overshoot (timestep * kv / wheel inertia = 0.98,
-    see assets/turtlebot3_burger.xml) and speeds track within 5 % (tests/test_physics.py)."""
+    physics_dt: float = 0.04
+    """MuJoCo timestep of the `wheels` dynamics (s); control_dt must be a multiple of it. At 0.04 s
+    (5 substeps) the explicitly integrated wheel servo is stable: timestep * kv / inertia is 0.98
+    for a rolling wheel, which drives the robot's mass too, and 1.96 (< 2: a decaying overshoot) for
+    a wheel off the floor; speeds track within 5 % and MJX equals native MuJoCo
+    (tests/test_physics.py). 0.02 s costs 2x the MJX time for the same trajectories to 1 mm
+    (benchmarks/mjx_levers.py)."""
     time_limit: float = 50.0
     """Episode timeout (s), as in turtlebot3_drlnav. A timeout is a truncation."""
     goal_radius: float = 0.2
@@ -154,6 +187,12 @@ class EnvConfig:
         return int(round(self.control_dt / self.physics_dt))
 
     @property
+    def max_wheel_speed(self) -> float:
+        """Largest |wheel speed| (rad/s) the command limits can ask for."""
+        g, r = self.robot.geometry, self.robot
+        return (max(abs(r.v_min), abs(r.v_max)) + r.omega_max * g.wheel_separation / 2) / g.wheel_radius
+
+    @property
     def observation_size(self) -> int:
         return self.lidar.num_rays + 4
 
@@ -170,7 +209,17 @@ class EnvConfig:
             (w.grid**2 >= w.num_obstacles, f"grid={w.grid} holds {w.grid**2} obstacles, world has {w.num_obstacles}"),
             (r.v_min <= r.v_max, f"v range ({r.v_min}, {r.v_max}); need v_min <= v_max"),
             (r.omega_max > 0, f"omega_max={r.omega_max}; must be > 0"),
+            (self.max_wheel_speed <= r.geometry.wheel_speed_limit,
+             f"v_max={r.v_max}, omega_max={r.omega_max} need wheel speed {self.max_wheel_speed:.2f} rad/s; "
+             f"the robot's actuators allow {r.geometry.wheel_speed_limit:.2f}"),
             (self.control_dt > 0, f"control_dt={self.control_dt}; must be > 0"),
+            (self.physics.integrator in ("euler", "implicitfast"),
+             f"integrator={self.physics.integrator!r}; allowed: 'euler', 'implicitfast'"),
+            (self.physics.solver in ("newton", "cg"), f"solver={self.physics.solver!r}; allowed: 'newton', 'cg'"),
+            (self.physics.cone in ("pyramidal", "elliptic"), f"cone={self.physics.cone!r}; allowed: 'pyramidal', 'elliptic'"),
+            (self.physics.solver_iterations >= 1 and self.physics.ls_iterations >= 1,
+             f"solver_iterations={self.physics.solver_iterations}, ls_iterations={self.physics.ls_iterations}; "
+             f"both must be >= 1"),
             (self.time_limit >= self.control_dt, f"time_limit={self.time_limit}; must be >= control_dt"),
             (abs(self.substeps * self.physics_dt - self.control_dt) < 1e-9,
              f"control_dt={self.control_dt} is not a multiple of physics_dt={self.physics_dt}"),

@@ -91,7 +91,7 @@ class NavEnv(Env):
     def reset_from_layout(self, layout: Layout, noise_key: jax.Array, world_key: jax.Array) -> State:
         """The first state of an episode in a given world (`reset` draws the world from its key)."""
         fx, fy, heading = layout.start
-        offset = self.config.robot.footprint_offset
+        offset = self.config.robot.geometry.footprint_offset
         axle = jnp.stack([fx - offset * jnp.cos(heading), fy - offset * jnp.sin(heading), heading])
         distance = jnp.linalg.norm(layout.goal - layout.start[:2])
         nav = NavState(
@@ -150,7 +150,7 @@ class NavEnv(Env):
     def footprint(self, nav: NavState) -> jax.Array:
         """xy of the footprint centre (the lidar's axis) in the world."""
         x, y, yaw = self.dynamics.pose(nav.robot)
-        offset = self.config.robot.footprint_offset
+        offset = self.config.robot.geometry.footprint_offset
         return jnp.stack([x + offset * jnp.cos(yaw), y + offset * jnp.sin(yaw)])
 
     def scan(self, nav: NavState, key: jax.Array | None = None) -> jax.Array:
@@ -168,7 +168,7 @@ class NavEnv(Env):
         cfg = self.config
         centre = self.footprint(nav)
         wall, obstacle = clearance(centre, nav.obstacles, cfg.world)
-        wall, obstacle = wall - cfg.robot.radius, obstacle - cfg.robot.radius
+        wall, obstacle = wall - cfg.robot.geometry.radius, obstacle - cfg.robot.geometry.radius
         ranges = self.scan(nav, key)
         to_goal = nav.goal - centre
         distance = jnp.linalg.norm(to_goal)

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+from pathlib import Path
 
-from navjax.config import EnvConfig, LidarConfig, ObstacleConfig, WorldConfig
+from navjax.config import ROBOT_OVERRIDES, EnvConfig, LidarConfig, ObstacleConfig, WorldConfig
 
 
 def _box(hx: float, hy: float, speed: float = 0.0) -> ObstacleConfig:
@@ -84,10 +86,21 @@ def configure(name: str = DEFAULT_SCENARIO, **overrides) -> EnvConfig:
     """The scenario `name` with overrides applied and validated.
 
     Overrides may name any field of the config tree by its leaf name (`num_rays=10`,
-    `dynamics="wheels"`, `v_max=0.7`), a whole sub-config (`lidar=LidarConfig(...)`), or
-    `observation=` one of OBSERVATION_PRESETS (keeping the scenario's noise setting).
+    `dynamics="wheels"`, `v_max=0.7`), a whole sub-config (`lidar=LidarConfig(...)`),
+    `observation=` one of OBSERVATION_PRESETS (keeping the scenario's noise setting), `robot=` the
+    path of a robot MJCF, or a robot geometry field of ROBOT_OVERRIDES (`wheel_radius=0.05`), which
+    edits the MJCF so that both dynamics drive the changed robot.
     """
     config = get_scenario(name)
+    robot = overrides.pop("robot", None)
+    if isinstance(robot, (str, os.PathLike)):
+        robot = dataclasses.replace(config.robot, mjcf=str(Path(robot).expanduser().resolve()))
+    if robot is not None:
+        config = dataclasses.replace(config, robot=robot)
+    edits = tuple((key, float(overrides.pop(key))) for key in ROBOT_OVERRIDES if key in overrides)
+    if edits:
+        kept = tuple(item for item in config.robot.overrides if item[0] not in dict(edits))
+        config = dataclasses.replace(config, robot=dataclasses.replace(config.robot, overrides=kept + edits))
     preset = overrides.pop("observation", None)
     if preset is not None:
         if preset not in OBSERVATION_PRESETS:

@@ -284,7 +284,7 @@ def test_fixed_targets_replace_the_goal_and_keep_the_start_rules():
 
     for w in worlds_of(env, ep):
         assert clearance(w.goal, **w.map) >= world.goal_clearance - 1e-5
-        assert clearance(w.start, **w.map) >= env.config.robot.radius + world.start_clearance - 1e-5
+        assert clearance(w.start, **w.map) >= env.config.robot.geometry.radius + world.start_clearance - 1e-5
     assert [r["episodes"] for r in result.per_target] == [N // 2, N // 2]
     assert sum(r["success"] + r["collision_obstacle"] + r["collision_wall"] + r["timeout"]
                for r in result.per_target) == N

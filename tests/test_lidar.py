@@ -37,7 +37,7 @@ def test_rangefinders_match_mujoco(scenario):
         x, y = rng.uniform(-cfg.world.half_extent, cfg.world.half_extent, 2)
         yaw = rng.uniform(-np.pi, np.pi)
         nav = nav.replace(robot=nav.robot.replace(pose=jnp.array([x, y, yaw], jnp.float32)))
-        if min(clearance(env.footprint(nav), nav.obstacles, cfg.world)) < cfg.robot.radius:
+        if min(clearance(env.footprint(nav), nav.obstacles, cfg.world)) < cfg.robot.geometry.radius:
             continue
         poses += 1
         ours = np.asarray(scan(nav))

@@ -46,6 +46,11 @@ class Agent:
     total_chunks: int
     world_axis: Callable[[Any], Any]
     """state -> a tree of bools, True where a leaf's leading axis is the world (or replay shard) axis."""
+    learned: Callable[[Any], Any] | None = None
+    """state -> what it has learned: networks, optimiser states, normaliser. `--init-from` and a
+    change of dynamics within a run (`finetune`) carry this into a fresh state on another env."""
+    with_learned: Callable[[Any, Any], Any] | None = None
+    """(state, learned) -> state holding that learned part."""
     replay: Callable[[Any], Any] | None = None
     """state -> its replay buffer, which checkpoints store as an item of its own (None: on-policy)."""
     with_replay: Callable[[Any, Any], Any] | None = None

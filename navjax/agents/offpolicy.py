@@ -255,4 +255,6 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
     steps_per_chunk = cfg.chunk_iterations * cfg.num_envs
     return Agent(name=name, config=config, env=vec, init=init, train_chunk=train_chunk, policy=policy,
                  steps_per_chunk=steps_per_chunk, total_chunks=max(1, -(-cfg.total_steps // steps_per_chunk)),
-                 world_axis=world_axis, replay=lambda s: s.buffer, with_replay=lambda s, b: s.replace(buffer=b))
+                 world_axis=world_axis, replay=lambda s: s.buffer, with_replay=lambda s, b: s.replace(buffer=b),
+                 learned=lambda s: {"learner": s.learner, "normalizer": s.normalizer},
+                 with_learned=lambda s, learned: s.replace(**learned))

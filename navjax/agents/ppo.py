@@ -287,7 +287,9 @@ def make_agent(env: Env, config: PPOConfig = PPOConfig(), name: str = "ppo") -> 
     steps_per_chunk = cfg.chunk_iterations * cfg.steps_per_iteration
     return Agent(name=name, config=cfg, env=vec, init=init, train_chunk=train_chunk, policy=policy,
                  steps_per_chunk=steps_per_chunk, total_chunks=max(1, -(-cfg.total_steps // steps_per_chunk)),
-                 world_axis=world_axis)
+                 world_axis=world_axis,
+                 learned=lambda s: {"params": s.params, "opt_state": s.opt_state, "normalizer": s.normalizer},
+                 with_learned=lambda s, learned: s.replace(**learned))
 
 
 def train(env: Env, config: PPOConfig = PPOConfig(), **options) -> dict:

@@ -1,6 +1,6 @@
 """Evaluate a trained run on held-out worlds.
 
-    python -m navjax.evaluate RUN_DIR [--scenario NAME] [--episodes 1000] [--seed S]
+    python -m navjax.evaluate RUN_DIR [--scenario NAME] [--dynamics kinematic|wheels] [--episodes 1000] [--seed S]
                               [--json PATH] [--plot PATH] [--curves PATH]
                               [--targets X,Y [X,Y ...] [--per-target 25]]
 
@@ -32,6 +32,8 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m navjax.evaluate", description=__doc__.splitlines()[0])
     p.add_argument("run_dir", help="run directory (or its checkpoints/ folder)")
     p.add_argument("--scenario", default=None, help="scenario to evaluate on (default: the one trained on)")
+    p.add_argument("--dynamics", default=None, choices=("kinematic", "wheels"),
+                   help="robot dynamics to evaluate on (default: the one the policy trained on last)")
     p.add_argument("--episodes", type=int, default=1000, help="held-out episodes (without --targets)")
     p.add_argument("--seed", type=int, default=0, help="evaluation stream seed")
     p.add_argument("--json", default=None, metavar="PATH", help="write the summary as JSON")
@@ -58,7 +60,8 @@ def main(argv: list[str] | None = None) -> dict:
     try:
         if args.episodes < 1 or args.per_target < 1:
             raise ValueError(f"--episodes={args.episodes}, --per-target={args.per_target}; both must be >= 1")
-        result = evaluate_run(args.run_dir, args.scenario, args.episodes, args.seed, targets=args.targets,
+        result = evaluate_run(args.run_dir, args.scenario, args.episodes, args.seed, dynamics=args.dynamics,
+                              targets=args.targets,
                               per_target=args.per_target, json_path=args.json, plot_path=args.plot,
                               plot_episodes=args.plot_episodes, spl=not args.no_spl)
         if args.curves:
@@ -71,7 +74,8 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"error: {str(error).splitlines()[0]}", file=sys.stderr)
         raise SystemExit(2)
     s = result.summary
-    print(f"{result.name} checkpoint step {s['checkpoint_step']} on {s['scenario']} (seed {s['seed']})")
+    print(f"{result.name} checkpoint step {s['checkpoint_step']} on {s['scenario']}, {s['dynamics']} dynamics "
+          f"(seed {s['seed']})")
     print(format_summary(s))
     if result.per_target is not None:
         print()

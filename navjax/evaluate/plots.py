@@ -68,7 +68,7 @@ def plot_trajectories(runs: Mapping[str, Episodes] | Episodes, config: EnvConfig
     fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, panel_height * rows + 0.5), squeeze=False)
     for ax in axes.ravel()[len(index):]:
         ax.axis("off")
-    radius = config.robot.radius
+    radius = config.robot.geometry.radius
     for ax, i in zip(axes.ravel(), index):
         draw_world(ax, config, first.obstacle_pos[i], first.obstacle_yaw[i])
         start, goal = first.start[i], first.goal[i]

@@ -10,15 +10,19 @@ from navjax.env import NavEnv
 from navjax.evaluate.held_out import Evaluation, evaluate
 
 
-def env_for_run(meta: dict, scenario: str | None = None) -> NavEnv:
-    """The env a checkpoint was trained on (its meta's `env` spec), optionally on another scenario."""
+def env_for_run(meta: dict, scenario: str | None = None, dynamics: str | None = None) -> NavEnv:
+    """The env a checkpoint's policy was trained on last (its meta's `env` spec and `stage`),
+    optionally on another scenario or dynamics."""
     from navjax.env import make_env
 
     spec = dict(meta.get("env") or {})
     name = scenario or spec.get("scenario")
     if name is None:
         raise ValueError("the checkpoint does not name its scenario; pass --scenario")
-    overrides = {k: spec[k] for k in ("dynamics", "observation") if spec.get(k)}
+    if dynamics is not None and dynamics not in ("kinematic", "wheels"):
+        raise ValueError(f"--dynamics {dynamics!r}; allowed: kinematic, wheels")
+    spec["dynamics"] = dynamics or meta.get("stage") or spec.get("dynamics")
+    overrides = {k: spec[k] for k in ("dynamics", "observation", "robot") if spec.get(k)}
     env = make_env(name, **overrides)
     if env.observation_size != meta["observation_size"]:
         raise ValueError(f"scenario {name!r} gives {env.observation_size} observations; "
@@ -27,6 +31,7 @@ def env_for_run(meta: dict, scenario: str | None = None) -> NavEnv:
 
 
 def evaluate_run(run_dir: str | Path, scenario: str | None = None, episodes: int = 1000, seed: int = 0, *,
+                 dynamics: str | None = None,
                  targets: Sequence | None = None, per_target: int = 25, json_path: str | Path | None = None,
                  plot_path: str | Path | None = None, plot_episodes: int = 6, spl: bool = True) -> Evaluation:
     """Evaluate a run directory's (or checkpoint folder's) latest policy; optionally write the
@@ -34,11 +39,12 @@ def evaluate_run(run_dir: str | Path, scenario: str | None = None, episodes: int
     from navjax.inference import load_policy
 
     policy = load_policy(run_dir)
-    env = env_for_run(policy.meta, scenario)
+    env = env_for_run(policy.meta, scenario, dynamics)
     result = evaluate(env, policy, episodes, seed, targets=targets, per_target=per_target, spl=spl,
                       record=plot_path is not None, name=policy.algorithm)
     result.summary = {"run_dir": str(run_dir), "checkpoint_step": policy.step, "scenario": scenario or
-                      policy.meta.get("env", {}).get("scenario"), "seed": seed, **result.summary}
+                      policy.meta.get("env", {}).get("scenario"), "dynamics": env.config.dynamics, "seed": seed,
+                      **result.summary}
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         Path(json_path).write_text(json.dumps(result.to_json(), indent=2))

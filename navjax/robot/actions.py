@@ -39,12 +39,14 @@ def discrete_to_continuous(index: jax.Array, robot: RobotConfig) -> jax.Array:
 
 def to_wheel_speeds(v: jax.Array, omega: jax.Array, robot: RobotConfig) -> jax.Array:
     """Differential-drive inverse kinematics: (left, right) wheel angular speeds (rad/s)."""
-    half = omega * robot.wheel_separation / 2
-    return jnp.stack([v - half, v + half], axis=-1) / robot.wheel_radius
+    g = robot.geometry
+    half = omega * g.wheel_separation / 2
+    return jnp.stack([v - half, v + half], axis=-1) / g.wheel_radius
 
 
 def from_wheel_speeds(wheels: jax.Array, robot: RobotConfig) -> tuple[jax.Array, jax.Array]:
     """Forward kinematics: v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / L."""
     left, right = wheels[..., 0], wheels[..., 1]
-    r = robot.wheel_radius
-    return r * (right + left) / 2, r * (right - left) / robot.wheel_separation
+    g = robot.geometry
+    r = g.wheel_radius
+    return r * (right + left) / 2, r * (right - left) / g.wheel_separation

@@ -28,8 +28,8 @@ def _rot_z(yaw: jax.Array) -> jax.Array:
 
 
 def _lidar_offset(config: EnvConfig) -> jax.Array:
-    r = config.robot
-    return jnp.array([r.footprint_offset, 0.0, r.lidar_height - r.wheel_radius])
+    """The `lidar` site relative to the axle midpoint, read from the MJCF."""
+    return jnp.array(config.robot.geometry.lidar_offset)
 
 
 @struct.dataclass
@@ -68,7 +68,7 @@ class KinematicDynamics:
 
     def lidar_frame(self, state: PlanarState) -> tuple[jax.Array, jax.Array]:
         rot = _rot_z(state.pose[2])
-        base = jnp.array([0.0, 0.0, self.config.robot.wheel_radius]) + jnp.append(state.pose[:2], 0.0)
+        base = jnp.array([0.0, 0.0, self.config.robot.geometry.wheel_radius]) + jnp.append(state.pose[:2], 0.0)
         return base + rot @ _lidar_offset(self.config), rot
 
     def tilt(self, state: PlanarState) -> jax.Array:
@@ -80,8 +80,10 @@ class WheelDynamics:
 
     def __init__(self, config: EnvConfig):
         self.config = config
-        # Sensors are left out: the lidar is cast once per control step by navjax.sensors.
-        self.mj_model = build_model(config, lidar=False)
+        # Robot and floor only: the lidar is cast once per control step by navjax.sensors, and walls
+        # and obstacles have no contacts (collisions are geometric), so MJX need not carry them
+        # through every substep (1.3x faster, benchmarks/mjx_levers.py).
+        self.mj_model = build_model(config, lidar=False, scene=False)
         self.model = mjx.put_model(self.mj_model)
         self.template = mjx.make_data(self.mj_model)
         self.base = self.mj_model.body("base").id

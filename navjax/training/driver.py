@@ -5,6 +5,12 @@ in `checkpoints/`, `eval.json`), calls the compiled chunk in a loop, validates a
 seed's best policy, checkpoints, stops cleanly on Ctrl-C and evaluates on held-out worlds at the
 end. It never touches the learning itself. Each step of that is one small function below.
 
+A run may have a second stage (`finetune`): the same learner on another env, typically the MJX
+`wheels` dynamics after a fast `kinematic` start. At the switch the networks, optimiser states,
+normaliser and replay buffer carry over into fresh worlds, each seed's kept policy is chosen
+again among the second stage's validations (on the new env), and the final evaluation scores it
+on both dynamics. `init_from` starts a run from another run's networks and normaliser.
+
 A resumed run cuts `metrics.csv` back to the restored step and continues, reproducing the
 uninterrupted run exactly (the replay buffer is checkpointed too unless `save_buffer=False`; a
 run resumed without it collects `warmup_steps` of fresh transitions before updating again).
@@ -20,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import numpy as np
 
 from navjax import checkpoint as ckpt
 from navjax.agents.base import Agent
@@ -58,10 +65,57 @@ class Run:
     def env_steps(self) -> int:
         return self.chunk * self.program.agent.steps_per_chunk
 
+    @property
+    def stage(self) -> str:
+        env = navjax_env(self.program.agent)
+        return env.config.dynamics if env is not None else ""
+
     def chosen(self) -> list[PolicyBundle]:
         """Each seed's best validated policy, or its current one where none was validated."""
         current = self.program.policies(self.state)
         return [s.bundle if s.bundle is not None else c for s, c in zip(self.selections, current)]
+
+
+FINETUNE_STREAM = 1
+"""Key stream (`Program.init`) of the second stage's fresh worlds."""
+
+
+def learned_from_run(parent: Agent, parent_dir: str | Path) -> Any:
+    """Seed 0's learned part (networks, optimisers, normaliser) of `parent_dir`'s latest checkpoint.
+
+    `parent` is the agent the parent run trained (built from its config.json); its replay buffer
+    is not read."""
+    parent_dir = Path(parent_dir)
+    saved = json.loads((parent_dir / "config.json").read_text())
+    program = Program(parent, int(saved.get("seeds", 1)))
+    state_like = program.abstract_state()
+    if parent.replay is not None:
+        state_like = parent.with_replay(state_like, None)
+    _, state, _ = ckpt.restore_training(ckpt.manager(parent_dir), state_like, None)
+    learned = jax.tree.map(np.asarray, parent.learned(state))
+    return jax.tree.map(lambda x: x[0], learned) if program.stacked else learned
+
+
+def check_learned_fits(agent: Agent, learned: Any, source: str) -> None:
+    """A one-line error unless `learned` has exactly the shapes `agent` learns."""
+    like = agent.learned(jax.eval_shape(agent.init, jax.random.PRNGKey(0)))
+    shapes = lambda tree: [(np.shape(x), np.dtype(x.dtype).name) for x in jax.tree.leaves(tree)]  # noqa: E731
+    if jax.tree.structure(like) != jax.tree.structure(learned) or shapes(like) != shapes(learned):
+        raise rundir.RunError(f"{source}: its networks do not match this run's (different algorithm options, "
+                              f"network sizes or observation size)")
+
+
+def switch_stage(run: Run, finetune: Agent, seed: int) -> None:
+    """Carry the learner (and the replay buffer) into fresh worlds of `finetune`'s env."""
+    old = run.program.agent
+    learned = jax.tree.map(np.array, jax.device_get(old.learned(run.state)))
+    buffer = jax.tree.map(np.array, jax.device_get(old.replay(run.state))) if old.replay and finetune.replay else None
+    program = Program(finetune, len(run.seeds))
+    state = finetune.with_learned(program.init(seed, stream=FINETUNE_STREAM), learned)
+    if buffer is not None:
+        state = finetune.with_replay(state, buffer)
+    run.program, run.state = program, program.place(state)
+    run.selections = [Selection() for _ in run.seeds]
 
 
 def navjax_env(agent: Agent) -> NavEnv | None:
@@ -90,7 +144,7 @@ def start_run_dir(run_dir: Path | None, agent: Agent, resume: bool, header: dict
 def checkpoint_meta(run: Run, header: dict) -> dict:
     bundle = run.chosen()[0]
     agent = run.program.agent
-    return {**header, **bundle.meta(), "observation_size": agent.env.observation_size,
+    return {**header, **bundle.meta(), "stage": run.stage, "observation_size": agent.env.observation_size,
             "action_size": agent.env.action_size, "seeds": len(run.seeds),
             "validation_success": [s.score for s in run.selections],
             "selected_env_steps": [s.env_steps for s in run.selections]}
@@ -139,27 +193,44 @@ def validate(run: Run, env: NavEnv, episodes: int, seed: int) -> list[float]:
     return scores
 
 
-def final_evaluation(run: Run, env: NavEnv, episodes: int, seed: int, seconds: float) -> dict:
-    """Each seed's chosen policy on the held-out worlds; one summary, or the seeds and their mean."""
+def evaluation_envs(env: NavEnv, dynamics: tuple[str, ...]) -> dict[str, NavEnv]:
+    """The env trained on last, then the same task on each other dynamics in `dynamics`."""
+    envs = {env.config.dynamics: env}
+    for name in dynamics:
+        if name not in envs:
+            envs[name] = NavEnv(dataclasses.replace(env.config, dynamics=name).validate())
+    return envs
+
+
+def final_evaluation(run: Run, envs: dict[str, NavEnv], episodes: int, seed: int, seconds: float) -> dict:
+    """Each seed's chosen policy on the held-out worlds of each env: one summary (or the seeds and
+    their mean) for the first, with every env's under `by_dynamics` when there are several."""
     from navjax.evaluate import evaluate_policy, format_summary
 
-    summaries = []
-    for selection, bundle, value in zip(run.selections, run.chosen(), run.seeds):
-        summary = evaluate_policy(env, bundle, episodes, seed)
-        summaries.append({"seed": value, "env_steps": run.env_steps, "train_seconds": round(seconds, 1),
-                          "policy_env_steps": selection.env_steps or run.env_steps,
-                          "validation_success": selection.score, **summary})
-    if len(summaries) == 1:
-        print(format_summary(summaries[0]))
-        return summaries[0]
-    combined = combine_seeds(summaries)
-    print(format_seeds(combined))
-    return combined
+    results = {}
+    for dynamics, env in envs.items():
+        summaries = []
+        for selection, bundle, value in zip(run.selections, run.chosen(), run.seeds):
+            summary = evaluate_policy(env, bundle, episodes, seed)
+            summaries.append({"seed": value, "dynamics": dynamics, "env_steps": run.env_steps,
+                              "train_seconds": round(seconds, 1), "policy_env_steps": selection.env_steps or run.env_steps,
+                              "validation_success": selection.score, **summary})
+        if len(envs) > 1:
+            print(f"held-out worlds, {dynamics} dynamics:")
+        if len(summaries) == 1:
+            print(format_summary(summaries[0]))
+            results[dynamics] = summaries[0]
+        else:
+            results[dynamics] = combine_seeds(summaries)
+            print(format_seeds(results[dynamics]))
+    first = next(iter(results.values()))
+    return {**first, "by_dynamics": results} if len(results) > 1 else first
 
 
 def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | None = None, resume: bool = False,
           eval_episodes: int = 1000, checkpoint_every: int = 0, save_buffer: bool = True, progress: bool = True,
-          validation_episodes: int = 0, validate_every: int = 0, env_spec: dict | None = None) -> dict:
+          validation_episodes: int = 0, validate_every: int = 0, env_spec: dict | None = None,
+          finetune: Agent | None = None, init_from: Any = None, eval_dynamics: tuple[str, ...] = ()) -> dict:
     """Train `agent` to the end (or until Ctrl-C), checkpoint, evaluate; return the evaluation summary.
 
     `seeds` learners train side by side in one program (seed values seed, seed+1, ...). With
@@ -167,6 +238,11 @@ def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | 
     chunk) on validation worlds (a key stream disjoint from training's and the held-out one's);
     the best-scoring policy so far is what checkpoints' `policy` item holds, what inference loads
     and what the final held-out evaluation reports.
+
+    `finetune` is a second stage: the same learner on another env (same steps per chunk), trained
+    for its own `total_chunks` after `agent`'s, starting from what `agent` learned and its replay.
+    `init_from` is a learned part (`learned_from_run`) that replaces the fresh networks at the
+    start. `eval_dynamics` adds dynamics the kept policy is also evaluated on at the end.
     """
     from tqdm import tqdm
 
@@ -177,13 +253,27 @@ def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | 
     run_dir = Path(run_dir) if run_dir else None
     header = {"algorithm": agent.name, "seed": seed, "seeds": seeds, "env": env_spec or {},
               "env_config": rundir.to_json(getattr(env, "config", None))}
+    first_chunks = agent.total_chunks
+    total_chunks = first_chunks + (finetune.total_chunks if finetune else 0)
+    if finetune is not None:
+        if finetune.steps_per_chunk != agent.steps_per_chunk or navjax_env(finetune) is None:
+            raise rundir.RunError("finetune: the second stage needs a navjax env and the same env steps per chunk")
+        header["finetune"] = {"dynamics": navjax_env(finetune).config.dynamics,
+                              "env_steps": finetune.total_chunks * finetune.steps_per_chunk}
     saved = start_run_dir(run_dir, agent, resume, header)
     program = Program(agent, seeds)
     run = Run(program=program, state=program.init(seed), chunk=0, selections=[Selection() for _ in range(seeds)],
               seeds=program.seed_values(seed))
+    if init_from is not None:
+        check_learned_fits(agent, init_from, "--init-from")
+        run.state = program.with_learned(run.state, init_from)
     mngr = ckpt.manager(run_dir) if run_dir is not None else None
     if saved is not None:
+        latest = mngr.latest_step()
+        if finetune is not None and latest is not None and latest >= first_chunks * agent.steps_per_chunk:
+            switch_stage(run, finetune, seed)
         run = restore(run, mngr, run_dir, save_buffer)
+        env = navjax_env(run.program.agent) or env
     log = (MetricsLog(run_dir, run.env_steps if saved else None, tag_seeds=seeds > 1)
            if run_dir is not None and is_writer() else None)
     validate_chunks = max(1, validate_every // agent.steps_per_chunk) if validate_every else 1
@@ -191,20 +281,24 @@ def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | 
 
     interrupted = []
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
-    total = agent.total_chunks * agent.steps_per_chunk
+    total = total_chunks * agent.steps_per_chunk
     bar = tqdm(total=total, initial=run.env_steps, unit="step", unit_scale=True,
                disable=not progress or not is_writer(), dynamic_ncols=True)
     start = time.time()
     try:
-        while run.chunk < agent.total_chunks and not interrupted:
+        while run.chunk < total_chunks and not interrupted:
+            if finetune is not None and run.chunk == first_chunks and run.program.agent is agent:
+                switch_stage(run, finetune, seed)
+                env = navjax_env(finetune)
+                bar.write(f"stage 2 at {run.env_steps:,} env steps: fine-tuning on {env.config.dynamics} dynamics")
             tick = time.time()
-            run.state, metrics = program.train_chunk(run.state)
+            run.state, metrics = run.program.train_chunk(run.state)
             metrics = jax.device_get(metrics)
             run.chunk += 1
             rate = seeds * agent.steps_per_chunk / (time.time() - tick)
             rows = chunk_rows(metrics, run.env_steps, time.time() - start, rate, run.seeds)
             if validation_episodes:
-                due = run.chunk % validate_chunks == 0 or run.chunk == agent.total_chunks
+                due = run.chunk % validate_chunks == 0 or run.chunk in (first_chunks, total_chunks)
                 scores = validate(run, env, validation_episodes, seed) if due else [float("nan")] * seeds
                 for row, score in zip(rows, scores):
                     row["validation_success"] = score
@@ -213,7 +307,7 @@ def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | 
             bar.update(agent.steps_per_chunk)
             bar.set_postfix({"steps/s": f"{rate:,.0f}", "success": f"{rows[0]['episode_success']:.2f}",
                              "return": f"{rows[0]['episode_return']:.1f}"}, refresh=False)
-            if save_chunks and run.chunk % save_chunks == 0 and run.chunk < agent.total_chunks:
+            if save_chunks and run.chunk % save_chunks == 0 and run.chunk < total_chunks:
                 save(run, mngr, header, save_buffer)
     finally:
         bar.close()
@@ -226,7 +320,8 @@ def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | 
         return {}
     if eval_episodes <= 0:
         return {}
-    summary = final_evaluation(run, env, eval_episodes, seed, time.time() - start)
+    env = navjax_env(run.program.agent)
+    summary = final_evaluation(run, evaluation_envs(env, eval_dynamics), eval_episodes, seed, time.time() - start)
     if run_dir is not None and is_writer():
         (run_dir / "eval.json").write_text(json.dumps(summary, indent=2))
     return summary

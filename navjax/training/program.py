@@ -48,9 +48,23 @@ class Program:
         """Seed i of a K-seed run trains from PRNGKey(seed + i): K = 1 is the plain single-seed run."""
         return [seed + i for i in range(self.seeds)]
 
-    def init(self, seed: int) -> Any:
+    def init(self, seed: int, stream: int = 0) -> Any:
+        """The seeds' initial states; `stream` > 0 draws them from another key stream of the same seeds
+        (a run's second stage starts its worlds there)."""
         keys = [jax.random.PRNGKey(s) for s in self.seed_values(seed)]
+        if stream:
+            keys = [jax.random.fold_in(k, stream) for k in keys]
         return self._init(jnp.stack(keys) if self.stacked else keys[0])
+
+    def abstract_state(self) -> Any:
+        """Shapes and dtypes of `init`'s state, without computing it."""
+        return jax.eval_shape(lambda: self.init(0))
+
+    def with_learned(self, state: Any, learned: Any) -> Any:
+        """`state` holding `learned` (one seed's, given to every seed), laid out like `init`'s."""
+        if self.stacked:
+            learned = jax.tree.map(lambda x: np.broadcast_to(x, (self.seeds,) + np.shape(x)), learned)
+        return self.place(self.agent.with_learned(state, learned))
 
     def place(self, state: Any) -> Any:
         """A restored state, laid out like `init`'s."""

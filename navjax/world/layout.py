@@ -92,7 +92,7 @@ def _attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
     world = config.world
     obstacle_key, start_key, goal_key, heading_key = jax.random.split(key, 4)
     obstacles = _place_obstacles(obstacle_key, world)
-    margin = config.robot.radius + world.start_clearance
+    margin = config.robot.geometry.radius + world.start_clearance
     lo, hi = -world.half_extent, world.half_extent
     starts = jax.random.uniform(start_key, (CANDIDATES, 2), minval=lo, maxval=hi)
     wall, obs = clearance(starts, obstacles, world)
@@ -136,13 +136,13 @@ def sample_layout_with_goal(key: jax.Array, config: EnvConfig, goal: jax.Array) 
     """A random world whose goal is the fixed point `goal` (2,): (layout, ok).
 
     Obstacles and start are drawn as in `sample_layout`, under the same rules: the start keeps
-    `robot.radius + start_clearance` from obstacles and walls and lies `start_goal_distance` from the
+    `robot.geometry.radius + start_clearance` (the footprint disc of the MJCF) from obstacles and walls and lies `start_goal_distance` from the
     goal; the obstacles are redrawn until the goal keeps `goal_clearance` from them. `ok` is False
     when no such world came up in `GOAL_ATTEMPTS` draws (e.g. a goal outside the arena).
     """
     world = config.world
     goal = jnp.asarray(goal, jnp.float32)
-    margin = config.robot.radius + world.start_clearance
+    margin = config.robot.geometry.radius + world.start_clearance
     lo, hi = -world.half_extent, world.half_extent
     dmin, dmax = world.start_goal_distance
 

@@ -1,0 +1,74 @@
+"""Starting from another run (`--init-from`) and a second stage on MJX wheels (`finetune`).
+
+- A run started from a trained parent's networks and normaliser scores what the parent scored on
+  the same held-out worlds before it has updated once, far above a random start.
+- The parent's networks must match: a run with other network sizes is refused in one line.
+- A two-stage run (kinematic, then MJX `wheels`) continues the learner across the switch, keeps
+  a policy validated on `wheels`, and reports held-out success on both dynamics.
+"""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from learner_checks import metrics_rows, random_success
+
+import navjax
+from navjax.agents import td3
+from navjax.inference import load_policy
+from navjax.training import RunError, train
+from navjax.training.driver import learned_from_run
+
+PARENT = td3.TD3Config(num_envs=64, total_steps=64 * 1200, warmup_steps=3200, chunk_iterations=400,
+                       updates_per_step=4, batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64),
+                       critic_hidden=(128, 128), normalize_obs=True, exploration_noise=0.2)
+
+
+@pytest.fixture(scope="module")
+def parent(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("parent")
+    env = navjax.make_env("empty")
+    summary = td3.train(env, PARENT, seed=0, run_dir=run_dir, eval_episodes=200, progress=False)
+    return run_dir, summary, env
+
+
+def test_init_from_starts_at_the_parents_level(parent):
+    run_dir, parent_summary, env = parent
+    learned = learned_from_run(td3.make_agent(env, PARENT), run_dir)
+    # A child on other worlds of the same task whose one chunk is all warm-up: no update yet.
+    child = dataclasses.replace(PARENT, num_envs=32, total_steps=32 * 50, chunk_iterations=50, warmup_steps=1600)
+    summary = train(td3.make_agent(env, child), seed=5, init_from=learned, eval_episodes=200, progress=False)
+    # (Not exactly equal: the running observation statistics go on updating during warm-up.)
+    assert summary["success_rate"] == pytest.approx(parent_summary["success_rate"], abs=0.05)
+    fresh = train(td3.make_agent(env, child), seed=5, eval_episodes=200, progress=False)
+    assert parent_summary["success_rate"] > max(fresh["success_rate"], random_success(env)) + 0.3
+
+
+def test_init_from_other_network_sizes_is_refused(parent):
+    run_dir, _, env = parent
+    learned = learned_from_run(td3.make_agent(env, PARENT), run_dir)
+    other = dataclasses.replace(PARENT, critic_hidden=(64, 64), total_steps=64 * 10, chunk_iterations=10)
+    with pytest.raises(RunError, match="--init-from: its networks do not match") as error:
+        train(td3.make_agent(env, other), init_from=learned, eval_episodes=0, progress=False)
+    assert "\n" not in str(error.value)
+
+
+def test_kinematic_then_wheels_stage(tmp_path, parent):
+    _, _, kinematic = parent
+    config = dataclasses.replace(PARENT, num_envs=16, total_steps=16 * 20 * 2, chunk_iterations=20,
+                                 warmup_steps=320, updates_per_step=1, batch_size=64, buffer_capacity=4096)
+    wheels = navjax.make_env("empty", dynamics="wheels")
+    second = td3.make_agent(wheels, dataclasses.replace(config, total_steps=16 * 20))
+    summary = train(td3.make_agent(kinematic, config), seed=1, run_dir=tmp_path, eval_episodes=16,
+                    validation_episodes=16, finetune=second, eval_dynamics=("kinematic", "wheels"), progress=False)
+    rows = metrics_rows(tmp_path)
+    assert [int(float(r["env_steps"])) for r in rows] == [320, 640, 960]
+    # The learner went on updating across the switch: the replay had passed warm-up already.
+    assert all(np.isfinite(float(r["critic_loss"])) for r in rows[1:]), rows
+    assert summary["dynamics"] == "wheels"
+    assert set(summary["by_dynamics"]) == {"wheels", "kinematic"}
+    assert summary["policy_env_steps"] == 960  # the one validation of the wheels stage
+    saved = json.loads((tmp_path / "eval.json").read_text())
+    assert saved["by_dynamics"]["kinematic"]["dynamics"] == "kinematic"
+    assert load_policy(tmp_path).meta["stage"] == "wheels"
