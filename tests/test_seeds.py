@@ -84,7 +84,8 @@ def test_ppo_trains_several_seeds_from_the_cli(tmp_path):
     run = tmp_path / "run"
     flags = ["--scenario", "empty", "--num-envs", "32", "--unroll-length", "8", "--num-minibatches", "4",
              "--total-steps", str(32 * 8 * 4), "--chunk-iterations", "2", "--policy-hidden", "16", "16",
-             "--value-hidden", "16", "16", "--eval-episodes", "20", "--validation-episodes", "0", "--no-progress"]
+             "--value-hidden", "16", "16", "--eval-episodes", "20", "--validation-episodes", "0",
+             "--eval-dynamics", "kinematic", "--no-progress"]
     result = run_cli("ppo", "--run-dir", str(run), "--seeds", "3", *flags)
     assert result.returncode == 0, result.stderr[-2000:]
     summary = json.loads((run / "eval.json").read_text())
