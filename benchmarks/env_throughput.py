@@ -50,6 +50,8 @@ from navjax.sensors import lidar
 from navjax.world.builder import build_model, set_obstacles, set_pose
 from navjax.world.layout import shape_arrays
 
+from host_devices import child_env  # noqa: E402  (benchmarks/host_devices.py)
+
 STATE = mujoco.mjtState
 CONTROL_SPEC = STATE.mjSTATE_CTRL | STATE.mjSTATE_MOCAP_POS | STATE.mjSTATE_MOCAP_QUAT
 AUTO_WORK = {"kinematic": 50_000, "wheels": 5_000}
@@ -177,7 +179,7 @@ def rollout_rate(config: EnvConfig, worlds: dict, steps: int, repeats: int, seed
 
     run()  # warm the thread pool
     runs, cpu = zip(*[run() for _ in range(repeats)])
-    assert np.all(sensor_out > 0), "rangefinders did not run"
+    assert np.all(sensor_out != 0), "rangefinders did not run"  # a reading is a distance or -1 (no hit)
     return {"steps_per_s": statistics.median(runs), "runs": runs, "steps_per_cpu_s": statistics.median(cpu),
             "threads": nthread, "mj_steps_per_control_step": substeps, "rangefinder_evaluations_per_control_step": sensed}
 
@@ -326,9 +328,7 @@ def main(argv=None) -> dict:
     if jax.device_count() != args.devices:
         if os.environ.get("NAVJAX_BENCH_CHILD"):
             raise SystemExit(f"--devices={args.devices}, but jax sees {jax.device_count()} devices")
-        flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "force_host_platform_device_count" not in f]
-        env = {**os.environ, "NAVJAX_BENCH_CHILD": "1",
-               "XLA_FLAGS": " ".join(flags + [f"--xla_force_host_platform_device_count={args.devices}"])}
+        env = child_env(args.devices, NAVJAX_BENCH_CHILD="1")
         os.execve(sys.executable, [sys.executable, __file__, *(sys.argv[1:] if argv is None else argv)], env)
 
     results, native_step = [], {}

@@ -24,11 +24,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import statistics
 import subprocess
 import sys
 import time
+
+from host_devices import child_env
 
 VARIANTS = {
     "base": {},  # navjax's defaults: Euler at 0.04 s (5 substeps), Newton 4 / 1, tolerance 1e-6
@@ -172,8 +173,7 @@ def main(argv=None) -> dict:
     print(f"{'variant':>16} {'dev':>3} {'sub':>4} {'steps/s':>10} {'tracking':>9} {'gap (m)':>9}", flush=True)
     rows = []
     for devices in args.devices:  # each device count needs its own process (XLA_FLAGS)
-        flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "force_host_platform_device_count" not in f]
-        env = {**os.environ, "XLA_FLAGS": " ".join(flags + [f"--xla_force_host_platform_device_count={devices}"])}
+        env = child_env(devices)
         cmd = [sys.executable, __file__, "--child", "--worlds", str(args.worlds), "--steps", str(args.steps),
                "--repeats", str(args.repeats), "--variants", *args.variants]
         with subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True) as child:

@@ -49,6 +49,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from host_devices import child_env
+
 HIDDEN = 256
 
 
@@ -265,9 +267,7 @@ def measure_here(args) -> dict:
 
 def run_child(args, devices: int) -> dict:
     """This script under XLA_FLAGS=--xla_force_host_platform_device_count=`devices`."""
-    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "force_host_platform_device_count" not in f]
-    env = {**os.environ, "XLA_FLAGS": " ".join(flags + [f"--xla_force_host_platform_device_count={devices}"]),
-           "JAX_PLATFORMS": "cpu"}
+    env = child_env(devices, JAX_PLATFORMS="cpu")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "result.json"
         cmd = [sys.executable, __file__, "--child", "--devices", str(devices), "--algos", *args.algos,
