@@ -99,7 +99,7 @@ def learned_from_run(parent: Agent, parent_dir: str | Path) -> Any:
 def check_learned_fits(agent: Agent, learned: Any, source: str) -> None:
     """A one-line error unless `learned` has exactly the shapes `agent` learns."""
     like = agent.learned(jax.eval_shape(agent.init, jax.random.PRNGKey(0)))
-    shapes = lambda tree: [(np.shape(x), np.dtype(x.dtype).name) for x in jax.tree.leaves(tree)]  # noqa: E731
+    shapes = lambda tree: [(tuple(x.shape), np.dtype(x.dtype).name) for x in jax.tree.leaves(tree)]  # noqa: E731
     if jax.tree.structure(like) != jax.tree.structure(learned) or shapes(like) != shapes(learned):
         raise rundir.RunError(f"{source}: its networks do not match this run's (different algorithm options, "
                               f"network sizes or observation size)")
@@ -112,7 +112,10 @@ def switch_stage(run: Run, finetune: Agent, seed: int) -> None:
     buffer = jax.tree.map(np.array, jax.device_get(old.replay(run.state))) if old.replay and finetune.replay else None
     program = Program(finetune, len(run.seeds))
     state = finetune.with_learned(program.init(seed, stream=FINETUNE_STREAM), learned)
-    if buffer is not None:
+    fresh = finetune.replay(state) if finetune.replay else None
+    same = buffer is not None and all(np.shape(a) == np.shape(b) for a, b in zip(jax.tree.leaves(buffer),
+                                                                             jax.tree.leaves(fresh)))
+    if same:  # a replay of another capacity cannot carry over: the second stage warms up anew
         state = finetune.with_replay(state, buffer)
     run.program, run.state = program, program.place(state)
     run.selections = [Selection() for _ in run.seeds]
@@ -258,6 +261,7 @@ def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | 
     if finetune is not None:
         if finetune.steps_per_chunk != agent.steps_per_chunk or navjax_env(finetune) is None:
             raise rundir.RunError("finetune: the second stage needs a navjax env and the same env steps per chunk")
+        check_learned_fits(finetune, agent.learned(jax.eval_shape(agent.init, jax.random.PRNGKey(0))), "finetune")
         header["finetune"] = {"dynamics": navjax_env(finetune).config.dynamics,
                               "env_steps": finetune.total_chunks * finetune.steps_per_chunk}
     saved = start_run_dir(run_dir, agent, resume, header)
