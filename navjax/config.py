@@ -160,10 +160,10 @@ class EnvConfig:
     """Period of one env step (s); 5 Hz is the LDS-01 scan rate."""
     physics_dt: float = 0.04
     """MuJoCo timestep of the `wheels` dynamics (s); control_dt must be a multiple of it. At 0.04 s
-    (5 substeps) the explicitly integrated wheel servo is stable: timestep * kv / inertia is 0.98
-    for a rolling wheel, which drives the robot's mass too, and 1.96 (< 2: a decaying overshoot) for
-    a wheel off the floor; speeds track within 5 % and MJX equals native MuJoCo
-    (tests/test_physics.py). 0.02 s costs 2x the MJX time for the same trajectories to 1 mm
+    (5 substeps) the explicitly integrated wheel servo does not overshoot: timestep * kv / inertia
+    is 0.99 for a wheel off the floor and about half that for a rolling one, which drives the
+    robot's mass too (see assets/turtlebot3_burger.xml); speeds track within 5 % and MJX equals
+    native MuJoCo (tests/test_physics.py). 0.02 s takes 1.7x the MJX time at no gain in tracking
     (benchmarks/mjx_levers.py)."""
     time_limit: float = 50.0
     """Episode timeout (s), as in turtlebot3_drlnav. A timeout is a truncation."""
