@@ -96,20 +96,20 @@ def load_world(model, data, config: EnvConfig, worlds: dict, i: int) -> None:
 # -- navjax -----------------------------------------------------------------------------------
 
 def world_shardings(state, worlds: int):
-    """Split the world axis over `jax.devices()` (one per core with --devices), replicate the rest."""
+    """(state shardings, replicated): the world axis split over `jax.devices()` (one per core with
+    --devices), the rest replicated."""
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
     mesh = Mesh(jax.devices(), ("worlds",))
-    return jax.tree.map(lambda x: NamedSharding(mesh, PartitionSpec("worlds" if x.ndim and x.shape[0] == worlds
-                                                                     and x.size else None)), state)
+    split = lambda x: PartitionSpec("worlds") if x.ndim and x.shape[0] == worlds and x.size else PartitionSpec()  # noqa: E731
+    return jax.tree.map(lambda x: NamedSharding(mesh, split(x)), state), NamedSharding(mesh, PartitionSpec())
 
 
 def compile_navjax(vec: navjax.VecEnv, state, steps: int):
     """`run(state, key) -> state`: `steps` VecEnv steps with uniform random actions, compiled, the
     worlds split over the devices."""
     n = vec.num_envs
-    shardings = world_shardings(state, n)
-    replicated = jax.sharding.NamedSharding(jax.sharding.Mesh(jax.devices(), ("worlds",)), jax.sharding.PartitionSpec())
+    shardings, replicated = world_shardings(state, n)
 
     def run(state, key):
         def body(s, k):
@@ -124,7 +124,7 @@ def compile_navjax(vec: navjax.VecEnv, state, steps: int):
 
 
 def navjax_rate(run, state, worlds: int, steps: int, repeats: int, seed: int) -> dict:
-    state = jax.device_put(state, world_shardings(state, worlds))
+    state = jax.device_put(state, world_shardings(state, worlds)[0])
     state = jax.block_until_ready(run(state, jax.random.PRNGKey(seed)))  # warm-up, not timed
     runs, cpu = [], []
     for r in range(repeats):

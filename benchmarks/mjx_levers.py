@@ -24,10 +24,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import statistics
 import subprocess
 import sys
-import time
 
 from host_devices import child_env
 
@@ -55,37 +53,16 @@ def configure(variant: str):
 
 
 def step_rate(config, worlds: int, steps: int, repeats: int) -> tuple[float, float]:
+    """(control steps/s, compile seconds) of `VecEnv.step`, timed as benchmarks/env_throughput.py does."""
     import jax
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    from env_throughput import compile_navjax, navjax_rate
 
     import navjax
 
     vec = navjax.VecEnv(navjax.NavEnv(config), worlds)
-    mesh = Mesh(jax.devices(), ("worlds",))
-    split = NamedSharding(mesh, PartitionSpec("worlds"))
     state = jax.jit(vec.reset)(jax.random.PRNGKey(0))
-    shardings = jax.tree.map(lambda x: split if x.ndim and x.shape[0] == worlds and x.size else
-                             NamedSharding(mesh, PartitionSpec()), state)
-    state = jax.device_put(state, shardings)
-
-    def run(state, key):
-        def body(s, k):
-            return vec.step(s, jax.random.uniform(k, (worlds, 2), minval=-1.0, maxval=1.0)), None
-
-        return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
-
-    start = time.perf_counter()
-    key_sharding = NamedSharding(mesh, PartitionSpec())
-    compiled = jax.jit(run, in_shardings=(shardings, key_sharding), out_shardings=shardings).lower(
-        state, jax.random.PRNGKey(0)).compile()
-    compile_s = time.perf_counter() - start
-    state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))
-    rates = []
-    for r in range(repeats):
-        start = time.perf_counter()
-        state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(2 + r)))
-        rates.append(worlds * steps / (time.perf_counter() - start))
-    return statistics.median(rates), compile_s
+    compiled, compile_s = compile_navjax(vec, state, steps)
+    return navjax_rate(compiled, state, worlds, steps, repeats, seed=1)["steps_per_s"], compile_s
 
 
 def accuracy(config) -> dict:

@@ -105,6 +105,9 @@ def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list
             fail(f"--num-envs={agent.num_envs}; must be >= 1")
         if run.seeds < 1:
             fail(f"--seeds={run.seeds}; must be >= 1")
+        for dynamics in run.eval_dynamics:
+            if dynamics not in ("kinematic", "wheels"):
+                fail(f"--eval-dynamics {dynamics!r}; allowed: kinematic, wheels")
         if run.finetune_dynamics and run.finetune_steps < 1:
             fail(f"--finetune-steps={run.finetune_steps}; a --finetune-dynamics stage needs >= 1")
         env_spec = {"scenario": run.scenario, "dynamics": run.dynamics, "observation": run.observation,
@@ -120,9 +123,6 @@ def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list
             parent_env = make_env(parent["env"]["scenario"], **_env_overrides(RunArgs(**{
                 k: v for k, v in parent["env"].items() if hasattr(RunArgs, k)})))
             init_from = learned_from_run(make_agent(parent_env, _from_json(config_cls, parent["learner"])), run.init_from)
-        for dynamics in run.eval_dynamics:
-            if dynamics not in ("kinematic", "wheels"):
-                fail(f"--eval-dynamics {dynamics!r}; allowed: kinematic, wheels")
         return train(make_agent(env, agent), seed=run.seed, seeds=run.seeds, run_dir=run_dir, resume=run.resume,
                      eval_episodes=run.eval_episodes, checkpoint_every=run.checkpoint_every,
                      validation_episodes=run.validation_episodes, validate_every=run.validate_every,

@@ -19,8 +19,6 @@ def env_for_run(meta: dict, scenario: str | None = None, dynamics: str | None = 
     name = scenario or spec.get("scenario")
     if name is None:
         raise ValueError("the checkpoint does not name its scenario; pass --scenario")
-    if dynamics is not None and dynamics not in ("kinematic", "wheels"):
-        raise ValueError(f"--dynamics {dynamics!r}; allowed: kinematic, wheels")
     spec["dynamics"] = dynamics or meta.get("stage") or spec.get("dynamics")
     overrides = {k: spec[k] for k in ("dynamics", "observation", "robot") if spec.get(k)}
     env = make_env(name, **overrides)

@@ -173,7 +173,10 @@ class RobotGeometry:
 def geometry(robot: RobotConfig) -> RobotGeometry:
     """Read the geometry of `robot`'s MJCF (overrides applied) from the compiled model at rest."""
     path = mjcf_path(robot)
-    model = robot_spec(robot).compile()
+    spec = robot_spec(robot)
+    # The wheel geom `_apply_overrides` edits (the first round geom of each wheel's body).
+    radii = {float(_wheel_geom(spec.joint(name).parent, path).size[0]) for name in WHEELS}
+    model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     base = model.body("base").id
@@ -183,7 +186,6 @@ def geometry(robot: RobotConfig) -> RobotGeometry:
         return to_base @ (point - data.xpos[base])
 
     wheels = [local(data.xpos[model.jnt_bodyid[model.joint(name).id]]) for name in WHEELS]
-    radii = {float(model.geom_size[model.geom_bodyid == model.jnt_bodyid[model.joint(n).id]][0, 0]) for n in WHEELS}
     if len(radii) != 1:
         raise RobotModelError(f"robot MJCF {path.name}: the two wheels have different radii {sorted(radii)}")
     middle = (wheels[0] + wheels[1]) / 2

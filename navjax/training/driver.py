@@ -108,15 +108,13 @@ def check_learned_fits(agent: Agent, learned: Any, source: str) -> None:
 def switch_stage(run: Run, finetune: Agent, seed: int) -> None:
     """Carry the learner (and the replay buffer) into fresh worlds of `finetune`'s env."""
     old = run.program.agent
-    learned = jax.tree.map(np.array, jax.device_get(old.learned(run.state)))
-    buffer = jax.tree.map(np.array, jax.device_get(old.replay(run.state))) if old.replay and finetune.replay else None
     program = Program(finetune, len(run.seeds))
-    state = finetune.with_learned(program.init(seed, stream=FINETUNE_STREAM), learned)
-    fresh = finetune.replay(state) if finetune.replay else None
-    same = buffer is not None and all(np.shape(a) == np.shape(b) for a, b in zip(jax.tree.leaves(buffer),
-                                                                             jax.tree.leaves(fresh)))
-    if same:  # a replay of another capacity cannot carry over: the second stage warms up anew
-        state = finetune.with_replay(state, buffer)
+    state = finetune.with_learned(program.init(seed, stream=FINETUNE_STREAM), old.learned(run.state))
+    if old.replay and finetune.replay:
+        buffer, fresh = old.replay(run.state), finetune.replay(state)
+        shapes = lambda tree: [np.shape(x) for x in jax.tree.leaves(tree)]  # noqa: E731
+        if shapes(buffer) == shapes(fresh):  # a replay of another capacity cannot carry over: warm up anew
+            state = finetune.with_replay(state, buffer)
     run.program, run.state = program, program.place(state)
     run.selections = [Selection() for _ in run.seeds]
 
@@ -210,10 +208,10 @@ def final_evaluation(run: Run, envs: dict[str, NavEnv], episodes: int, seed: int
     their mean) for the first, with every env's under `by_dynamics` when there are several."""
     from navjax.evaluate import evaluate_policy, format_summary
 
-    results = {}
+    results, chosen = {}, run.chosen()
     for dynamics, env in envs.items():
         summaries = []
-        for selection, bundle, value in zip(run.selections, run.chosen(), run.seeds):
+        for selection, bundle, value in zip(run.selections, chosen, run.seeds):
             summary = evaluate_policy(env, bundle, episodes, seed)
             summaries.append({"seed": value, "dynamics": dynamics, "env_steps": run.env_steps,
                               "train_seconds": round(seconds, 1), "policy_env_steps": selection.env_steps or run.env_steps,

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+
 import mujoco
 import numpy as np
 
