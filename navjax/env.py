@@ -16,12 +16,13 @@ import enum
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from brax.envs.base import Env, State
 from flax import struct
 
 from navjax.config import EnvConfig
 from navjax.rewards import RewardInput, make_reward
-from navjax.robot.actions import to_velocity, to_wheel_speeds
+from navjax.robot.actions import DISCRETE_ACTIONS, discrete_to_continuous, to_velocity, to_wheel_speeds
 from navjax.robot.dynamics import make_dynamics
 from navjax.scenarios import DEFAULT_SCENARIO, configure
 from navjax.sensors import lidar
@@ -83,6 +84,12 @@ class NavEnv(Env):
     @property
     def backend(self) -> str:
         return "mjx" if self.config.dynamics == "wheels" else "kinematic"
+
+    @property
+    def discrete_actions(self) -> np.ndarray:
+        """turtlebot3_drlnav's five discrete actions (`DISCRETE_ACTIONS`) as rows of continuous
+        actions in [-1, 1]^2 for this robot's limits: what a DQN policy plays."""
+        return np.asarray(discrete_to_continuous(np.arange(len(DISCRETE_ACTIONS)), self.config.robot), np.float32)
 
     def reset(self, rng: jax.Array) -> State:
         layout_key, noise_key, world_key = jax.random.split(rng, 3)

@@ -60,7 +60,7 @@ def test_policy_delay_and_polyak_toward_the_updated_actor():
     history = [state]
     losses = []
     for i in range(4):
-        state, metrics = update(state, _batch(jax.random.PRNGKey(10 + i)), jax.random.PRNGKey(20 + i))
+        state, metrics, _ = update(state, _batch(jax.random.PRNGKey(10 + i)), jax.random.PRNGKey(20 + i))
         history.append(state)
         losses.append(float(metrics["actor_loss"]))
     for i in range(4):
@@ -98,7 +98,7 @@ def test_sac_temperature_moves_toward_the_target_entropy(target_entropy, directi
     state = learner.init(jax.random.PRNGKey(0))
     alphas = [float(jnp.exp(state.log_alpha))]
     for i in range(5):
-        state, metrics = learner.update(state, _batch(jax.random.PRNGKey(i)), jax.random.PRNGKey(100 + i))
+        state, metrics, _ = learner.update(state, _batch(jax.random.PRNGKey(i)), jax.random.PRNGKey(100 + i))
         alphas.append(float(metrics["alpha"]))
     assert all(np.sign(b - a) == direction for a, b in zip(alphas, alphas[1:])), alphas
 

@@ -48,7 +48,7 @@ def test_bad_flags_fail_with_one_line(tmp_path, args, needle):
 def test_run_dir_of_another_algorithm_is_refused(tmp_path):
     env = navjax.make_env("empty")
     run = tmp_path / "run"
-    shared = {f.name: getattr(SMALL, f.name) for f in dataclasses.fields(offpolicy.OffPolicyConfig)}
+    shared = {f.name: getattr(SMALL, f.name) for f in dataclasses.fields(offpolicy.ActorCriticConfig)}
     ddpg.train(env, dataclasses.replace(ddpg.DDPGConfig(), **{**shared, "total_steps": 32 * 40}),
                run_dir=run, eval_episodes=0, progress=False)
     before = sorted(p.name for p in (run / "checkpoints").iterdir())

@@ -7,13 +7,16 @@ import jax.numpy as jnp
 import optax
 
 
-def regression(prediction: jax.Array, target: jax.Array, kind: str) -> jax.Array:
-    """Mean critic regression loss: `mse` (half squared error) or `huber` (smooth-L1, delta 1)."""
+def regression(prediction: jax.Array, target: jax.Array, kind: str, weights: jax.Array | None = None) -> jax.Array:
+    """Mean critic regression loss: `mse` (half squared error) or `huber` (smooth-L1, delta 1),
+    each sample scaled by `weights` (prioritized replay's importance weights) where given."""
     if kind == "mse":
-        return 0.5 * jnp.mean((prediction - target) ** 2)
-    if kind == "huber":
-        return jnp.mean(optax.huber_loss(prediction, target, delta=1.0))
-    raise ValueError(f"critic_loss={kind!r}; allowed: 'mse', 'huber'")
+        per_sample = 0.5 * (prediction - target) ** 2
+    elif kind == "huber":
+        per_sample = optax.huber_loss(prediction, target, delta=1.0)
+    else:
+        raise ValueError(f"critic_loss={kind!r}; allowed: 'mse', 'huber'")
+    return jnp.mean(per_sample if weights is None else weights * per_sample)
 
 
 def make_optimizer(name: str, learning_rate: float, weight_decay: float = 0.0, max_grad_norm: float = 0.0,

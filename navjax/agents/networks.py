@@ -91,3 +91,39 @@ class ValueMLP(nn.Module):
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
         return MLP((*self.hidden, 1))(obs)[..., 0]
+
+
+class QNetwork(nn.Module):
+    """obs -> Q(obs, a) for each of `num_actions` discrete actions (DQN).
+
+    `dueling` (Wang et al., 2016) splits the last layer into a value V(obs) and advantages
+    A(obs, a): Q = V + A - mean_a A. With `cells` > 0 the observation is one number, a cell index
+    in [0, cells), and the first layer is a `cells`-row embedding: a Dense layer on the cell's
+    one-hot code, without building the one-hot vector. `actions` (K rows of env actions, as
+    policies carry it) is what `greedy` plays."""
+
+    hidden: Sequence[int]
+    num_actions: int
+    dueling: bool = False
+    actions: tuple[tuple[float, ...], ...] = ()
+    cells: int = 0
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        hidden = tuple(self.hidden)
+        if self.cells:
+            index = jnp.clip(obs[..., 0].astype(jnp.int32), 0, self.cells - 1)
+            if not hidden:  # a linear Q-function of the one-hot code: one row per cell, starting at 0
+                return nn.Embed(self.cells, self.num_actions, embedding_init=nn.initializers.zeros)(index)
+            obs = nn.relu(nn.Embed(self.cells, hidden[0])(index))
+            hidden = hidden[1:]
+        if not self.dueling:
+            return MLP((*hidden, self.num_actions))(obs)
+        features = nn.relu(MLP(hidden)(obs)) if hidden else obs
+        value = nn.Dense(1)(features)
+        advantage = nn.Dense(self.num_actions)(features)
+        return value + advantage - jnp.mean(advantage, axis=-1, keepdims=True)
+
+    def greedy(self, params, obs: jax.Array) -> jax.Array:
+        """The env action of the largest Q-value: actions[argmax_a Q(obs, a)]."""
+        return jnp.asarray(self.actions, jnp.float32)[jnp.argmax(self.apply(params, obs), axis=-1)]

@@ -9,7 +9,12 @@ Time-outs bootstrap: the stored `next_obs` is the true last observation (`info['
 `discount` is 0 only at a real termination (`done` and not `truncation`).
 
 A learner supplies its algorithm through `Learner`: init, an exploring action, one gradient
-update, exploration noise state, and its policy network.
+update, exploration noise state, and its policy network. A discrete learner (DQN) also gives
+its table of env actions: it acts, and the replay stores, action indices into that table.
+
+With `prioritized=True` the batches come from prioritized replay (`navjax.agents.replay`):
+each update gets the importance weights and returns the TD errors that become the new
+priorities; beta rises linearly from `priority_beta` to 1 over the run.
 """
 
 from __future__ import annotations
@@ -50,14 +55,13 @@ class OffPolicyConfig:
     gamma: float = 0.99
     tau: float = 0.005
     """Polyak rate of the target networks."""
-    actor_hidden: tuple[int, ...] = (256, 256)
     critic_hidden: tuple[int, ...] = (256, 256)
+    """Critic (Q-network) hidden layers."""
     critic_layer_norm: bool = False
     """LayerNorm before each hidden ReLU of the critics."""
     n_step: int = 1
     """Transitions store n-step returns: sum_k gamma^k r_{t+k} over up to n steps (cut at an episode's
     end) and bootstrap from the observation after the last of them with gamma^m (0 at a termination)."""
-    actor_lr: float = 3e-4
     critic_lr: float = 3e-4
     lr_final_fraction: float = 1.0
     """Learning rates fall linearly to this fraction of their start over the run (1.0: constant)."""
@@ -71,6 +75,12 @@ class OffPolicyConfig:
     """Clip gradients to this global norm; 0 disables clipping."""
     normalize_obs: bool = False
     """Standardise observations with running statistics."""
+    prioritized: bool = False
+    """Prioritized replay (proportional, sum-tree); off: uniform sampling."""
+    priority_alpha: float = 0.6
+    """Priority exponent: p = (|td| + 1e-6)^alpha (0: uniform)."""
+    priority_beta: float = 0.4
+    """Importance-weight exponent at the start; it rises linearly to 1 over the run."""
     chunk_iterations: int = 100
     """Iterations per compiled chunk, between host-side logging and checkpoints."""
 
@@ -89,6 +99,14 @@ class OffPolicyConfig:
                               self.lr_final_fraction, decay_steps)
 
 
+@dataclasses.dataclass(frozen=True)
+class ActorCriticConfig(OffPolicyConfig):
+    """An off-policy learner with an actor beside its critics (TD3, DDPG, SAC)."""
+
+    actor_hidden: tuple[int, ...] = (256, 256)
+    actor_lr: float = 3e-4
+
+
 class Learner(NamedTuple):
     """The algorithm-specific part of an off-policy agent, as pure functions."""
 
@@ -96,8 +114,9 @@ class Learner(NamedTuple):
     """key -> learner state (params, targets, optimiser states, counters)."""
     act: Callable[[Any, jax.Array, jax.Array, Any], tuple[jax.Array, Any]]
     """(learner state, normalised obs (N, O), key, exploration state) -> (exploring actions (N, A), exploration state)."""
-    update: Callable[[Any, Transition, jax.Array], tuple[Any, dict]]
-    """(learner state, normalised batch, key) -> (learner state, scalar metrics; NaN for a part not updated)."""
+    update: Callable[[Any, Transition, jax.Array, jax.Array], tuple[Any, dict, jax.Array]]
+    """(learner state, normalised batch, key, importance weights (B,)) -> (learner state, scalar
+    metrics (NaN for a part not updated), TD errors (B,) for prioritized replay)."""
     init_exploration: Callable[[int], Any]
     """num_envs -> exploration state (e.g. Ornstein-Uhlenbeck noise), reset per episode."""
     reset_exploration: Callable[[Any, jax.Array], Any]
@@ -106,6 +125,21 @@ class Learner(NamedTuple):
     """The policy network (a registered kind, `navjax.agents.policy`)."""
     policy_params: Callable[[Any], Any]
     """learner state -> the params of `network`."""
+    discrete_actions: Any = None
+    """(K, A) env actions of a discrete learner: `act` returns, and the replay stores, indices
+    into it; None: continuous actions in [-1, 1]^A."""
+
+    def env_action(self, action: jax.Array) -> jax.Array:
+        return action if self.discrete_actions is None else jnp.asarray(self.discrete_actions)[action]
+
+    def random_action(self, key: jax.Array, num_envs: int, action_size: int) -> jax.Array:
+        if self.discrete_actions is None:
+            return jax.random.uniform(key, (num_envs, action_size), minval=-1.0, maxval=1.0)
+        return jax.random.randint(key, (num_envs,), 0, len(self.discrete_actions))
+
+    def stored_action(self, action_size: int) -> jax.Array:
+        """One zero action as the replay stores it."""
+        return jnp.zeros(action_size) if self.discrete_actions is None else jnp.zeros((), jnp.int32)
 
 
 @struct.dataclass
@@ -159,6 +193,9 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
     from navjax.wrappers import as_vec_env
 
     check_positive(config, "num_envs", "chunk_iterations", "updates_per_step", "batch_size", "n_step")
+    if not 0.0 <= config.priority_alpha <= 1.0 or not 0.0 <= config.priority_beta <= 1.0:
+        raise ValueError(f"priority-alpha={config.priority_alpha}, priority-beta={config.priority_beta}; "
+                         f"both must be in [0, 1]")
     shards = jax.device_count()
     check_divisible(config, shards, "num_envs", "batch_size", "buffer_capacity")
     if config.buffer_capacity < config.num_envs:
@@ -176,14 +213,16 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
         learner_key, env_key, key = jax.random.split(key, 3)
         env_state = vec.reset(env_key)
         obs_size = env_state.obs.shape[-1]
-        example = Transition(obs=jnp.zeros(obs_size), action=jnp.zeros(vec.action_size), reward=jnp.zeros(()),
+        stored = learner.stored_action(vec.action_size)
+        example = Transition(obs=jnp.zeros(obs_size), action=stored, reward=jnp.zeros(()),
                              discount=jnp.zeros(()), next_obs=jnp.zeros(obs_size))
         window = None
         if cfg.n_step > 1:
             zeros = lambda *shape: jnp.zeros((cfg.num_envs, cfg.n_step, *shape))  # noqa: E731
-            window = Step(obs=zeros(obs_size), action=zeros(vec.action_size), reward=zeros(), terminated=zeros(),
-                          ended=zeros(), next_obs=zeros(obs_size))
-        return TrainState(learner=learner.init(learner_key), buffer=replay.init(example, cfg.buffer_capacity, shards),
+            window = Step(obs=zeros(obs_size), action=jnp.zeros((cfg.num_envs, cfg.n_step, *stored.shape), stored.dtype),
+                          reward=zeros(), terminated=zeros(), ended=zeros(), next_obs=zeros(obs_size))
+        buffer = replay.init(example, cfg.buffer_capacity, shards, prioritized=cfg.prioritized)
+        return TrainState(learner=learner.init(learner_key), buffer=buffer,
                           env_state=env_state, normalizer=norm_lib.init(obs_size),
                           exploration=learner.init_exploration(cfg.num_envs), key=key,
                           iteration=jnp.zeros((), jnp.int32), window=window)
@@ -196,11 +235,11 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
         norm = normalizer(state)
         obs = state.env_state.obs
         policy_action, exploration = learner.act(state.learner, norm_lib.apply(norm, obs), act_key, state.exploration)
-        random_action = jax.random.uniform(random_key, policy_action.shape, minval=-1.0, maxval=1.0)
+        random_action = learner.random_action(random_key, cfg.num_envs, vec.action_size)
         warm = state.buffer.size * shards < cfg.warmup_steps
         action = jnp.where(warm, random_action, policy_action)
 
-        env_state = vec.step(state.env_state, action)
+        env_state = vec.step(state.env_state, learner.env_action(action))
         done = env_state.done
         truncated = env_state.info.get("truncation", jnp.zeros_like(done))
         next_obs = env_state.info.get("last_obs", env_state.obs)
@@ -218,20 +257,29 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
         new_normalizer = norm_lib.update(state.normalizer, obs) if cfg.normalize_obs else state.normalizer
         exploration = learner.reset_exploration(exploration, done)
 
-        def gradient_step(learner_state, k):
+        def gradient_step(carry, k):
+            learner_state, buffer = carry
             sample_key, step_key = jax.random.split(k)
-            sample = replay.sample(buffer, sample_key, cfg.batch_size)
+            if cfg.prioritized:
+                progress = jnp.minimum(state.iteration / cfg.iterations, 1.0)
+                beta = cfg.priority_beta + (1.0 - cfg.priority_beta) * progress
+                sample, index, weights = replay.sample_prioritized(buffer, sample_key, cfg.batch_size, beta)
+            else:
+                sample, weights = replay.sample(buffer, sample_key, cfg.batch_size), jnp.ones(cfg.batch_size)
             sample = sample.replace(obs=norm_lib.apply(norm, sample.obs), next_obs=norm_lib.apply(norm, sample.next_obs))
-            return learner.update(learner_state, sample, step_key)
+            learner_state, metrics, td_error = learner.update(learner_state, sample, step_key, weights)
+            if cfg.prioritized:
+                buffer = replay.set_priorities(buffer, index, td_error, cfg.priority_alpha)
+            return (learner_state, buffer), metrics
 
-        def train(learner_state):
-            return jax.lax.scan(gradient_step, learner_state, jax.random.split(update_key, cfg.updates_per_step))
+        def train(carry):
+            return jax.lax.scan(gradient_step, carry, jax.random.split(update_key, cfg.updates_per_step))
 
-        def skip(learner_state):  # warm-up: nothing trained, every loss NaN
-            losses = jax.eval_shape(train, learner_state)[1]
-            return learner_state, jax.tree.map(lambda s: jnp.full(s.shape, jnp.nan, s.dtype), losses)
+        def skip(carry):  # warm-up: nothing trained, every loss NaN
+            losses = jax.eval_shape(train, carry)[1]
+            return carry, jax.tree.map(lambda s: jnp.full(s.shape, jnp.nan, s.dtype), losses)
 
-        learner_state, losses = jax.lax.cond(warm, skip, train, state.learner)
+        (learner_state, buffer), losses = jax.lax.cond(warm, skip, train, (state.learner, buffer))
         state = TrainState(learner=learner_state, buffer=buffer, env_state=env_state, normalizer=new_normalizer,
                            exploration=exploration, key=key, iteration=state.iteration + 1, window=window)
         return state, {**episode_metrics(env_state.info), **losses}
@@ -247,7 +295,8 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
     def world_axis(state: TrainState) -> TrainState:
         return TrainState(learner=replicated(state.learner),
                           buffer=replay.ReplayBuffer(data=leading_axis_is_worlds(state.buffer.data), position=False,
-                                                     size=False),
+                                                     size=False, priorities=leading_axis_is_worlds(state.buffer.priorities),
+                                                     max_priority=replicated(state.buffer.max_priority)),
                           env_state=leading_axis_is_worlds(state.env_state), normalizer=replicated(state.normalizer),
                           exploration=leading_axis_is_worlds(state.exploration), key=False, iteration=False,
                           window=leading_axis_is_worlds(state.window))

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from navjax.agents import normalizer as norm_lib
-from navjax.agents.networks import LOG_STD_MAX, LOG_STD_MIN, DeterministicActor, TanhGaussianActor
+from navjax.agents.networks import LOG_STD_MAX, LOG_STD_MIN, DeterministicActor, QNetwork, TanhGaussianActor
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,7 +50,12 @@ class NetworkSpec:
         return cls(kind=str(data["kind"]), hidden=tuple(int(h) for h in data["hidden"]),
                    observation_size=int(data["observation_size"]), action_size=int(data["action_size"]),
                    normalize_obs=bool(data.get("normalize_obs", False)),
-                   options=tuple(sorted((data.get("options") or {}).items())))
+                   options=tuple(sorted((k, _frozen(v)) for k, v in (data.get("options") or {}).items())))
+
+
+def _frozen(value: Any) -> Any:
+    """JSON lists back to the tuples a spec holds (a spec is hashed as a static jit argument)."""
+    return tuple(_frozen(v) for v in value) if isinstance(value, list) else value
 
 
 class PolicyKind(NamedTuple):
@@ -73,6 +78,13 @@ POLICY_KINDS: dict[str, PolicyKind] = {
                                           log_std_min=s.option("log_std_min", LOG_STD_MIN),
                                           log_std_max=s.option("log_std_max", LOG_STD_MAX)),
         act=lambda module, params, obs: module.deterministic(params, obs)),
+    # DQN: Q-values for a table of env actions (option `actions`, K rows of action_size); the
+    # policy plays the row of the largest Q-value.
+    "discrete_q_mlp": PolicyKind(
+        build=lambda s: QNetwork(hidden=s.hidden, num_actions=len(s.option("actions")),
+                                 dueling=bool(s.option("dueling", False)), actions=s.option("actions"),
+                                 cells=int(s.option("cells", 0))),
+        act=lambda module, params, obs: module.greedy(params, obs)),
 }
 
 

@@ -3,6 +3,12 @@
 The capacity is fixed at creation (never sized to the whole run). Data is stored per device
 shard, `(shards, capacity / shards, ...)`, so that with data parallelism each device inserts its
 own worlds' transitions and samples from its own shard without moving data between devices.
+
+With `prioritized=True` (Schaul et al., 2016, proportional variant) each shard also keeps a
+sum-tree (`navjax.agents.sumtree`) of priorities p_i = (|td_i| + eps)^alpha: new transitions
+enter at the largest priority seen so far, `sample_prioritized` draws i with probability
+p_i / sum p and returns the importance weights (N P(i))^-beta / max_batch, and
+`set_priorities` writes the learner's new TD errors back.
 """
 
 from __future__ import annotations
@@ -10,6 +16,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 from flax import struct
+
+from navjax.agents import sumtree
 
 
 @struct.dataclass
@@ -26,19 +34,25 @@ class ReplayBuffer:
     data: Transition  # leaves of shape (shards, capacity_per_shard, ...)
     position: jax.Array  # next write index within a shard
     size: jax.Array  # filled entries per shard
+    priorities: jax.Array | None = None  # (shards, 2 * leaves) sum-trees, prioritized buffers only
+    max_priority: jax.Array | None = None
 
     @property
     def capacity(self) -> int:
         return self.data.reward.shape[0] * self.data.reward.shape[1]
 
 
-def init(example: Transition, capacity: int, shards: int = 1) -> ReplayBuffer:
+def init(example: Transition, capacity: int, shards: int = 1, prioritized: bool = False) -> ReplayBuffer:
     """An empty buffer for transitions shaped like `example` (one transition, no batch axis)."""
     if capacity % shards:
         raise ValueError(f"buffer capacity {capacity} must divide by the {shards} device shards")
     per_shard = capacity // shards
     data = jax.tree.map(lambda x: jnp.zeros((shards, per_shard) + jnp.shape(x), jnp.result_type(x)), example)
-    return ReplayBuffer(data=data, position=jnp.zeros((), jnp.int32), size=jnp.zeros((), jnp.int32))
+    buffer = ReplayBuffer(data=data, position=jnp.zeros((), jnp.int32), size=jnp.zeros((), jnp.int32))
+    if prioritized:
+        trees = jnp.broadcast_to(sumtree.init(per_shard), (shards, 2 * sumtree.leaves_for(per_shard)))
+        buffer = buffer.replace(priorities=trees, max_priority=jnp.ones((), jnp.float32))
+    return buffer
 
 
 def add(buffer: ReplayBuffer, batch: Transition) -> ReplayBuffer:
@@ -48,8 +62,12 @@ def add(buffer: ReplayBuffer, batch: Transition) -> ReplayBuffer:
     index = (buffer.position + jnp.arange(n)) % per_shard
     data = jax.tree.map(
         lambda store, x: store.at[:, index].set(x.reshape((shards, n) + x.shape[1:])), buffer.data, batch)
-    return buffer.replace(data=data, position=(buffer.position + n) % per_shard,
-                          size=jnp.minimum(buffer.size + n, per_shard))
+    buffer = buffer.replace(data=data, position=(buffer.position + n) % per_shard,
+                            size=jnp.minimum(buffer.size + n, per_shard))
+    if buffer.priorities is not None:
+        top = jnp.full(index.shape, buffer.max_priority)
+        buffer = buffer.replace(priorities=jax.vmap(lambda t: sumtree.set_priorities(t, index, top))(buffer.priorities))
+    return buffer
 
 
 def sample(buffer: ReplayBuffer, key: jax.Array, batch_size: int) -> Transition:
@@ -57,5 +75,33 @@ def sample(buffer: ReplayBuffer, key: jax.Array, batch_size: int) -> Transition:
     shards = buffer.data.reward.shape[0]
     per = batch_size // shards
     index = jax.random.randint(key, (shards, per), 0, jnp.maximum(buffer.size, 1))
+    return _gather(buffer, index)
+
+
+def _gather(buffer: ReplayBuffer, index: jax.Array) -> Transition:
+    """Transitions at `index` (shards, per) of each shard, flattened to one leading axis."""
     picked = jax.tree.map(lambda store: jax.vmap(lambda s, i: s[i])(store, index), buffer.data)
-    return jax.tree.map(lambda x: x.reshape((shards * per,) + x.shape[2:]), picked)
+    return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), picked)
+
+
+def sample_prioritized(buffer: ReplayBuffer, key: jax.Array, batch_size: int, beta: jax.Array | float
+                       ) -> tuple[Transition, jax.Array, jax.Array]:
+    """(batch, index (shards, per), importance weights (batch,)): each shard draws batch / shards
+    transitions in proportion to its priorities; weights are (size P(i))^-beta over their batch max."""
+    shards = buffer.data.reward.shape[0]
+    per = batch_size // shards
+    index = jax.vmap(lambda tree, k: sumtree.sample(tree, k, per))(buffer.priorities, jax.random.split(key, shards))
+    index = jnp.minimum(index, jnp.maximum(buffer.size, 1) - 1)
+    leaf = jax.vmap(lambda tree, i: tree[tree.shape[0] // 2 + i])(buffer.priorities, index)
+    probability = leaf / jnp.maximum(buffer.priorities[:, 1:2], 1e-12)
+    weights = (jnp.maximum(buffer.size, 1) * jnp.maximum(probability, 1e-12)) ** -beta
+    weights = (weights / jnp.max(weights)).reshape(-1)
+    return _gather(buffer, index), index, weights
+
+
+def set_priorities(buffer: ReplayBuffer, index: jax.Array, td_error: jax.Array, alpha: float,
+                   eps: float = 1e-6) -> ReplayBuffer:
+    """Priorities (|td| + eps)^alpha for the transitions at `index` (shards, per); td_error flat (batch,)."""
+    value = (jnp.abs(td_error).reshape(index.shape) + eps) ** alpha
+    trees = jax.vmap(sumtree.set_priorities)(buffer.priorities, index, value)
+    return buffer.replace(priorities=trees, max_priority=jnp.maximum(buffer.max_priority, jnp.max(value)))

@@ -28,13 +28,13 @@ from navjax.agents import offpolicy
 from navjax.agents.base import Agent
 from navjax.agents.losses import polyak, regression
 from navjax.agents.networks import QEnsemble
-from navjax.agents.offpolicy import Learner, OffPolicyConfig
+from navjax.agents.offpolicy import ActorCriticConfig, Learner
 from navjax.agents.policy import NetworkSpec, build_module
 from navjax.agents.replay import Transition
 
 
 @dataclasses.dataclass(frozen=True)
-class SACConfig(OffPolicyConfig):
+class SACConfig(ActorCriticConfig):
     """SAC with the defaults that reach the README's held-out success on `arena`
     (`python train/sac.py`: about 5 minutes on a quiet 2-core CPU).
 
@@ -114,23 +114,24 @@ def make_learner(config: SACConfig, obs_size: int, action_size: int) -> Learner:
     def act(state, obs, key, exploration_state):
         return sample(state.actor, obs, key)[0], exploration_state
 
-    def critic_loss(critic_params, state, batch: Transition, key):
+    def critic_loss(critic_params, state, batch: Transition, key, weights):
         alpha = jnp.exp(state.log_alpha)
         next_action, next_logp = sample(state.actor, batch.next_obs, key)
         next_q = jnp.min(critic.apply(state.target_critic, batch.next_obs, next_action), axis=0)
         target = jax.lax.stop_gradient(batch.reward + config.gamma * batch.discount * (next_q - alpha * next_logp))
         q = critic.apply(critic_params, batch.obs, batch.action)
-        loss = sum(regression(q[i], target, config.critic_loss) for i in range(config.num_critics))
-        return loss, jnp.mean(q[0])
+        loss = sum(regression(q[i], target, config.critic_loss, weights) for i in range(config.num_critics))
+        return loss, (jnp.mean(q[0]), target - q[0])
 
     def actor_loss(actor_params, critic_params, alpha, obs, key):
         action, logp = sample(actor_params, obs, key)
         q = jnp.min(critic.apply(critic_params, obs, action), axis=0)
         return jnp.mean(alpha * logp - q), logp
 
-    def update(state: SACState, batch: Transition, key):
+    def update(state: SACState, batch: Transition, key, weights=None):
         critic_key, actor_key = jax.random.split(key)
-        (c_loss, q_mean), grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic, state, batch, critic_key)
+        (c_loss, (q_mean, td_error)), grads = jax.value_and_grad(critic_loss, has_aux=True)(
+            state.critic, state, batch, critic_key, weights)
         updates, critic_opt = critic_tx.update(grads, state.critic_opt, state.critic)
         critic_params = optax.apply_updates(state.critic, updates)
 
@@ -158,7 +159,7 @@ def make_learner(config: SACConfig, obs_size: int, action_size: int) -> Learner:
                          actor_opt=actor_opt, critic_opt=critic_opt, alpha_opt=alpha_opt,
                          updates=state.updates + 1)
         return state, {"critic_loss": c_loss, "actor_loss": a_loss, "q": q_mean, "alpha": jnp.exp(log_alpha),
-                       "entropy": entropy}
+                       "entropy": entropy}, td_error
 
     return Learner(init=init, act=act, update=update, init_exploration=lambda n: jnp.zeros(()),
                    reset_exploration=lambda s, done: s, network=network, policy_params=lambda s: s.actor)

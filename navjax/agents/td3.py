@@ -25,13 +25,13 @@ from navjax.agents import offpolicy
 from navjax.agents.base import Agent
 from navjax.agents.losses import polyak, regression
 from navjax.agents.networks import QEnsemble
-from navjax.agents.offpolicy import Learner, OffPolicyConfig
+from navjax.agents.offpolicy import ActorCriticConfig, Learner
 from navjax.agents.policy import NetworkSpec, build_module
 from navjax.agents.replay import Transition
 
 
 @dataclasses.dataclass(frozen=True)
-class TD3Config(OffPolicyConfig):
+class TD3Config(ActorCriticConfig):
     """TD3 with defaults tuned for the main job (`python train/td3.py --num-envs 512`): 16 000
     iterations of (step 512 worlds, one update at batch 256), a small actor and a wider critic,
     normalised observations, 5-step returns, learning rate 1e-3 and Gaussian exploration 0.2."""
@@ -111,19 +111,20 @@ def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
         scale = 1.0 + (config.exploration_final - 1.0) * progress
         return explore.perturb(actor.apply(state.actor, obs), key, exploration_state, scale)
 
-    def critic_loss(critic_params, state, batch: Transition, key):
+    def critic_loss(critic_params, state, batch: Transition, key, weights):
         next_action = smoothed_target_action(actor.apply(state.target_actor, batch.next_obs), key, config)
         next_q = jnp.min(critic.apply(state.target_critic, batch.next_obs, next_action), axis=0)
         target = jax.lax.stop_gradient(batch.reward + config.gamma * batch.discount * next_q)
         q = critic.apply(critic_params, batch.obs, batch.action)
-        loss = sum(regression(q[i], target, config.critic_loss) for i in range(config.num_critics))
-        return loss, jnp.mean(q[0])
+        loss = sum(regression(q[i], target, config.critic_loss, weights) for i in range(config.num_critics))
+        return loss, (jnp.mean(q[0]), target - q[0])
 
     def actor_loss(actor_params, critic_params, obs):
         return -jnp.mean(critic.apply(critic_params, obs, actor.apply(actor_params, obs))[0])
 
-    def update(state: ActorCriticState, batch: Transition, key):
-        (c_loss, q_mean), grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic, state, batch, key)
+    def update(state: ActorCriticState, batch: Transition, key, weights=None):
+        (c_loss, (q_mean, td_error)), grads = jax.value_and_grad(critic_loss, has_aux=True)(
+            state.critic, state, batch, key, weights)
         updates, critic_opt = critic_tx.update(grads, state.critic_opt, state.critic)
         state = state.replace(critic=optax.apply_updates(state.critic, updates), critic_opt=critic_opt)
 
@@ -140,7 +141,7 @@ def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
         state, a_loss = jax.lax.cond(state.updates % config.policy_delay == 0, actor_and_targets,
                                      lambda s: (s, jnp.full((), jnp.nan)), state)
         state = state.replace(updates=state.updates + 1)
-        return state, {"critic_loss": c_loss, "actor_loss": a_loss, "q": q_mean}
+        return state, {"critic_loss": c_loss, "actor_loss": a_loss, "q": q_mean}, td_error
 
     return Learner(init=init, act=act, update=update, init_exploration=explore.init,
                    reset_exploration=explore.reset, network=network, policy_params=lambda s: s.actor)

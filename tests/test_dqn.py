@@ -1,0 +1,156 @@
+"""DQN: double-DQN targets, prioritized replay, epsilon schedule, learning, checkpoints, the CLI."""
+
+import dataclasses
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from learner_checks import check_beats_random, check_checkpoint_round_trip, error_lines, metrics_rows, run_cli
+
+import navjax
+from navjax import checkpoint as ckpt
+from navjax.agents import dqn, replay, sumtree, td3
+from navjax.agents.replay import Transition
+from navjax.inference import load_policy
+
+SMALL = dqn.DQNConfig(num_envs=32, total_steps=32 * 40 * 2, warmup_steps=640, chunk_iterations=40, batch_size=64,
+                      buffer_capacity=8192, critic_hidden=(32, 32))
+
+
+def test_double_dqn_target_equals_hand_computed_values():
+    online = jnp.array([[1.0, 3.0, 2.0], [0.5, -1.0, 4.0]])  # online argmax: action 1, then action 2
+    target = jnp.array([[10.0, 20.0, 30.0], [7.0, 8.0, 9.0]])
+    reward, discount = jnp.array([1.0, -2.0]), jnp.array([1.0, 0.0])
+    got = dqn.td_target(online, target, reward, discount, gamma=0.9)
+    np.testing.assert_allclose(got, [1.0 + 0.9 * 20.0, -2.0])  # target net's value of the online choice
+    plain = dqn.td_target(online, target, reward, discount, gamma=0.9, double=False)
+    np.testing.assert_allclose(plain, [1.0 + 0.9 * 30.0, -2.0])  # max of the target net
+
+
+def test_the_loss_regresses_on_the_double_dqn_target_of_the_stored_action():
+    config = dataclasses.replace(SMALL, critic_hidden=(8,), gamma=0.5, critic_loss="mse", n_step=1)
+    actions = np.eye(3, 2, dtype=np.float32)
+    learner = dqn.make_learner(config, 4, 2, actions)
+    state = learner.init(jax.random.PRNGKey(0))
+    state = state.replace(target_q=jax.tree.map(lambda x: x * 2.0 + 0.1, state.target_q))
+    k = jax.random.split(jax.random.PRNGKey(1), 2)
+    batch = Transition(obs=jax.random.normal(k[0], (5, 4)), action=jnp.array([0, 1, 2, 1, 0]),
+                       reward=jnp.arange(5.0), discount=jnp.array([1.0, 1, 0, 1, 1]),
+                       next_obs=jax.random.normal(k[1], (5, 4)))
+    net = dqn.build_module(learner.network)
+    q_next, q_next_target = net.apply(state.q, batch.next_obs), net.apply(state.target_q, batch.next_obs)
+    best = np.argmax(np.asarray(q_next), axis=1)
+    target = np.asarray(batch.reward) + 0.5 * np.asarray(batch.discount) * np.asarray(q_next_target)[np.arange(5), best]
+    q = np.asarray(net.apply(state.q, batch.obs))[np.arange(5), np.asarray(batch.action)]
+    _, metrics, td = learner.update(state, batch, jax.random.PRNGKey(2), jnp.ones(5))
+    np.testing.assert_allclose(td, target - q, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(metrics["q_loss"], np.mean(0.5 * (target - q) ** 2), rtol=1e-5)
+
+
+def test_epsilon_falls_linearly_to_its_final_value():
+    config = dataclasses.replace(SMALL, epsilon_start=1.0, epsilon_final=0.1, exploration_fraction=0.5)
+    decay = int(0.5 * config.total_updates)
+    assert float(dqn.epsilon(config, jnp.array(0))) == 1.0
+    np.testing.assert_allclose(float(dqn.epsilon(config, jnp.array(decay // 2))), 1.0 - 0.9 * (decay // 2) / decay,
+                               rtol=1e-6)
+    assert abs(float(dqn.epsilon(config, jnp.array(10 * decay))) - 0.1) < 1e-6
+
+
+def test_sum_tree_keeps_every_partial_sum():
+    tree = sumtree.init(5)  # padded to 8 leaves
+    tree = sumtree.set_priorities(tree, jnp.array([0, 3, 4]), jnp.array([1.0, 2.0, 4.0]))
+    tree = sumtree.set_priorities(tree, jnp.array([3]), jnp.array([0.5]))
+    assert float(sumtree.total(tree)) == 5.5
+    np.testing.assert_array_equal(sumtree.priorities(tree, 5), [1.0, 0, 0, 0.5, 4.0])
+    # Prefix sums 1 | 1.5 | 5.5: masses map to the leaf whose interval holds them.
+    np.testing.assert_array_equal(sumtree.find(tree, jnp.array([0.0, 0.99, 1.0, 1.49, 1.5, 5.49])), [0, 0, 3, 3, 4, 4])
+
+
+def test_prioritized_sampling_frequencies_match_the_priorities():
+    example = Transition(obs=jnp.zeros(1), action=jnp.zeros(1), reward=jnp.zeros(()), discount=jnp.zeros(()),
+                         next_obs=jnp.zeros(1))
+    buffer = replay.init(example, 8, prioritized=True)
+    batch = jax.tree.map(lambda x: jnp.broadcast_to(x, (6,) + x.shape), example)
+    buffer = replay.add(buffer, batch.replace(reward=jnp.arange(6.0)))  # 6 of 8 slots used
+    np.testing.assert_array_equal(sumtree.priorities(buffer.priorities[0], 8), [1, 1, 1, 1, 1, 1, 0, 0])
+    td = jnp.array([[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]])
+    buffer = replay.set_priorities(buffer, jnp.arange(6)[None], td, alpha=1.0, eps=0.0)
+    draw = jax.jit(lambda k: replay.sample_prioritized(buffer, k, 64, beta=1.0))
+    counts = np.zeros(6)
+    for i in range(200):
+        sample, index, weights = draw(jax.random.PRNGKey(i))
+        counts += np.bincount(np.asarray(index).ravel(), minlength=6)[:6]
+        np.testing.assert_array_equal(sample.reward, np.asarray(index).ravel().astype(np.float32))
+    expected = np.arange(6) / 15.0
+    np.testing.assert_allclose(counts / counts.sum(), expected, atol=0.01)
+    assert counts[0] == 0  # zero priority: never drawn
+    # Importance weights (N P(i))^-1, over their batch maximum: P(1) = 1/15 gets weight 1.
+    _, index, weights = draw(jax.random.PRNGKey(0))
+    p = np.asarray(index).ravel() / 15.0
+    np.testing.assert_allclose(weights, (1 / (6 * p)) / np.max(1 / (6 * p)), rtol=1e-5)
+    new = replay.add(buffer, batch.replace(reward=jnp.full(6, 9.0)))  # new entries at the top priority
+    np.testing.assert_array_equal(sumtree.priorities(new.priorities[0], 8)[6:], [5.0, 5.0])
+
+
+def test_an_env_without_discrete_actions_is_refused():
+    from brax import envs as brax_envs
+
+    with pytest.raises(ValueError, match="no `discrete_actions` table"):
+        dqn.make_agent(brax_envs.get_environment("fast"), SMALL)
+
+
+def test_short_training_with_prioritized_replay_and_a_dueling_head_beats_random_policy():
+    config = dataclasses.replace(dqn.DQNConfig(), num_envs=64, total_steps=64 * 1200, warmup_steps=3200,
+                                 chunk_iterations=600, critic_hidden=(64, 64), buffer_capacity=65536,
+                                 prioritized=True, dueling=True)
+    check_beats_random(dqn.train, config, margin=0.4)
+
+
+def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
+    check_checkpoint_round_trip(dqn.make_agent(navjax.make_env("empty"), SMALL), tmp_path)
+
+
+def test_prioritized_replay_serves_td3_too():
+    # TD3's update takes the importance weights and returns the TD errors that become priorities.
+    learner = td3.make_learner(dataclasses.replace(td3.TD3Config(), actor_hidden=(8,), critic_hidden=(8,)), 3, 2)
+    state = learner.init(jax.random.PRNGKey(0))
+    k = jax.random.split(jax.random.PRNGKey(1), 3)
+    example = Transition(obs=jnp.zeros(3), action=jnp.zeros(2), reward=jnp.zeros(()), discount=jnp.zeros(()),
+                         next_obs=jnp.zeros(3))
+    data = Transition(obs=jax.random.normal(k[0], (16, 3)), action=jnp.zeros((16, 2)),
+                      reward=jax.random.normal(k[1], (16,)), discount=jnp.ones(16),
+                      next_obs=jax.random.normal(k[2], (16, 3)))
+    buffer = replay.add(replay.init(example, 16, prioritized=True), data)
+    buffer = replay.set_priorities(buffer, jnp.arange(16)[None], jnp.arange(16.0), alpha=1.0)
+    batch, index, weights = replay.sample_prioritized(buffer, jax.random.PRNGKey(2), 8, beta=0.4)
+    update = jax.jit(learner.update)
+    _, metrics, td = update(state, batch, jax.random.PRNGKey(3), weights)
+    _, plain, _ = update(state, batch, jax.random.PRNGKey(3), jnp.ones(8))
+    assert td.shape == (8,) and np.all(np.isfinite(td))
+    buffer = replay.set_priorities(buffer, index, td, alpha=0.6)
+    leaves = sumtree.priorities(buffer.priorities[0], 16)
+    np.testing.assert_allclose(leaves[np.asarray(index[0])], (np.abs(np.asarray(td)) + 1e-6) ** 0.6, rtol=1e-5)
+    assert float(jnp.min(weights)) < 0.9  # unequal priorities give unequal weights ...
+    assert float(metrics["critic_loss"]) < float(plain["critic_loss"])  # ... which scale the loss down
+
+
+def test_cli_writes_run_dir_and_inference_loads_it(tmp_path):
+    run = tmp_path / "run"
+    result = run_cli("dqn", "--run-dir", str(run), "--scenario", "empty", "--num-envs", "32",
+                     "--total-steps", str(32 * 40 * 2), "--warmup-steps", "640", "--chunk-iterations", "40",
+                     "--batch-size", "64", "--buffer-capacity", "8192", "--critic-hidden", "16", "16",
+                     "--eval-episodes", "20", "--validation-episodes", "0", "--eval-dynamics", "kinematic",
+                     "--no-progress")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert len(metrics_rows(run)) == 2 and "epsilon" in metrics_rows(run)[0]
+    assert json.loads((run / "eval.json").read_text())["episodes"] == 20
+    _, meta = ckpt.read_meta(run)
+    assert meta["algorithm"] == "dqn" and meta["network"]["kind"] == "discrete_q_mlp"
+    policy = load_policy(run)
+    actions = np.asarray(policy(np.zeros((3, 44), np.float32)))
+    table = navjax.make_env("empty").discrete_actions
+    assert all(np.any(np.all(np.abs(table - a) < 1e-6, axis=1)) for a in actions)
+    bad = run_cli("dqn", "--run-dir", str(tmp_path / "bad"), "--epsilon-start", "0.1", "--epsilon-final", "0.5")
+    assert bad.returncode == 2 and "epsilon-final=0.5" in error_lines(bad.stderr)[-1]
