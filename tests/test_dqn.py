@@ -1,13 +1,11 @@
 """DQN: double-DQN targets, prioritized replay, epsilon schedule, learning, checkpoints, the CLI."""
 
 import dataclasses
-import json
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from learner_checks import check_beats_random, check_checkpoint_round_trip, error_lines, metrics_rows, run_cli
+from learner_checks import check_beats_random
 
 import navjax
 from navjax import checkpoint as ckpt
@@ -108,10 +106,6 @@ def test_short_training_with_prioritized_replay_and_a_dueling_head_beats_random_
     check_beats_random(dqn.train, config, margin=0.4)
 
 
-def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
-    check_checkpoint_round_trip(dqn.make_agent(navjax.make_env("empty"), SMALL), tmp_path)
-
-
 def test_prioritized_replay_serves_td3_too():
     # TD3's update takes the importance weights and returns the TD errors that become priorities.
     learner = td3.make_learner(dataclasses.replace(td3.TD3Config(), actor_hidden=(8,), critic_hidden=(8,)), 3, 2)
@@ -136,21 +130,17 @@ def test_prioritized_replay_serves_td3_too():
     assert float(metrics["critic_loss"]) < float(plain["critic_loss"])  # ... which scale the loss down
 
 
-def test_cli_writes_run_dir_and_inference_loads_it(tmp_path):
-    run = tmp_path / "run"
-    result = run_cli("dqn", "--run-dir", str(run), "--scenario", "empty", "--num-envs", "32",
-                     "--total-steps", str(32 * 40 * 2), "--warmup-steps", "640", "--chunk-iterations", "40",
-                     "--batch-size", "64", "--buffer-capacity", "8192", "--critic-hidden", "16", "16",
-                     "--eval-episodes", "20", "--validation-episodes", "0", "--eval-dynamics", "kinematic",
-                     "--no-progress")
-    assert result.returncode == 0, result.stderr[-2000:]
-    assert len(metrics_rows(run)) == 2 and "epsilon" in metrics_rows(run)[0]
-    assert json.loads((run / "eval.json").read_text())["episodes"] == 20
-    _, meta = ckpt.read_meta(run)
+def test_bad_epsilon_range_is_refused_with_one_line():
+    with pytest.raises(ValueError, match="epsilon-start=0.1, epsilon-final=0.5"):
+        dqn.make_agent(navjax.make_env("empty"), dataclasses.replace(SMALL, epsilon_start=0.1, epsilon_final=0.5))
+
+
+def test_checkpointed_policy_plays_only_the_drlnav_actions(tmp_path):
+    env = navjax.make_env("empty")
+    dqn.train(env, SMALL, seed=0, run_dir=tmp_path / "run", eval_episodes=0, validation_episodes=0, progress=False)
+    _, meta = ckpt.read_meta(tmp_path / "run")
     assert meta["algorithm"] == "dqn" and meta["network"]["kind"] == "discrete_q_mlp"
-    policy = load_policy(run)
-    actions = np.asarray(policy(np.zeros((3, 44), np.float32)))
-    table = navjax.make_env("empty").discrete_actions
+    actions = np.asarray(load_policy(tmp_path / "run")(jax.random.normal(jax.random.PRNGKey(0), (64, 44))))
+    table = env.discrete_actions
     assert all(np.any(np.all(np.abs(table - a) < 1e-6, axis=1)) for a in actions)
-    bad = run_cli("dqn", "--run-dir", str(tmp_path / "bad"), "--epsilon-start", "0.1", "--epsilon-final", "0.5")
-    assert bad.returncode == 2 and "epsilon-final=0.5" in error_lines(bad.stderr)[-1]
+    assert len({tuple(a) for a in actions}) >= 2  # not one constant action

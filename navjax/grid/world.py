@@ -24,6 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from navjax.arrays import first_accepted
+
 UNREACHABLE = 1 << 20
 """`bfs_distances` of a cell that cannot reach the goal."""
 
@@ -189,15 +191,7 @@ def draw_instance(key: jax.Array, height: jax.Array | int, width: jax.Array | in
         reserved = _reserved_walk(k, start, goal, size, rows, cols, config.walk_bias)
         return reserved, jnp.sum(inside & ~reserved) >= obstacles + config.dynamic
 
-    def retry(state):
-        k, _, _, tries = state
-        k, sub = jax.random.split(k)
-        reserved, fits = attempt(sub)
-        return k, reserved, fits, tries + 1
-
-    first, fits = attempt(walk_key)
-    _, reserved, fits, _ = jax.lax.while_loop(lambda s: ~s[2] & (s[3] < 16), retry,
-                                              (walk_key, first, fits, jnp.zeros((), jnp.int32)))
+    reserved, fits = first_accepted(attempt, walk_key, 16)
     # Never reached in practice; a straight path leaves room for any count `validate` allows.
     straight = _reserved_walk(walk_key, start, goal, size, rows, cols, 1.0)
     reserved = jnp.where(fits, reserved, straight)

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from navjax.arrays import first_accepted
 from navjax.config import EnvConfig, WorldConfig
 from navjax.world import geometry
 
@@ -159,15 +160,7 @@ def sample_layout_with_goal(key: jax.Array, config: EnvConfig, goal: jax.Array) 
         heading = jax.random.uniform(heading_key, (), minval=-math.pi, maxval=math.pi)
         return Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal), goal_ok & start_ok
 
-    def body(carry):
-        attempt_key, _, _, count = carry
-        attempt_key, sub = jax.random.split(attempt_key)
-        layout, ok = attempt(sub)
-        return attempt_key, layout, ok, count + 1
-
-    first, ok = attempt(key)
-    _, layout, ok, _ = jax.lax.while_loop(lambda c: ~c[2] & (c[3] < GOAL_ATTEMPTS), body,
-                                          (jax.random.fold_in(key, 1), first, ok, jnp.ones((), jnp.int32)))
+    layout, ok = first_accepted(attempt, key, GOAL_ATTEMPTS)
     return layout, ok
 
 
