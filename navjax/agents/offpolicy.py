@@ -257,20 +257,24 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
         new_normalizer = norm_lib.update(state.normalizer, obs) if cfg.normalize_obs else state.normalizer
         exploration = learner.reset_exploration(exploration, done)
 
+        # The scan carries only what an update changes: the learner and, with prioritized replay, the
+        # sum-trees; the transitions are read-only here.
         def gradient_step(carry, k):
-            learner_state, buffer = carry
+            learner_state, trees = carry
             sample_key, step_key = jax.random.split(k)
             if cfg.prioritized:
+                view = buffer.replace(priorities=trees[0], max_priority=trees[1])
                 progress = jnp.minimum(state.iteration / cfg.iterations, 1.0)
                 beta = cfg.priority_beta + (1.0 - cfg.priority_beta) * progress
-                sample, index, weights = replay.sample_prioritized(buffer, sample_key, cfg.batch_size, beta)
+                sample, index, weights = replay.sample_prioritized(view, sample_key, cfg.batch_size, beta)
             else:
                 sample, weights = replay.sample(buffer, sample_key, cfg.batch_size), jnp.ones(cfg.batch_size)
             sample = sample.replace(obs=norm_lib.apply(norm, sample.obs), next_obs=norm_lib.apply(norm, sample.next_obs))
             learner_state, metrics, td_error = learner.update(learner_state, sample, step_key, weights)
             if cfg.prioritized:
-                buffer = replay.set_priorities(buffer, index, td_error, cfg.priority_alpha)
-            return (learner_state, buffer), metrics
+                view = replay.set_priorities(view, index, td_error, cfg.priority_alpha)
+                trees = (view.priorities, view.max_priority)
+            return (learner_state, trees), metrics
 
         def train(carry):
             return jax.lax.scan(gradient_step, carry, jax.random.split(update_key, cfg.updates_per_step))
@@ -279,7 +283,10 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
             losses = jax.eval_shape(train, carry)[1]
             return carry, jax.tree.map(lambda s: jnp.full(s.shape, jnp.nan, s.dtype), losses)
 
-        (learner_state, buffer), losses = jax.lax.cond(warm, skip, train, (state.learner, buffer))
+        trees = (buffer.priorities, buffer.max_priority) if cfg.prioritized else None
+        (learner_state, trees), losses = jax.lax.cond(warm, skip, train, (state.learner, trees))
+        if cfg.prioritized:
+            buffer = buffer.replace(priorities=trees[0], max_priority=trees[1])
         state = TrainState(learner=learner_state, buffer=buffer, env_state=env_state, normalizer=new_normalizer,
                            exploration=exploration, key=key, iteration=state.iteration + 1, window=window)
         return state, {**episode_metrics(env_state.info), **losses}
