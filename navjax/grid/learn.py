@@ -19,10 +19,6 @@ from navjax.grid.env import GridEnv
 from navjax.grid.world import GridInstance
 
 
-def stack(instances: list[GridInstance]) -> GridInstance:
-    return jax.tree.map(lambda *x: jnp.stack(x), *instances)
-
-
 def tabular_lengths(instances: GridInstance, keys: jax.Array, config: tabular.TabularConfig) -> jax.Array:
     """(2, instances, seeds) greedy path lengths: Q-learning first, then SARSA, in one program."""
     def one(instance, key, sarsa):
