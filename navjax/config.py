@@ -146,6 +146,71 @@ class PhysicsConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class RandomizationConfig:
+    """Domain randomization (`navjax.randomization`): sensor, actuator and robot perturbations.
+
+    Every (low, high) range is drawn uniformly per world at each reset, inside jit; low == high
+    fixes a perturbation (how `benchmarks/robustness.py` evaluates one). The defaults perturb
+    nothing, and the env then runs the unperturbed program.
+    """
+
+    range_noise: tuple[float, float] = (0.0, 0.0)
+    """Standard deviation (m) of Gaussian noise on every observed lidar beam."""
+    dropout: tuple[float, float] = (0.0, 0.0)
+    """Probability that an observed beam returns nothing (reads range_max)."""
+    latency: tuple[int, int] = (0, 0)
+    """Control steps by which the observed scan lags the robot (integers)."""
+    actuator_lag: tuple[float, float] = (0.0, 0.0)
+    """Time constant (s) of a first-order lag between the commanded and the executed (v, omega)."""
+    linear_accel: float = 0.0
+    """Largest change of executed v per second (m/s^2); 0: no limit."""
+    angular_accel: float = 0.0
+    """Largest change of executed omega per second (rad/s^2); 0: no limit."""
+    wheel_radius_scale: tuple[float, float] = (1.0, 1.0)
+    """True wheel radius over the MJCF's: the commands still use the MJCF radius, so v and omega
+    come out scaled (both dynamics)."""
+    mass_scale: tuple[float, float] = (1.0, 1.0)
+    """Factor on every robot body's mass and inertia in the MJX model (`wheels` only: the kinematic
+    robot has no mass)."""
+    control_jitter: float = 0.0
+    """Each control period is control_dt * (1 + u), u uniform in [-jitter, jitter], drawn per step."""
+
+    @property
+    def sensor(self) -> bool:
+        return self.range_noise[1] > 0 or self.dropout[1] > 0
+
+    @property
+    def actuators(self) -> bool:
+        return self.actuator_lag[1] > 0 or self.linear_accel > 0 or self.angular_accel > 0
+
+    @property
+    def robot(self) -> bool:
+        return self.wheel_radius_scale != (1.0, 1.0) or self.mass_scale != (1.0, 1.0)
+
+    @property
+    def active(self) -> bool:
+        return self.sensor or self.actuators or self.robot or self.latency[1] > 0 or self.control_jitter > 0
+
+    def problems(self) -> list[str]:
+        """One line per invalid setting (empty when the config is valid)."""
+        out = []
+        ranges = {"range_noise": (0.0, math.inf), "dropout": (0.0, 1.0), "latency": (0, math.inf),
+                  "actuator_lag": (0.0, math.inf), "wheel_radius_scale": (1e-3, math.inf),
+                  "mass_scale": (1e-3, math.inf)}
+        for name, (lo, hi) in ranges.items():
+            value = getattr(self, name)
+            if len(value) != 2 or not lo <= value[0] <= value[1] <= hi:
+                out.append(f"{name}={tuple(value)}; need {lo} <= low <= high <= {hi}")
+        if any(int(x) != x for x in self.latency):
+            out.append(f"latency={tuple(self.latency)}; must be whole control steps")
+        if self.linear_accel < 0 or self.angular_accel < 0:
+            out.append(f"linear_accel={self.linear_accel}, angular_accel={self.angular_accel}; must be >= 0")
+        if not 0 <= self.control_jitter < 1:
+            out.append(f"control_jitter={self.control_jitter}; must be in [0, 1)")
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines one navigation task."""
 
@@ -153,6 +218,7 @@ class EnvConfig:
     lidar: LidarConfig = LidarConfig()
     robot: RobotConfig = RobotConfig()
     physics: PhysicsConfig = PhysicsConfig()
+    randomization: RandomizationConfig = RandomizationConfig()
     dynamics: Dynamics = "kinematic"
     """`kinematic`: exact differential-drive kinematics, no contacts (the TurtleBot3 fake node).
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction."""
@@ -196,6 +262,12 @@ class EnvConfig:
     def observation_size(self) -> int:
         return self.lidar.num_rays + 4
 
+    @property
+    def distance_scale(self) -> float:
+        """Goal distances are divided by this in the observation (m): goal_distance_scale, or the
+        arena diagonal."""
+        return self.goal_distance_scale or 2 * 2**0.5 * self.world.half_extent
+
     def validate(self) -> "EnvConfig":
         """Raise a one-line ValueError for an inconsistent config; return self otherwise."""
         w, lid, r = self.world, self.lidar, self.robot
@@ -226,6 +298,7 @@ class EnvConfig:
             (0 < w.start_goal_distance[0] <= w.start_goal_distance[1],
              f"start_goal_distance={w.start_goal_distance}; need 0 < min <= max"),
         ]
+        checks += [(False, problem) for problem in self.randomization.problems()]
         cell = (2 * w.half_extent - w.passage) / w.grid
         for i, o in enumerate(w.obstacles):
             checks.append((o.kind in ("box", "capsule"), f"obstacle {i} kind={o.kind!r}; allowed: 'box', 'capsule'"))

@@ -20,6 +20,7 @@ import numpy as np
 from brax.envs.base import Env, State
 from flax import struct
 
+from navjax import randomization
 from navjax.config import EnvConfig
 from navjax.rewards import RewardInput, make_reward
 from navjax.robot.actions import DISCRETE_ACTIONS, discrete_to_continuous, to_velocity, to_wheel_speeds
@@ -55,10 +56,34 @@ class NavState:
     path_length: jax.Array  # distance driven by the footprint centre (m)
     min_clearance: jax.Array  # smallest footprint-to-obstacle/wall gap so far (m)
     episode_return: jax.Array
+    executed: jax.Array  # (2,) (v, omega) the robot executed last: the command unless actuators are perturbed
+    perturbation: randomization.Perturbation  # this world's domain-randomization draw
+    scan_history: jax.Array  # (max latency, R) past observed scans, newest first; (0, R) without latency
+
+
+# fold_in constant of the key a world's perturbation is drawn from (the other streams stay unchanged)
+_PERTURBATION_STREAM = 0x5EED
 
 
 def _wrap_angle(a: jax.Array) -> jax.Array:
     return jnp.arctan2(jnp.sin(a), jnp.cos(a))
+
+
+def goal_geometry(centre: jax.Array, heading: jax.Array, goal: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(distance, heading error in [-pi, pi]) from the footprint centre, facing `heading`, to `goal`."""
+    to_goal = goal - centre
+    return jnp.linalg.norm(to_goal), _wrap_angle(jnp.arctan2(to_goal[1], to_goal[0]) - heading)
+
+
+def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_error: jax.Array, command: jax.Array,
+                       config: EnvConfig, distance_scale: float) -> jax.Array:
+    """The observation layout of the module docstring, from the scan (m) and the goal geometry;
+    `navjax.deploy` builds real-robot observations with it too."""
+    return jnp.concatenate([
+        ranges / config.lidar.range_max,
+        jnp.stack([jnp.minimum(goal_distance / distance_scale, 1.0), heading_error / jnp.pi,
+                   command[0] / config.robot.v_max, command[1] / config.robot.omega_max]),
+    ])
 
 
 class NavEnv(Env):
@@ -69,8 +94,7 @@ class NavEnv(Env):
         self.dynamics = make_dynamics(self.config)
         self.reward_fn = make_reward(self.config.reward, **dict(self.config.reward_overrides))
         self.beams = lidar.beam_directions(self.config.lidar)
-        w = self.config.world
-        self.distance_scale = self.config.goal_distance_scale or 2 * 2**0.5 * w.half_extent
+        self.distance_scale = self.config.distance_scale
 
     # -- brax Env interface -------------------------------------------------------------------
     @property
@@ -101,14 +125,17 @@ class NavEnv(Env):
         offset = self.config.robot.geometry.footprint_offset
         axle = jnp.stack([fx - offset * jnp.cos(heading), fy - offset * jnp.sin(heading), heading])
         distance = jnp.linalg.norm(layout.goal - layout.start[:2])
+        rnd = self.config.randomization
         nav = NavState(
             robot=self.dynamics.init(axle), obstacles=layout.obstacles, goal=layout.goal, key=world_key,
             steps=jnp.zeros((), jnp.int32), command=jnp.zeros(2), goal_distance=distance,
             initial_goal_distance=distance, path_length=jnp.zeros(()), min_clearance=jnp.full((), jnp.inf),
-            episode_return=jnp.zeros(()),
+            episode_return=jnp.zeros(()), executed=jnp.zeros(2),
+            perturbation=randomization.draw(jax.random.fold_in(world_key, _PERTURBATION_STREAM), rnd),
+            scan_history=jnp.zeros((int(rnd.latency[1]), self.config.lidar.num_rays)),
         )
-        sense = self._sense(nav, noise_key)
-        nav = nav.replace(min_clearance=sense["clearance"])
+        sense = self._sense(nav, noise_key, fresh=True)
+        nav = nav.replace(min_clearance=sense["clearance"], scan_history=sense["history"])
         zero = jnp.zeros(())
         info = {"truncation": zero, "outcome": jnp.zeros((), jnp.int32)}
         return State(pipeline_state=nav, obs=sense["obs"], reward=zero, done=zero, metrics={}, info=info)
@@ -118,11 +145,20 @@ class NavEnv(Env):
         nav: NavState = state.pipeline_state
         key, noise_key = jax.random.split(nav.key)
         v, omega = to_velocity(action, cfg.robot)
+        command = jnp.stack([v, omega])
+        rnd, period = cfg.randomization, None
+        if rnd.control_jitter > 0:
+            period = randomization.control_period(jax.random.fold_in(noise_key, 2), cfg.control_dt, rnd.control_jitter)
+        dt = cfg.control_dt if period is None else period
+        executed = command
+        if rnd.actuators:
+            executed = randomization.actuate(nav.executed, command, nav.perturbation, dt, rnd)
         before = self.footprint(nav)
-        robot = self.dynamics.step(nav.robot, to_wheel_speeds(v, omega, cfg.robot))
-        obstacles = move_obstacles(nav.obstacles, cfg.control_dt, cfg.world)
-        nav = nav.replace(robot=robot, obstacles=obstacles, key=key, steps=nav.steps + 1,
-                          command=jnp.stack([v, omega]))
+        robot = self.dynamics.step(nav.robot, to_wheel_speeds(executed[0], executed[1], cfg.robot),
+                                   nav.perturbation if rnd.robot else None, period)
+        obstacles = move_obstacles(nav.obstacles, dt, cfg.world)
+        nav = nav.replace(robot=robot, obstacles=obstacles, key=key, steps=nav.steps + 1, command=command,
+                          executed=executed)
         sense = self._sense(nav, noise_key)
 
         reached = sense["goal_distance"] <= cfg.goal_radius
@@ -146,7 +182,7 @@ class NavEnv(Env):
             goal_distance=sense["goal_distance"],
             path_length=nav.path_length + jnp.linalg.norm(self.footprint(nav) - before),
             min_clearance=jnp.minimum(nav.min_clearance, sense["clearance"]),
-            episode_return=nav.episode_return + reward,
+            episode_return=nav.episode_return + reward, scan_history=sense["history"],
         )
         done = outcome != Outcome.RUNNING
         info = {**state.info, "truncation": (outcome == Outcome.TIMEOUT).astype(jnp.float32), "outcome": outcome}
@@ -171,22 +207,25 @@ class NavEnv(Env):
             distances = lidar.cast(origin, self.beams @ rot.T, scene)
         return lidar.ranges(distances, self.config.lidar, key)
 
-    def _sense(self, nav: NavState, key: jax.Array) -> dict[str, jax.Array]:
+    def _sense(self, nav: NavState, key: jax.Array, fresh: bool = False) -> dict[str, jax.Array]:
+        """Clearances, goal geometry and the observation. The reward reads the true `ranges`; the
+        observation the perturbed, delayed scan (`navjax.randomization`). `fresh`: first scan of an
+        episode, which fills the latency history."""
         cfg = self.config
         centre = self.footprint(nav)
         wall, obstacle = clearance(centre, nav.obstacles, cfg.world)
         wall, obstacle = wall - cfg.robot.geometry.radius, obstacle - cfg.robot.geometry.radius
         ranges = self.scan(nav, key)
-        to_goal = nav.goal - centre
-        distance = jnp.linalg.norm(to_goal)
-        heading = self.dynamics.pose(nav.robot)[2]
-        heading_error = _wrap_angle(jnp.arctan2(to_goal[1], to_goal[0]) - heading)
-        obs = jnp.concatenate([
-            ranges / cfg.lidar.range_max,
-            jnp.stack([jnp.minimum(distance / self.distance_scale, 1.0), heading_error / jnp.pi,
-                       nav.command[0] / cfg.robot.v_max, nav.command[1] / cfg.robot.omega_max]),
-        ])
-        return {"obs": obs, "ranges": ranges, "goal_distance": distance, "heading_error": heading_error,
+        distance, heading_error = goal_geometry(centre, self.dynamics.pose(nav.robot)[2], nav.goal)
+        observed, history = ranges, nav.scan_history
+        if cfg.randomization.sensor:
+            observed = randomization.observe_scan(ranges, nav.perturbation, jax.random.fold_in(key, 1), cfg.lidar)
+        if history.shape[0]:
+            if fresh:
+                history = jnp.broadcast_to(observed, history.shape)
+            history, observed = randomization.delay(history, observed, nav.perturbation.latency)
+        obs = observation_vector(observed, distance, heading_error, nav.command, cfg, self.distance_scale)
+        return {"obs": obs, "ranges": ranges, "history": history, "goal_distance": distance, "heading_error": heading_error,
                 "wall_clearance": wall, "obstacle_clearance": obstacle, "clearance": jnp.minimum(wall, obstacle)}
 
 

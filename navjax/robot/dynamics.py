@@ -1,6 +1,7 @@
 """The two robot dynamics behind one interface.
 
-Both take wheel angular speeds as the command and expose the planar pose of the axle midpoint,
+Both take wheel angular speeds as the command (and, under domain randomization, the world's
+`navjax.randomization.Perturbation` and a jittered control period) and expose the planar pose of the axle midpoint,
 the lidar's frame and the base tilt, so the environment never branches on the dynamics.
 
 - `KinematicDynamics`: exact differential-drive kinematics integrated in closed form over one
@@ -13,11 +14,13 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 from mujoco import mjx
 
 from navjax.config import EnvConfig
 from navjax.robot.actions import from_wheel_speeds
+from navjax.robot.model import WHEELS
 from navjax.world.builder import build_model, resting_height
 
 
@@ -48,9 +51,11 @@ class KinematicDynamics:
     def init(self, pose: jax.Array) -> PlanarState:
         return PlanarState(pose=pose, velocity=jnp.zeros(2))
 
-    def step(self, state: PlanarState, wheel_speeds: jax.Array) -> PlanarState:
+    def step(self, state: PlanarState, wheel_speeds: jax.Array, perturbation=None, period=None) -> PlanarState:
+        if perturbation is not None:  # a wheel of radius r' turns at the speed computed for r
+            wheel_speeds = wheel_speeds * perturbation.wheel_radius_scale
         v, omega = from_wheel_speeds(wheel_speeds, self.config.robot)
-        dt = self.config.control_dt
+        dt = self.config.control_dt if period is None else period
         x, y, yaw = state.pose
         turn = omega * dt
         # Exact arc: the chord has length v*dt*sinc(turn/2) and points along the mid-arc heading.
@@ -87,6 +92,8 @@ class WheelDynamics:
         self.model = mjx.put_model(self.mj_model)
         self.template = mjx.make_data(self.mj_model)
         self.base = self.mj_model.body("base").id
+        wheel_bodies = [self.mj_model.jnt_bodyid[self.mj_model.joint(name).id] for name in WHEELS]
+        self.wheel_geoms = np.flatnonzero(np.isin(self.mj_model.geom_bodyid, wheel_bodies))
         self.spawn_height = resting_height(config)
 
     def init(self, pose: jax.Array) -> mjx.Data:
@@ -95,9 +102,22 @@ class WheelDynamics:
         qpos = self.template.qpos.at[:3].set(jnp.stack([x, y, jnp.full_like(x, self.spawn_height)])).at[3:7].set(quat)
         return mjx.forward(self.model, self.template.replace(qpos=qpos))
 
-    def step(self, data: mjx.Data, wheel_speeds: jax.Array) -> mjx.Data:
+    def step(self, data: mjx.Data, wheel_speeds: jax.Array, perturbation=None, period=None) -> mjx.Data:
+        model = self.model if perturbation is None else self.perturbed_model(perturbation)
+        if period is not None:
+            model = model.replace(opt=model.opt.replace(timestep=period / self.config.substeps))
         data = data.replace(ctrl=wheel_speeds)
-        return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self.model, d), data)
+        return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(model, d), data)
+
+    def perturbed_model(self, p) -> mjx.Model:
+        """The MJX model with this world's wheel radius (wheel spheres) and robot mass and inertia scales."""
+        m, wheels = self.model, self.wheel_geoms
+        robot = jnp.arange(m.body_mass.shape[0]) > 0  # every body but the world
+        mass = jnp.where(robot, p.mass_scale, 1.0)
+        return m.replace(
+            geom_size=m.geom_size.at[wheels, 0].multiply(p.wheel_radius_scale),
+            geom_rbound=m.geom_rbound.at[wheels].multiply(p.wheel_radius_scale),
+            body_mass=m.body_mass * mass, body_inertia=m.body_inertia * mass[:, None])
 
     def _rotation(self, data: mjx.Data) -> jax.Array:
         return data.xmat[self.base]
