@@ -23,6 +23,8 @@ class RunArgs:
     """Robot dynamics: kinematic (fast) or wheels (MJX contact physics)."""
     observation: str = "drlnav44"
     """Observation preset: drlnav44 (40 rays over 360 deg + 4) or front14 (10 rays over 180 deg + 4)."""
+    randomize: str = ""
+    """Domain randomization preset (navjax.randomization.PRESETS: robust); empty: none."""
     robot: str = ""
     """Robot MJCF (a differential drive with the parts navjax.robot.model lists); empty: the packaged
     TurtleBot3 Burger."""
@@ -111,7 +113,7 @@ def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list
         if run.finetune_dynamics and run.finetune_steps < 1:
             fail(f"--finetune-steps={run.finetune_steps}; a --finetune-dynamics stage needs >= 1")
         env_spec = {"scenario": run.scenario, "dynamics": run.dynamics, "observation": run.observation,
-                    "robot": run.robot}
+                    "robot": run.robot, "randomize": run.randomize}
         env = make_env(run.scenario, **_env_overrides(run))
         finetune = None
         if run.finetune_dynamics:
@@ -148,7 +150,11 @@ def start_distributed(run: RunArgs) -> None:
 
 
 def _env_overrides(run: RunArgs) -> dict:
+    from navjax.randomization import preset
+
     overrides = {"dynamics": run.dynamics, "observation": run.observation}
+    if run.randomize:
+        overrides["randomization"] = preset(run.randomize)
     return {**overrides, "robot": run.robot} if run.robot else overrides
 
 

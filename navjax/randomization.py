@@ -11,6 +11,8 @@
   (time constant `lag`) and per-second change limits.
 - `control_period`: a jittered period for this step (robot, obstacles and physics advance by it).
 - wheel radius and mass scales are applied by the dynamics (`navjax.robot.dynamics`).
+
+`PRESETS` names configs for the command line (`train/*.py --randomize robust`).
 """
 
 from __future__ import annotations
@@ -75,3 +77,19 @@ def actuate(executed: jax.Array, command: jax.Array, p: Perturbation, period: ja
 
 def control_period(key: jax.Array, control_dt: float, jitter: float) -> jax.Array:
     return control_dt * (1.0 + jitter * jax.random.uniform(key, (), minval=-1.0, maxval=1.0))
+
+
+PRESETS: dict[str, RandomizationConfig] = {
+    # What a TurtleBot3 meets off the simulator: LDS-01 range noise of a few cm and missed returns,
+    # a scan one control step old, a motor controller that lags, and +-5 % wheel radius, +-20 % mass
+    # (payload), +-10 % control period. Ranges span the clean robot, so one policy serves both.
+    "robust": RandomizationConfig(range_noise=(0.0, 0.04), dropout=(0.0, 0.08), latency=(0, 1),
+                                  actuator_lag=(0.0, 0.1), wheel_radius_scale=(0.95, 1.05), mass_scale=(0.8, 1.2),
+                                  control_jitter=0.1),
+}
+
+
+def preset(name: str) -> RandomizationConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown randomization preset {name!r}; allowed: {', '.join(PRESETS)}")
+    return PRESETS[name]

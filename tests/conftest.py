@@ -1,7 +1,22 @@
-"""Fixtures shared by several test modules."""
+"""Fixtures shared by several test modules, and the session's XLA compilation cache."""
+
+import os
+import tempfile
 
 import jax
 import pytest
+
+
+def pytest_configure(config):
+    """One persistent XLA compilation cache for the session, shared by in-process tests, the CLI
+    and multi-process subprocesses they start (through the environment) and pytest-xdist workers:
+    many tests build the same training program from fresh closures, which jit's in-memory cache
+    cannot reuse but the persistent cache, keyed by the compiled program, can. It starts empty in
+    every session, so no result depends on an earlier run."""
+    cache = os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="navjax-xla-cache-"))
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+    jax.config.update("jax_compilation_cache_dir", cache)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 
 
 @pytest.fixture(scope="module")

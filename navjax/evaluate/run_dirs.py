@@ -21,6 +21,10 @@ def env_for_run(meta: dict, scenario: str | None = None, dynamics: str | None = 
         raise ValueError("the checkpoint does not name its scenario; pass --scenario")
     spec["dynamics"] = dynamics or meta.get("stage") or spec.get("dynamics")
     overrides = {k: spec[k] for k in ("dynamics", "observation", "robot") if spec.get(k)}
+    if spec.get("randomize"):
+        from navjax.randomization import preset
+
+        overrides["randomization"] = preset(spec["randomize"])
     env = make_env(name, **overrides)
     if env.observation_size != meta["observation_size"]:
         raise ValueError(f"scenario {name!r} gives {env.observation_size} observations; "
