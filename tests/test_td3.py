@@ -61,3 +61,26 @@ def test_run_dir_of_another_algorithm_is_refused(tmp_path):
 
 def test_trains_on_any_brax_env(tmp_path):
     check_trains_on_brax_env(td3.train, SMALL, tmp_path / "run", "td3", "critic_loss")
+
+
+def test_a_run_dir_in_use_is_refused_until_its_process_dies(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    from navjax.training.rundir import RunError, lock
+
+    run = tmp_path / "run"
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time, pathlib\n"
+                               "from navjax.training.rundir import lock\n"
+                               f"held = lock(pathlib.Path({str(run)!r})); print('locked', flush=True); time.sleep(600)"],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(RunError, match=f"in use by another training process \\(pid {holder.pid}"):
+            td3.train(navjax.make_env("empty"), SMALL, run_dir=run, eval_episodes=0, progress=False)
+        assert not (run / "config.json").exists()  # refused before writing anything
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+    lock(run).release()  # the kernel dropped the killed process's lock

@@ -18,6 +18,7 @@ run resumed without it collects `warmup_steps` of fresh transitions before updat
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import signal
@@ -130,15 +131,19 @@ def is_writer() -> bool:
     return jax.process_index() == 0
 
 
-def start_run_dir(run_dir: Path | None, agent: Agent, resume: bool, header: dict) -> dict | None:
-    """Check (and for a fresh run, create) the run directory; return the saved config when resuming."""
+def start_run_dir(run_dir: Path | None, agent: Agent, resume: bool, header: dict,
+                  cleanup: contextlib.ExitStack) -> dict | None:
+    """Check, lock (until `cleanup` closes) and, for a fresh run, create the run directory; return
+    the saved config when resuming."""
     if run_dir is None:
         if resume:
             raise rundir.RunError("--resume needs --run-dir")
         return None
     saved = rundir.prepare(run_dir, agent.name, resume)
-    if saved is None and is_writer():
-        rundir.write_config(run_dir, {**header, "learner": rundir.to_json(agent.config)})
+    if is_writer():
+        cleanup.enter_context(rundir.lock(run_dir))
+        if saved is None:
+            rundir.write_config(run_dir, {**header, "learner": rundir.to_json(agent.config)})
     return saved
 
 
@@ -228,10 +233,7 @@ def final_evaluation(run: Run, envs: dict[str, NavEnv], episodes: int, seed: int
     return {**first, "by_dynamics": results} if len(results) > 1 else first
 
 
-def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | None = None, resume: bool = False,
-          eval_episodes: int = 1000, checkpoint_every: int = 0, save_buffer: bool = True, progress: bool = True,
-          validation_episodes: int = 0, validate_every: int = 0, env_spec: dict | None = None,
-          finetune: Agent | None = None, init_from: Any = None, eval_dynamics: tuple[str, ...] = ()) -> dict:
+def train(agent: Agent, **options) -> dict:
     """Train `agent` to the end (or until Ctrl-C), checkpoint, evaluate; return the evaluation summary.
 
     `seeds` learners train side by side in one program (seed values seed, seed+1, ...). With
@@ -244,7 +246,18 @@ def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | 
     for its own `total_chunks` after `agent`'s, starting from what `agent` learned and its replay.
     `init_from` is a learned part (`learned_from_run`) that replaces the fresh networks at the
     start. `eval_dynamics` adds dynamics the kept policy is also evaluated on at the end.
+
+    The run directory is locked while training (`navjax.training.rundir.lock`).
     """
+    with contextlib.ExitStack() as cleanup:  # holds the run directory's lock while training
+        return _train(agent, cleanup, **options)
+
+
+def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds: int = 1,
+           run_dir: str | Path | None = None, resume: bool = False,
+           eval_episodes: int = 1000, checkpoint_every: int = 0, save_buffer: bool = True, progress: bool = True,
+           validation_episodes: int = 0, validate_every: int = 0, env_spec: dict | None = None,
+           finetune: Agent | None = None, init_from: Any = None, eval_dynamics: tuple[str, ...] = ()) -> dict:
     from tqdm import tqdm
 
     env = navjax_env(agent)
@@ -262,7 +275,7 @@ def train(agent: Agent, *, seed: int = 0, seeds: int = 1, run_dir: str | Path | 
         check_learned_fits(finetune, agent.learned(jax.eval_shape(agent.init, jax.random.PRNGKey(0))), "finetune")
         header["finetune"] = {"dynamics": navjax_env(finetune).config.dynamics,
                               "env_steps": finetune.total_chunks * finetune.steps_per_chunk}
-    saved = start_run_dir(run_dir, agent, resume, header)
+    saved = start_run_dir(run_dir, agent, resume, header, cleanup)
     program = Program(agent, seeds)
     run = Run(program=program, state=program.init(seed), chunk=0, selections=[Selection() for _ in range(seeds)],
               seeds=program.seed_values(seed))

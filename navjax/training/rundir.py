@@ -3,13 +3,17 @@
 Rules, so that bad input never corrupts a run:
 - a fresh run refuses a directory that already holds checkpoints (pass `--resume` or another dir);
 - `--resume` refuses a directory whose checkpoints belong to another algorithm or that has none;
-- a resumed run takes its configuration from `config.json`.
+- a resumed run takes its configuration from `config.json`;
+- one training process at a time: the writer holds an exclusive lock on `RUN_DIR/.lock` (flock,
+  so the kernel releases it when the process ends, even by SIGKILL) and a second one is refused.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -56,3 +60,38 @@ def prepare(run_dir: Path, algorithm: str, resume: bool) -> dict | None:
 def write_config(run_dir: Path, config: dict) -> None:
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps(config, indent=2))
+
+
+class RunLock:
+    """An exclusive lock on a run directory; `release()` (or the process's end) frees it."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)  # closing the descriptor drops the flock
+            self.fd = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+
+
+def lock(run_dir: Path) -> RunLock:
+    """Lock `run_dir` (created if missing) for this process; a one-line RunError if another holds it."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    path = run_dir / ".lock"
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+        os.close(fd)
+        raise RunError(f"run dir {run_dir} is in use by another training process (pid {holder}, {path}); "
+                       f"wait for it to end or choose another --run-dir") from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return RunLock(fd)
