@@ -1,10 +1,15 @@
 """Checks every learner's tests share: run-dir metrics, exact resume, checkpoint round trip,
 beating a random policy, training on a non-navjax brax env, and the CLI."""
 
+import contextlib
 import csv
 import dataclasses
+import io
+import os
+import runpy
 import subprocess
 import sys
+import traceback
 from pathlib import Path
 
 import jax
@@ -102,9 +107,33 @@ def check_trains_on_brax_env(train, config, run_dir: Path, name: str, loss: str)
     assert meta["algorithm"] == name and meta["observation_size"] == env.observation_size
 
 
-def run_cli(script: str, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, f"train/{script}.py", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout)
+def run_cli(script: str, *args: str, timeout: int = 600, new_process: bool = False) -> subprocess.CompletedProcess:
+    """Run `train/SCRIPT.py ARGS` as `python` would (`__main__`, argv, exit status, stdout and stderr).
+
+    In this process by default: the script is what a new interpreter would execute, without the
+    interpreter start and imports (and with this session's compiled programs); `new_process`
+    starts a real one."""
+    path = ROOT / "train" / f"{script}.py"
+    if new_process:
+        return subprocess.run([sys.executable, str(path), *args], cwd=ROOT, capture_output=True, text=True,
+                              timeout=timeout)
+    out, err, code = io.StringIO(), io.StringIO(), 0
+    argv, cwd = sys.argv, os.getcwd()
+    try:
+        sys.argv = [str(path), *args]
+        os.chdir(ROOT)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                runpy.run_path(str(path), run_name="__main__")
+            except SystemExit as exit_:
+                code = exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 1)
+            except Exception:  # what the interpreter would print before exiting with 1
+                traceback.print_exc()
+                code = 1
+    finally:
+        sys.argv = argv
+        os.chdir(cwd)
+    return subprocess.CompletedProcess(sys.argv[:1] + list(args), code, out.getvalue(), err.getvalue())
 
 
 def error_lines(stderr: str) -> list[str]:

@@ -1,6 +1,7 @@
 """Multi-process data parallelism on JAX's own distributed runtime: 2 processes on localhost, one CPU
-device each, joined by `jax.distributed.initialize` and gloo CPU collectives, train TD3 and PPO
-with their worlds split across the processes.
+device each, joined by `jax.distributed.initialize` and gloo CPU collectives, train TD3 with its
+worlds and replay split across the processes (PPO's gradients are checked across them too; its
+sharded training is tested on two devices in tests/test_multidevice.py).
 
 Checked: the gradients of a TD3 update and of a PPO minibatch with the batch split across the two
 processes equal the single-device gradients of the whole batch; the two processes end with
@@ -92,7 +93,7 @@ def test_split_batch_gradients_equal_single_device_ones(results, algo):
         np.testing.assert_allclose(split, local, rtol=1e-5, atol=1e-6)  # ... computed across processes
 
 
-@pytest.mark.parametrize("algo", ["td3", "ppo"])
+@pytest.mark.parametrize("algo", ["td3"])  # PPO's sharded training: tests/test_multidevice.py
 def test_training_across_processes_equals_one_process_with_two_devices(results, algo):
     a, b, ref = (results[name][f"{algo}_params"] for name in ("worker0", "worker1", "reference"))
     np.testing.assert_array_equal(a, b)  # replicated parameters agree on both processes
@@ -165,13 +166,12 @@ def _training() -> dict:
     import jax
 
     import navjax
-    from navjax.agents import ppo, td3
+    from navjax.agents import td3
     from navjax.training.program import Program
 
     env = navjax.make_env("empty")
     out = {}
-    for algo, agent in (("td3", td3.make_agent(env, td3.TD3Config(**TD3))),
-                        ("ppo", ppo.make_agent(env, ppo.PPOConfig(**PPO)))):
+    for algo, agent in (("td3", td3.make_agent(env, td3.TD3Config(**TD3))),):
         program = Program(agent)
         state = program.init(0)
         out[f"{algo}_initial_params"] = _flat(program.policies(state)[0].params)

@@ -12,7 +12,7 @@ import pytest
 from learner_checks import assert_same_rows, error_lines, metrics_rows, run_cli
 
 import navjax
-from navjax.agents import ppo, td3
+from navjax.agents import td3
 from navjax.inference import load_policy
 from navjax.training import train
 from navjax.training.program import Program
@@ -91,17 +91,10 @@ def test_ppo_trains_several_seeds_from_the_cli(tmp_path):
     summary = json.loads((run / "eval.json").read_text())
     assert summary["seeds"] == [0, 1, 2] and summary["mean"]["success_rate"] == summary["success_rate"]
     assert len(metrics_rows(run)) == 2 * 3
+    obs = np.random.default_rng(0).uniform(0, 1, (8, 44)).astype(np.float32)
+    a0, a1 = (np.asarray(load_policy(run, seed=i)(obs)) for i in (0, 1))
+    assert not np.allclose(a0, a1)  # the vmapped seeds learned different policies
     bad = run_cli("ppo", "--run-dir", str(tmp_path / "bad"), "--seeds", "0", *flags)
     lines = error_lines(bad.stderr)
     assert bad.returncode == 2 and len(lines) == 1 and "--seeds=0" in lines[0], bad.stderr
     assert not (tmp_path / "bad").exists()
-
-
-def test_ppo_program_vmaps_over_seeds():
-    config = ppo.PPOConfig(num_envs=16, unroll_length=4, total_steps=16 * 4 * 2, chunk_iterations=2,
-                           num_minibatches=2, update_epochs=1, policy_hidden=(8,), value_hidden=(8,))
-    program = Program(ppo.make_agent(navjax.make_env("empty"), config), seeds=2)
-    state, metrics = program.train_chunk(program.init(0))
-    assert np.asarray(metrics["value_loss"]).shape == (2,)
-    a, b = program.policies(state)
-    assert not np.allclose(np.asarray(a.normalizer.mean), np.asarray(b.normalizer.mean))

@@ -53,7 +53,7 @@ def test_run_dir_of_another_algorithm_is_refused(tmp_path):
                run_dir=run, eval_episodes=0, progress=False)
     before = sorted(p.name for p in (run / "checkpoints").iterdir())
     for extra in ([], ["--resume"]):
-        result = run_cli("td3", "--run-dir", str(run), "--scenario", "empty", *extra)
+        result = run_cli("td3", "--run-dir", str(run), "--scenario", "empty", *extra, new_process=True)
         assert result.returncode == 2
         assert "holds a 'ddpg' run, not 'td3'" in result.stderr.strip().splitlines()[-1]
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == before
