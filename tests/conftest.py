@@ -28,13 +28,3 @@ def fast_compiles():
     yield
     jax.config.update("jax_disable_most_optimizations", previous)
 
-
-# The longest files first, so that the two xdist workers (whole files each) finish together
-# instead of one running the last long file alone; the rest keep their order.
-LONGEST_FIRST = ("test_multiprocess.py", "test_finetune.py", "test_seeds.py", "test_offpolicy.py", "test_physics.py",
-                 "test_sac.py", "test_ppo.py", "test_multidevice.py", "test_dqn.py", "test_td3.py")
-
-
-def pytest_collection_modifyitems(session, config, items):
-    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
