@@ -150,11 +150,9 @@ def start_distributed(run: RunArgs) -> None:
 
 
 def _env_overrides(run: RunArgs) -> dict:
-    from navjax.randomization import preset
-
     overrides = {"dynamics": run.dynamics, "observation": run.observation}
     if run.randomize:
-        overrides["randomization"] = preset(run.randomize)
+        overrides["randomization"] = run.randomize
     return {**overrides, "robot": run.robot} if run.robot else overrides
 
 

@@ -87,7 +87,8 @@ def configure(name: str = DEFAULT_SCENARIO, **overrides) -> EnvConfig:
 
     Overrides may name any field of the config tree by its leaf name (`num_rays=10`,
     `dynamics="wheels"`, `v_max=0.7`), a whole sub-config (`lidar=LidarConfig(...)`),
-    `observation=` one of OBSERVATION_PRESETS (keeping the scenario's noise setting), `robot=` the
+    `observation=` one of OBSERVATION_PRESETS (keeping the scenario's noise setting), `randomization=`
+    a `RandomizationConfig` or the name of one in `navjax.randomization.PRESETS`, `robot=` the
     path of a robot MJCF, or a robot geometry field of ROBOT_OVERRIDES (`wheel_radius=0.05`), which
     edits the MJCF so that both dynamics drive the changed robot.
     """
@@ -107,6 +108,10 @@ def configure(name: str = DEFAULT_SCENARIO, **overrides) -> EnvConfig:
             raise ValueError(f"unknown observation preset {preset!r}; allowed: {', '.join(OBSERVATION_PRESETS)}")
         config = dataclasses.replace(config, lidar=dataclasses.replace(
             OBSERVATION_PRESETS[preset], noise_std=config.lidar.noise_std))
+    if isinstance(overrides.get("randomization"), str):
+        from navjax.randomization import preset as randomization_preset
+
+        overrides["randomization"] = randomization_preset(overrides["randomization"])
     fields = _flat_fields(config)
     for key, value in overrides.items():
         if key not in fields:

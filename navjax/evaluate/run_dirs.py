@@ -22,9 +22,7 @@ def env_for_run(meta: dict, scenario: str | None = None, dynamics: str | None = 
     spec["dynamics"] = dynamics or meta.get("stage") or spec.get("dynamics")
     overrides = {k: spec[k] for k in ("dynamics", "observation", "robot") if spec.get(k)}
     if spec.get("randomize"):
-        from navjax.randomization import preset
-
-        overrides["randomization"] = preset(spec["randomize"])
+        overrides["randomization"] = spec["randomize"]
     env = make_env(name, **overrides)
     if env.observation_size != meta["observation_size"]:
         raise ValueError(f"scenario {name!r} gives {env.observation_size} observations; "
