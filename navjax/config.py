@@ -187,10 +187,6 @@ class RandomizationConfig:
     def robot(self) -> bool:
         return self.wheel_radius_scale != (1.0, 1.0) or self.mass_scale != (1.0, 1.0)
 
-    @property
-    def active(self) -> bool:
-        return self.sensor or self.actuators or self.robot or self.latency[1] > 0 or self.control_jitter > 0
-
     def problems(self) -> list[str]:
         """One line per invalid setting (empty when the config is valid)."""
         out = []
