@@ -3,8 +3,15 @@
 import os
 import tempfile
 
-import jax
-import pytest
+# XLA's CPU compiler with one code-generation thread and LLVM at -O1: the suite is mostly XLA
+# compiling small programs, two pytest workers at once on two cores, and these cut its compile
+# time by about a quarter with no slower runs (measured on the TD3 training tests). Set before jax
+# starts its backend; subprocesses the tests start inherit it.
+_FAST_COMPILE = ("--xla_cpu_parallel_codegen_split_count=1", "--xla_backend_optimization_level=1")
+os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""), *_FAST_COMPILE]).strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 
 def pytest_configure(config):

@@ -1,6 +1,6 @@
-"""Data parallelism over 2 devices: sharded gradients equal one-device ones, 2-device TD3 and PPO
-runs learn with their worlds (and TD3's replay) really split, and a num_envs the devices do not
-divide fails with one line.
+"""Data parallelism over 2 devices: sharded gradients equal one-device ones, a 2-device TD3 run
+learns with its worlds and replay really split, a 2-device PPO run keeps its worlds split and its
+learner replicated, and a num_envs the devices do not divide fails with one line.
 
 JAX fixes the device count when it starts and this pytest process has one CPU device, so every
 check runs in a child Python under XLA_FLAGS=--xla_force_host_platform_device_count=2: this file
@@ -24,14 +24,16 @@ ROOT = Path(__file__).resolve().parents[1]
 DEVICES = 2
 FLAG = f"--xla_force_host_platform_device_count={DEVICES}"
 TRAINING_TESTS = {"td3": "test_two_device_td3_learns_with_worlds_and_replay_sharded",
-                  "ppo": "test_two_device_ppo_learns_with_worlds_sharded"}
+                  "ppo": "test_two_device_ppo_keeps_its_worlds_sharded"}
 
 # tests/test_td3.py's learning config with 4 updates per step: 100k env steps, ~6k updates.
 TRAIN = dict(num_envs=64, total_steps=64 * 1600, warmup_steps=3200, chunk_iterations=400, updates_per_step=4,
              batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64), critic_hidden=(128, 128),
              normalize_obs=True, actor_lr=1e-3, critic_lr=1e-3, exploration_noise=0.2)
-# tests/test_ppo.py's learning config: 256 worlds x 32 steps x 24 iterations, ~200k env steps.
-TRAIN_PPO = dict(num_envs=256, total_steps=256 * 32 * 24, chunk_iterations=24)
+# PPO's layout check: two short chunks (PPO's learning is tests/test_ppo.py's; its sharded gradient
+# is tests/test_multiprocess.py's).
+TRAIN_PPO = dict(num_envs=32, unroll_length=8, total_steps=32 * 8 * 4 * 2, chunk_iterations=4, num_minibatches=4,
+                 update_epochs=2, policy_hidden=(16, 16), value_hidden=(16, 16))
 
 
 def _env() -> dict:
@@ -117,11 +119,10 @@ def test_two_device_td3_learns_with_worlds_and_replay_sharded(training_children)
     assert r["learner_replicated"] and r["layout_unchanged"] == [], r
 
 
-def test_two_device_ppo_learns_with_worlds_sharded(training_children):
+def test_two_device_ppo_keeps_its_worlds_sharded(training_children):
     r = _result(training_children["ppo"], timeout=600)
     assert r["devices"] == DEVICES
-    assert r["env_steps"] == 256 * 32 * 24
-    assert r["learned_success"] >= r["random_success"] + 0.4, r
+    assert r["env_steps"] == TRAIN_PPO["total_steps"]
     assert r["split_env_leaves"] > 10 and r["unsplit_env_leaves"] == [], r
     assert r["learner_replicated"] and r["layout_unchanged"] == [], r
 
@@ -237,12 +238,13 @@ def child_training(algo: str) -> dict:
     keys = eval_keys(200, 0)
     item = program.policies(state)[0]
     per_iteration = agent.config.num_envs * getattr(agent.config, "unroll_length", 1)
+    scores = {"learned_success": float(success(item, False, keys)),
+              "random_success": float(success(item, True, keys))} if algo == "td3" else {}
     return {
         "devices": len(jax.devices()),
         "env_steps": int(state.iteration) * per_iteration,  # counted by the trained state itself
         "train_success_last_chunk": float(metrics["success"] / jnp.maximum(metrics["episodes"], 1)),
-        "learned_success": float(success(item, False, keys)),
-        "random_success": float(success(item, True, keys)),
+        **scores,
         "split_env_leaves": sum(split(x) for _, x in env_leaves),
         "unsplit_env_leaves": [name for name, x in env_leaves if not split(x)],
         "buffer_shards": _shard_shapes(buffer.data.obs) if buffer else [],

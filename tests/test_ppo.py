@@ -90,9 +90,12 @@ def test_trains_on_any_brax_env(tmp_path):
 
 def test_cli_writes_run_dir_and_refuses_bad_input(tmp_path):
     run = tmp_path / "run"
+    # (SMALL's settings: the chunk compiled for the tests above serves the CLI run too)
     flags = ["--scenario", "empty", "--num-envs", "32", "--unroll-length", "8", "--num-minibatches", "4",
-             "--total-steps", str(32 * 8 * 4), "--chunk-iterations", "2", "--policy-hidden", "16", "16",
-             "--value-hidden", "16", "16", "--eval-episodes", "20", "--eval-dynamics", "kinematic", "--no-progress"]
+             "--update-epochs", "2", "--total-steps", str(32 * 8 * 4 * 2), "--chunk-iterations", "4",
+             "--policy-hidden", "16", "16",
+             "--value-hidden", "16", "16", "--eval-episodes", "20", "--validation-episodes", "20",
+             "--eval-dynamics", "kinematic", "--no-progress"]
     result = run_cli("ppo", "--run-dir", str(run), *flags)
     assert result.returncode == 0, result.stderr[-2000:]
     assert len(metrics_rows(run)) == 2

@@ -112,12 +112,13 @@ def test_trains_on_any_brax_env(tmp_path):
 
 
 def test_cli_writes_run_dir(tmp_path):
+    # (SMALL's settings: the chunk compiled for the tests above serves the CLI run too)
     run = tmp_path / "run"
     result = run_cli(
         "sac", "--run-dir", str(run), "--scenario", "empty", "--num-envs", "32", "--total-steps", str(32 * 40 * 2),
         "--warmup-steps", "640", "--chunk-iterations", "40", "--batch-size", "64", "--buffer-capacity", "8192",
-        "--actor-hidden", "16", "16", "--critic-hidden", "16", "16", "--eval-episodes", "20",
-        "--eval-dynamics", "kinematic", "--no-progress")
+        "--actor-hidden", "32", "32", "--critic-hidden", "32", "32", "--eval-episodes", "20",
+        "--validation-episodes", "20", "--eval-dynamics", "kinematic", "--no-progress")
     assert result.returncode == 0, result.stderr[-2000:]
     assert len(metrics_rows(run)) == 2
     assert json.loads((run / "eval.json").read_text())["episodes"] == 20

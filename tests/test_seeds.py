@@ -23,14 +23,15 @@ SMALL = td3.TD3Config(num_envs=32, total_steps=32 * 40 * 4, warmup_steps=640, ch
 
 
 def test_seeds_are_independent_learners_with_their_own_worlds():
-    program = Program(td3.make_agent(navjax.make_env("empty"), SMALL), seeds=3)
+    # (2 seeds and SMALL, as the K-seed run below: one compiled program serves both tests)
+    program = Program(td3.make_agent(navjax.make_env("empty"), SMALL), seeds=2)
     state = program.init(5)
-    goals = np.asarray(state.env_state.pipeline_state.goal)  # (3 seeds, 32 worlds, 2)
-    assert goals.shape == (3, 32, 2)
-    assert not np.allclose(goals[0], goals[1]) and not np.allclose(goals[1], goals[2])
+    goals = np.asarray(state.env_state.pipeline_state.goal)  # (2 seeds, 32 worlds, 2)
+    assert goals.shape == (2, 32, 2)
+    assert not np.allclose(goals[0], goals[1])
     state, metrics = program.train_chunk(state)
     losses = np.asarray(metrics["critic_loss"])
-    assert losses.shape == (3,) and len(set(np.round(losses, 6))) == 3
+    assert losses.shape == (2,) and len(set(np.round(losses, 6))) == 2
     params = [np.concatenate([np.ravel(x) for x in jax.tree.leaves(b.params)]) for b in program.policies(state)]
     assert not np.allclose(params[0], params[1])
     # Seed i of a K-seed run starts exactly where a single run with seed 5 + i starts.

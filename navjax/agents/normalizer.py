@@ -15,7 +15,7 @@ class Normalizer:
 
 
 def init(size: int) -> Normalizer:
-    return Normalizer(mean=jnp.zeros(size), var=jnp.ones(size), count=jnp.array(1e-4))
+    return Normalizer(mean=jnp.zeros(size), var=jnp.ones(size), count=jnp.array(1e-4, jnp.float32))
 
 
 def update(norm: Normalizer, batch: jax.Array) -> Normalizer:

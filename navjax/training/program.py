@@ -34,7 +34,7 @@ class Program:
         self.sharding = jax.tree.map(self._leaf_sharding, agent.world_axis(single), single)
         self.replicated = NamedSharding(self.mesh, PartitionSpec())
         lift = jax.vmap if self.stacked else (lambda f: f)
-        self._init = jax.jit(lift(agent.init), out_shardings=self.sharding)
+        self._init = jax.jit(lambda key: _strong(lift(agent.init)(key)), out_shardings=self.sharding)
         self.train_chunk = jax.jit(lift(agent.train_chunk), in_shardings=(self.sharding,),
                                    out_shardings=(self.sharding, self.replicated), donate_argnums=0)
         self._policy = jax.jit(lift(agent.policy), out_shardings=self.replicated)
@@ -77,6 +77,12 @@ class Program:
         if not self.stacked:
             return [bundles]
         return [jax.tree.map(lambda x: x[i], bundles) for i in range(self.seeds)]
+
+
+def _strong(tree: Any) -> Any:
+    """`tree` without weak types: a restored checkpoint has none, and a weak-typed leaf in a fresh
+    state would make the resumed run compile its chunk again (another program to XLA)."""
+    return jax.tree.map(lambda x: jnp.asarray(x, x.dtype), tree)
 
 
 def stack(bundles: list[PolicyBundle]) -> PolicyBundle:

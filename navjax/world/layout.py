@@ -111,17 +111,22 @@ def _attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
 
 
 def sample_layout(key: jax.Array, config: EnvConfig) -> Layout:
-    """A random valid world for `config`: the same key always gives the same layout."""
+    """A random valid world for `config`: the same key always gives the same layout.
+
+    The first attempt draws from `key` itself, later ones from the splits of fold_in(key, 1). All
+    attempts run in the loop's body, so the sampler is compiled once (not once before the loop
+    and once in it): every reset and every auto-resetting step contains it."""
 
     def body(carry):
-        attempt_key, _, _ = carry
-        attempt_key, sub = jax.random.split(attempt_key)
-        layout, ok = _attempt(sub, config)
-        return attempt_key, layout, ok
+        attempt, later_keys, _, _ = carry
+        next_keys, sub = jax.random.split(later_keys)
+        first = attempt == 0
+        layout, ok = _attempt(jnp.where(first, key, sub), config)
+        return attempt + 1, jnp.where(first, later_keys, next_keys), layout, ok
 
-    first, ok = _attempt(key, config)
-    _, layout, _ = jax.lax.while_loop(lambda c: ~c[2], body, (jax.random.fold_in(key, 1), first, ok))
-    return layout
+    blank = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(lambda k: _attempt(k, config)[0], key))
+    start = (jnp.zeros((), jnp.int32), jax.random.fold_in(key, 1), blank, jnp.zeros((), bool))
+    return jax.lax.while_loop(lambda c: ~c[3], body, start)[2]
 
 
 GOAL_ATTEMPTS = 64
