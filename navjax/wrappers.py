@@ -4,6 +4,11 @@
 to a freshly drawn layout. Before the reset its final observation goes to `info['last_obs']` and
 its episode statistics to `info['episode']`, so a learner can bootstrap a time-out from the
 real last state (`info['truncation']` is 1 there) instead of from the next episode's first one.
+
+A world whose state went non-finite (NaN or inf in its observation, reward or physics state) is
+reset the same way and flagged in `info['nan_reset']`: its step reports the previous observation
+as `last_obs`, reward 0 and a time-out, and it counts as no episode. Learners drop flagged steps
+(`navjax.agents.base.finite_rows`), so a diverged world never reaches a replay buffer or a gradient.
 """
 
 from __future__ import annotations
@@ -13,6 +18,22 @@ import jax.numpy as jnp
 from brax.envs.base import Env, State
 
 from navjax.env import NavEnv, Outcome
+
+
+def finite_world(obs: jax.Array, reward: jax.Array, physics) -> jax.Array:
+    """True where one world's observation, reward and physics state (any pytree) are all finite."""
+    leaves = [x for x in jax.tree.leaves((obs, reward, physics)) if jnp.issubdtype(x.dtype, jnp.inexact)]
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+
+
+def _quarantine(state: State, previous_obs: jax.Array, bad: jax.Array) -> State:
+    """A diverged world's step as a finite time-out: reward 0, done, the previous observation."""
+    info = dict(state.info)
+    info["truncation"] = jnp.where(bad, 1.0, info["truncation"])
+    info["nan_reset"] = bad.astype(jnp.float32)
+    obs = jnp.where(bad[:, None], previous_obs, state.obs)
+    return state.replace(obs=obs, reward=jnp.where(bad, 0.0, state.reward), done=jnp.where(bad, 1.0, state.done),
+                         info=info)
 
 
 def _select(done: jax.Array, fresh, old):
@@ -60,13 +81,17 @@ class VecEnv(Env):
         state = self._reset(jax.random.split(rng, self.num_envs))
         state.info["last_obs"] = state.obs
         state.info["episode"] = _episode_stats(state, self.env)
+        state.info["nan_reset"] = jnp.zeros(self.num_envs)
         return state
 
     def step(self, state: State, action: jax.Array) -> State:
+        previous_obs = state.obs
         state = self._step(state, action)
+        bad = ~jax.vmap(finite_world)(state.obs, state.reward, state.pipeline_state.robot)
+        state = _quarantine(state, previous_obs, bad)
         done = state.done > 0
         nav = state.pipeline_state
-        episode = _episode_stats(state, self.env)
+        episode = {k: jnp.where(bad, jnp.zeros_like(v), v) for k, v in _episode_stats(state, self.env).items()}
         reset_keys, world_keys = jax.vmap(lambda k: tuple(jax.random.split(k)))(nav.key)
         state = state.replace(pipeline_state=nav.replace(key=world_keys))
         carried = (state.pipeline_state, state.obs)
@@ -149,29 +174,34 @@ class BraxVecEnv(Env):
     def reset(self, rng: jax.Array) -> State:
         state = jax.vmap(self._reset_one)(jax.random.split(rng, self.num_envs))
         zero = jnp.zeros(self.num_envs)
-        state.info.update(last_obs=state.obs, episode={"done": zero, "success": zero, "return": zero, "length": zero})
+        state.info.update(last_obs=state.obs, episode={"done": zero, "success": zero, "return": zero, "length": zero},
+                          nan_reset=zero)
         return state
 
     def step(self, state: State, action: jax.Array) -> State:
         def one(s, a):
             info = s.info
             env_info = {k: v for k, v in info.items()
-                        if k not in ("world_key", "steps", "episode_return", "last_obs", "episode")}
+                        if k not in ("world_key", "steps", "episode_return", "last_obs", "episode", "nan_reset")}
             env_info["truncation"] = jnp.zeros_like(info["truncation"])  # only the env's own flag comes back
+            previous_obs = s.obs
             s = self.env.step(s.replace(info=env_info, done=jnp.zeros_like(s.done)), a)
+            bad = ~finite_world(s.obs, s.reward, s.pipeline_state)  # reset as a time-out, as VecEnv does
+            s = s.replace(obs=jnp.where(bad, previous_obs, s.obs), reward=jnp.where(bad, 0.0, s.reward))
             steps, ret = info["steps"] + 1, info["episode_return"] + s.reward
             zero = jnp.zeros(())
-            terminated = (s.done > 0).astype(jnp.float32)
+            terminated = (s.done > 0).astype(jnp.float32) * (1.0 - bad)
             env_truncation = (s.info.get("truncation", zero) > 0) * terminated
-            limit = (steps >= self.episode_length).astype(jnp.float32)
+            limit = jnp.maximum((steps >= self.episode_length).astype(jnp.float32), bad.astype(jnp.float32))
             done = jnp.maximum(terminated, limit)
             truncation = jnp.maximum(env_truncation, limit * (1.0 - terminated))
             s.info.update(world_key=info["world_key"], steps=steps, episode_return=ret, truncation=truncation)
             success = s.info.get("success", s.metrics.get("success", zero))
-            episode = {"done": done, "success": jnp.asarray(success, jnp.float32), "return": ret, "length": steps}
+            episode = {"done": done * (1.0 - bad), "success": jnp.asarray(success, jnp.float32) * (1.0 - bad),
+                       "return": jnp.where(bad, 0.0, ret), "length": steps}
             fresh = self._reset_one(info["world_key"])
             out = _select(done > 0, fresh, s.replace(done=done))
-            out.info.update(last_obs=s.obs, episode=episode, truncation=truncation)
+            out.info.update(last_obs=s.obs, episode=episode, truncation=truncation, nan_reset=bad.astype(jnp.float32))
             return out.replace(done=done, reward=s.reward)
 
         return jax.vmap(one)(state, action)

@@ -148,7 +148,7 @@ def _gradients(split, local) -> dict:
     actor, critic = ppo.build_module(network), ppo.ValueMLP(hidden=config.value_hidden)
     params = {"policy": actor.init(k[6], jnp.zeros((1, obs))), "value": critic.init(k[7], jnp.zeros((1, obs)))}
     rollout = ppo.Rollout(obs=batch.obs, raw_action=batch.action, log_prob=batch.reward, reward=batch.reward,
-                          termination=jnp.zeros(n), truncation=jnp.zeros(n), next_obs=batch.next_obs)
+                          termination=jnp.zeros(n), truncation=jnp.zeros(n), next_obs=batch.next_obs, valid=jnp.ones(n))
     norm = normalizer.init(obs)
     advantages, returns = batch.reward * 0.5, batch.reward
 

@@ -140,7 +140,7 @@ def test_ornstein_uhlenbeck_noise_continues_through_a_resume(tmp_path):
 def test_best_policy_selection_survives_a_resume(tmp_path):
     env = navjax.make_env("empty")
     config = dataclasses.replace(SMALL, total_steps=32 * 40 * 6)
-    options = dict(seed=1, eval_episodes=50, validation_episodes=50, progress=False)
+    options = dict(seed=1, eval_episodes=40, validation_episodes=20, progress=False)  # test_seeds' sizes
     full = train(td3.make_agent(env, config), run_dir=tmp_path / "full", **options)
     part = tmp_path / "part"
     train(td3.make_agent(env, config), run_dir=part, checkpoint_every=32 * 40 * 3, **options)
@@ -189,25 +189,31 @@ def test_n_step_transition_matches_hand_computed_returns():
     from navjax.agents.offpolicy import Step, nstep_transition
 
     gamma = 0.9
-    # Three worlds, windows of 3 steps (oldest first): world 0 runs on, world 1 terminates at its
-    # second step, world 2 times out at its first step.
-    reward = np.array([[1.0, 2.0, 4.0], [1.0, 2.0, 4.0], [1.0, 2.0, 4.0]])
-    ended = np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0]], np.float32)
-    terminated = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0]], np.float32)
-    next_obs = np.arange(3 * 3 * 2, dtype=np.float32).reshape(3, 3, 2)
-    window = Step(obs=jnp.asarray(next_obs - 100), action=jnp.zeros((3, 3, 2)), reward=jnp.asarray(reward),
-                  terminated=jnp.asarray(terminated), ended=jnp.asarray(ended), next_obs=jnp.asarray(next_obs))
-    t = nstep_transition(window, gamma)
-    np.testing.assert_allclose(t.reward, [1 + 0.9 * 2 + 0.81 * 4, 1 + 0.9 * 2, 1.0], rtol=1e-6)
+    # Five worlds, windows of 3 steps (oldest first): world 0 runs on, world 1 terminates at its
+    # second step, world 2 times out at its first step, world 3 goes non-finite at its third step
+    # and world 4 at its first (the wrapper reports those as time-outs with reward 0).
+    reward = np.array([[1.0, 2.0, 4.0]] * 3 + [[1.0, 2.0, 0.0], [0.0, 2.0, 4.0]])
+    ended = np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0], [0, 0, 1], [1, 0, 0]], np.float32)
+    terminated = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0]], np.float32)
+    dropped = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 1], [1, 0, 0]], np.float32)
+    next_obs = np.arange(5 * 3 * 2, dtype=np.float32).reshape(5, 3, 2)
+    window = Step(obs=jnp.asarray(next_obs - 100), action=jnp.zeros((5, 3, 2)), reward=jnp.asarray(reward),
+                  terminated=jnp.asarray(terminated), ended=jnp.asarray(ended), next_obs=jnp.asarray(next_obs),
+                  dropped=jnp.asarray(dropped))
+    t, valid = nstep_transition(window, gamma)
+    np.testing.assert_allclose(t.reward[:4], [1 + 0.9 * 2 + 0.81 * 4, 1 + 0.9 * 2, 1.0, 1 + 0.9 * 2], rtol=1e-6)
     # bootstrap r + gamma * discount * Q(next_obs): gamma^3 after 3 steps, none after a termination,
-    # gamma^1 from the true last observation at a time-out
-    np.testing.assert_allclose(t.discount, [0.81, 0.0, 1.0], rtol=1e-6)
-    np.testing.assert_array_equal(t.next_obs, [next_obs[0, 2], next_obs[1, 1], next_obs[2, 0]])
+    # gamma^1 from the true last observation at a time-out, and gamma^2 from where the dropped
+    # step started (its next_obs is that observation) for world 3
+    np.testing.assert_allclose(t.discount[:4], [0.81, 0.0, 1.0, 0.9], rtol=1e-6)
+    np.testing.assert_array_equal(t.next_obs[:4], [next_obs[0, 2], next_obs[1, 1], next_obs[2, 0], next_obs[3, 2]])
     np.testing.assert_array_equal(t.obs, next_obs[:, 0] - 100)
+    np.testing.assert_array_equal(valid, [True, True, True, True, False])  # world 4's oldest step is no step
     one = jax.tree.map(lambda x: x[:, :1], window)  # n = 1 is the one-step transition
-    t1 = nstep_transition(one, gamma)
+    t1, valid1 = nstep_transition(one, gamma)
     np.testing.assert_allclose(t1.reward, reward[:, 0])
-    np.testing.assert_allclose(t1.discount, 1.0 - terminated[:, 0])
+    np.testing.assert_allclose(t1.discount[:4], 1.0 - terminated[:4, 0])
+    np.testing.assert_array_equal(valid1, dropped[:, 0] == 0)
 
 
 def test_n_step_and_layer_norm_train_and_fill_the_buffer_with_n_step_returns():

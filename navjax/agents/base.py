@@ -26,6 +26,9 @@ from navjax.agents.policy import PolicyBundle
 EPISODE_SUMS = ("episodes", "success", "return", "length")
 """Chunk metrics that are sums over the episodes that ended (divided by `episodes` on the host)."""
 
+COUNTS = ("nan_resets",)
+"""Chunk metrics that are plain counts: worlds reset because their state went non-finite."""
+
 
 @dataclasses.dataclass(frozen=True)
 class Agent:
@@ -59,19 +62,20 @@ class Agent:
 
 def episode_metrics(info: dict) -> dict[str, jax.Array]:
     """Sums over worlds of the episodes that ended this step (see `navjax.wrappers`)."""
+    zero = jnp.zeros(())
     if "episode" not in info:
-        zero = jnp.zeros(())
-        return {k: zero for k in EPISODE_SUMS}
+        return {k: zero for k in EPISODE_SUMS + COUNTS}
     ep = info["episode"]
     done = ep["done"]
     return {"episodes": jnp.sum(done), "success": jnp.sum(done * ep["success"]),
-            "return": jnp.sum(done * ep["return"]), "length": jnp.sum(done * ep["length"])}
+            "return": jnp.sum(done * ep["return"]), "length": jnp.sum(done * ep["length"]),
+            "nan_resets": jnp.sum(info.get("nan_reset", zero))}
 
 
 def reduce_chunk(metrics: dict[str, jax.Array]) -> dict[str, jax.Array]:
     """Per-iteration metrics of a chunk -> one scalar each: episode sums add up, every other metric
     is the mean of its non-NaN entries (a loss is NaN in iterations that did not compute it)."""
-    return {k: jnp.sum(v) if k in EPISODE_SUMS else jnp.nanmean(v) for k, v in metrics.items()}
+    return {k: jnp.sum(v) if k in EPISODE_SUMS + COUNTS else jnp.nanmean(v) for k, v in metrics.items()}
 
 
 def check_positive(config: Any, *names: str) -> None:

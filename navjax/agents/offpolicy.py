@@ -165,15 +165,21 @@ class Step:
     terminated: jax.Array  # 1 where the step ended its episode for real
     ended: jax.Array  # 1 where the step ended its episode (termination or time-out)
     next_obs: jax.Array  # the true next observation (info['last_obs'])
+    dropped: jax.Array  # 1 where the world went non-finite in this step (info['nan_reset'])
 
 
-def nstep_transition(window: Step, gamma: float) -> Transition:
-    """The n-step transition that starts at the oldest step of `window` (leaves (N, n, ...)).
+def nstep_transition(window: Step, gamma: float) -> tuple[Transition, jax.Array]:
+    """The n-step transition that starts at the oldest step of `window` (leaves (N, n, ...)), and
+    whether it is valid (N,).
 
     With m the index of the first step in the window that ends its episode (n - 1 if none does):
     reward = sum_{k <= m} gamma^k r_k, next_obs = next_obs_m, and discount = gamma^m (0 if step m
     terminated), so the learners' target r + gamma * discount * Q(next_obs) bootstraps with
-    gamma^(m + 1). n = 1 gives the one-step transition."""
+    gamma^(m + 1). n = 1 gives the one-step transition.
+
+    A step where the world went non-finite (`dropped`; `navjax.wrappers` reports it as a time-out
+    with reward 0 and its own start as next_obs) is not a step: the transition stops before it,
+    bootstrapping from that observation with gamma^m, and is invalid when it is the oldest step."""
     n = window.reward.shape[1]
     ended = window.ended > 0
     alive_before = jnp.cumprod(jnp.concatenate([jnp.ones_like(window.ended[:, :1]), 1.0 - window.ended[:, :-1]],
@@ -182,9 +188,11 @@ def nstep_transition(window: Step, gamma: float) -> Transition:
     reward = jnp.sum(powers * window.reward * alive_before, axis=1)
     last = jnp.where(jnp.any(ended, axis=1), jnp.argmax(ended, axis=1), n - 1)
     pick = lambda x: jnp.take_along_axis(x, last.reshape((-1, 1) + (1,) * (x.ndim - 2)), axis=1)[:, 0]  # noqa: E731
-    discount = powers[last] * (1.0 - pick(window.terminated))
-    return Transition(obs=window.obs[:, 0], action=window.action[:, 0], reward=reward, discount=discount,
-                      next_obs=pick(window.next_obs))
+    dropped = pick(window.dropped) > 0
+    discount = jnp.where(dropped, powers[jnp.maximum(last - 1, 0)], powers[last] * (1.0 - pick(window.terminated)))
+    transition = Transition(obs=window.obs[:, 0], action=window.action[:, 0], reward=reward, discount=discount,
+                            next_obs=pick(window.next_obs))
+    return transition, ~(dropped & (last == 0))
 
 
 def make_agent(name: str, env: Env, config: OffPolicyConfig,
@@ -220,7 +228,7 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
         if cfg.n_step > 1:
             zeros = lambda *shape: jnp.zeros((cfg.num_envs, cfg.n_step, *shape))  # noqa: E731
             window = Step(obs=zeros(obs_size), action=jnp.zeros((cfg.num_envs, cfg.n_step, *stored.shape), stored.dtype),
-                          reward=zeros(), terminated=zeros(), ended=zeros(), next_obs=zeros(obs_size))
+                          reward=zeros(), terminated=zeros(), ended=zeros(), next_obs=zeros(obs_size), dropped=zeros())
         buffer = replay.init(example, cfg.buffer_capacity, shards, prioritized=cfg.prioritized)
         return TrainState(learner=learner.init(learner_key), buffer=buffer,
                           env_state=env_state, normalizer=norm_lib.init(obs_size),
@@ -243,17 +251,19 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
         done = env_state.done
         truncated = env_state.info.get("truncation", jnp.zeros_like(done))
         next_obs = env_state.info.get("last_obs", env_state.obs)
+        dropped = env_state.info.get("nan_reset", jnp.zeros_like(done))
         window = state.window
         if cfg.n_step == 1:
             buffer = replay.add(state.buffer, Transition(obs=obs, action=action, reward=env_state.reward,
-                                                         discount=1.0 - done * (1.0 - truncated), next_obs=next_obs))
+                                                         discount=1.0 - done * (1.0 - truncated), next_obs=next_obs),
+                                valid=dropped == 0)
         else:  # the window's oldest step gets its n-step transition once the window is full
             step = Step(obs=obs, action=action, reward=env_state.reward, terminated=done * (1.0 - truncated),
-                        ended=done, next_obs=next_obs)
+                        ended=done, next_obs=next_obs, dropped=dropped)
             window = jax.tree.map(lambda w, x: jnp.concatenate([w[:, 1:], x[:, None]], axis=1), window, step)
-            batch = nstep_transition(window, cfg.gamma)
-            buffer = jax.lax.cond(state.iteration + 1 >= cfg.n_step, lambda b: replay.add(b, batch), lambda b: b,
-                                  state.buffer)
+            batch, valid = nstep_transition(window, cfg.gamma)
+            buffer = jax.lax.cond(state.iteration + 1 >= cfg.n_step, lambda b: replay.add(b, batch, valid),
+                                  lambda b: b, state.buffer)
         new_normalizer = norm_lib.update(state.normalizer, obs) if cfg.normalize_obs else state.normalizer
         exploration = learner.reset_exploration(exploration, done)
 

@@ -98,7 +98,8 @@ class PPOConfig:
 
 
 def gae(rewards: jax.Array, values: jax.Array, next_values: jax.Array, terminations: jax.Array,
-        truncations: jax.Array, gamma: float, lam: float) -> tuple[jax.Array, jax.Array]:
+        truncations: jax.Array, gamma: float, lam: float, valid: jax.Array | None = None
+        ) -> tuple[jax.Array, jax.Array]:
     """Generalised advantage estimates and value targets over a rollout, arrays (T, ...) in time order.
 
     `values[t]` = V(obs_t); `next_values[t]` = V of the true observation after step t (the last
@@ -111,9 +112,14 @@ def gae(rewards: jax.Array, values: jax.Array, next_values: jax.Array, terminati
     so a time-out bootstraps from V(last_obs) and the trace stops there (step t+1 belongs to a new
     episode), and a termination neither bootstraps nor continues. Returns (advantages, returns),
     returns = advantages + values.
+
+    A step that is not `valid` (its world went non-finite) is no step: A_t = 0, so the step before
+    it bootstraps from V(obs_t) and stops there, as at a time-out.
     """
     not_term = 1.0 - terminations
     deltas = rewards + gamma * not_term * next_values - values
+    if valid is not None:
+        deltas = jnp.where(valid > 0, deltas, 0.0)
     carry_on = gamma * lam * not_term * (1.0 - truncations)
 
     def back(acc, x):
@@ -165,6 +171,7 @@ class Rollout:
     termination: jax.Array
     truncation: jax.Array
     next_obs: jax.Array  # info['last_obs']
+    valid: jax.Array  # 0 where the world went non-finite in this step (info['nan_reset']): out of the loss
 
 
 def rollout(env: Env, actor, config: PPOConfig, params, norm, env_state, key):
@@ -180,7 +187,8 @@ def rollout(env: Env, actor, config: PPOConfig, params, norm, env_state, key):
         truncation = env_state.info.get("truncation", jnp.zeros_like(done)) * done
         data = Rollout(obs=obs, raw_action=u, log_prob=dist.gaussian_log_prob(u, mean, log_std),
                        reward=env_state.reward, termination=done * (1.0 - truncation), truncation=truncation,
-                       next_obs=env_state.info.get("last_obs", env_state.obs))
+                       next_obs=env_state.info.get("last_obs", env_state.obs),
+                       valid=1.0 - env_state.info.get("nan_reset", jnp.zeros_like(done)))
         return env_state, (data, episode_metrics(env_state.info))
 
     env_state, (data, episodes) = jax.lax.scan(step, env_state, jax.random.split(key, config.unroll_length))
@@ -195,23 +203,26 @@ def normalize(config: PPOConfig, norm: norm_lib.Normalizer, obs: jax.Array) -> j
 
 
 def loss(actor, critic, config: PPOConfig, params, norm, batch: Rollout, advantages, returns):
-    """Clipped surrogate + value loss - entropy bonus, and diagnostics."""
+    """Clipped surrogate + value loss - entropy bonus, and diagnostics, over the batch's valid samples."""
     cfg = config
+    weight = batch.valid / jnp.maximum(jnp.sum(batch.valid), 1.0)
+    mean_of = lambda x: jnp.sum(weight * x)  # noqa: E731  (the mean over valid samples)
     obs = normalize(cfg, norm, batch.obs)
     mean, log_std = actor.apply(params["policy"], obs)
     log_ratio = dist.gaussian_log_prob(batch.raw_action, mean, log_std) - batch.log_prob
     ratio = jnp.exp(log_ratio)
     if cfg.normalize_advantage:
-        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        centred = advantages - mean_of(advantages)
+        advantages = centred / (jnp.sqrt(mean_of(centred**2)) + 1e-8)
     surrogate = jnp.minimum(ratio * advantages,
                             jnp.clip(ratio, 1.0 - cfg.clip_epsilon, 1.0 + cfg.clip_epsilon) * advantages)
-    policy_loss = -jnp.mean(surrogate)
-    value_loss = 0.5 * jnp.mean((critic.apply(params["value"], obs) - returns) ** 2)
-    entropy = jnp.mean(dist.gaussian_entropy(log_std))
+    policy_loss = -mean_of(surrogate)
+    value_loss = 0.5 * mean_of((critic.apply(params["value"], obs) - returns) ** 2)
+    entropy = mean_of(dist.gaussian_entropy(log_std))
     total = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
     return total, {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": entropy,
-                   "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
-                   "clip_fraction": jnp.mean(jnp.abs(ratio - 1.0) > cfg.clip_epsilon)}
+                   "approx_kl": mean_of((ratio - 1.0) - log_ratio),
+                   "clip_fraction": mean_of(jnp.abs(ratio - 1.0) > cfg.clip_epsilon)}
 
 
 # ------------------------------------------------------------------------------------------- the agent
@@ -250,7 +261,7 @@ def make_agent(env: Env, config: PPOConfig = PPOConfig(), name: str = "ppo") -> 
 
         value = lambda obs: critic.apply(state.params["value"], normalize(cfg, norm, obs))  # noqa: E731
         advantages, returns = gae(data.reward * cfg.reward_scale, value(data.obs), value(data.next_obs),
-                                  data.termination, data.truncation, cfg.gamma, cfg.gae_lambda)
+                                  data.termination, data.truncation, cfg.gamma, cfg.gae_lambda, data.valid)
         flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (data, advantages, returns))
 
         def minibatch(carry, batch):

@@ -55,8 +55,16 @@ def init(example: Transition, capacity: int, shards: int = 1, prioritized: bool 
     return buffer
 
 
-def add(buffer: ReplayBuffer, batch: Transition) -> ReplayBuffer:
-    """Insert a batch (leading axis N, N divisible by shards) at the ring position of every shard."""
+def add(buffer: ReplayBuffer, batch: Transition, valid: jax.Array | None = None) -> ReplayBuffer:
+    """Insert a batch (leading axis N, N divisible by shards) at the ring position of every shard.
+
+    With `valid` (N,) bool, rows that are not valid (a world that went non-finite) never enter:
+    each takes the place of a copy of the first valid row, so shapes stay static, and a batch
+    with no valid row leaves the buffer as it was."""
+    if valid is not None:
+        first = jnp.argmax(valid)
+        batch = jax.tree.map(lambda x: jnp.where(valid.reshape((-1,) + (1,) * (x.ndim - 1)), x, x[first]), batch)
+        return jax.lax.cond(jnp.any(valid), lambda b: add(b, batch), lambda b: b, buffer)
     shards, per_shard = buffer.data.reward.shape[:2]
     n = batch.reward.shape[0] // shards
     index = (buffer.position + jnp.arange(n)) % per_shard
