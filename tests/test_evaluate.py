@@ -322,7 +322,8 @@ def test_evaluate_run_cli_writes_json_and_pngs(run_dir, tmp_path):
     from navjax.evaluate.__main__ import main
 
     out = main([str(run_dir), "--episodes", "4", "--json", str(tmp_path / "e.json"), "--plot",
-                str(tmp_path / "t.png"), "--plot-episodes", "4", "--curves", str(tmp_path / "c.png")])
+                str(tmp_path / "t.png"), "--plot-episodes", "4", "--curves", str(tmp_path / "c.png"),
+                "--animate", str(tmp_path / "a.gif"), "--animate-episodes", "2", "--animate-stride", "50"])
     assert out["episodes"] == 4 and out["checkpoint_step"] == 8 and out["scenario"] == "empty"
     for key in ("success_rate", "success_ci95", "collision_wall_rate", "collision_obstacle_rate", "timeout_rate",
                 "path_length_success", "spl", "policy_step_ms", "policy_latency_ms", "mean_return",
@@ -333,6 +334,9 @@ def test_evaluate_run_cli_writes_json_and_pngs(run_dir, tmp_path):
     assert json.loads((tmp_path / "e.json").read_text())["episodes"] == 4
     for png in ("t.png", "c.png"):
         assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    from PIL import Image
+
+    assert Image.open(tmp_path / "a.gif").n_frames >= 2
     targets = main([str(run_dir), "--targets", "1,1", "-1,0.5", "--per-target", "2", "--no-spl"])
     assert [r["episodes"] for r in targets["per_target"]] == [2, 2]
 
@@ -347,3 +351,6 @@ def test_cli_errors_are_one_line(tmp_path, run_dir):
     with pytest.raises(SystemExit) as code:
         main([str(run_dir), "--scenario", "moon"])
     assert code.value.code == 2
+    with pytest.raises(SystemExit) as code:  # refused before any episode runs
+        main([str(run_dir), "--animate", str(tmp_path / "a.avi")])
+    assert code.value.code == 2 and not (tmp_path / "a.avi").exists()

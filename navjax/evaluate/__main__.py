@@ -3,11 +3,13 @@
     python -m navjax.evaluate RUN_DIR [--scenario NAME] [--dynamics kinematic|wheels] [--episodes 1000] [--seed S]
                               [--json PATH] [--plot PATH] [--curves PATH]
                               [--targets X,Y [X,Y ...] [--per-target 25]]
+                              [--animate PATH.gif|PATH.mp4 [--animate-episodes 3] [--animate-stride 1]]
 
 Prints the summary (success rate with its 95 % interval, collisions split into wall and obstacle,
 timeouts, path length and travel time of successes, SPL, reward, clearance, policy step time);
 with `--targets`, also the per-target outcome table of paper 001 (Table 3). `--plot` draws
-trajectories of several episodes over their maps, `--curves` the run's learning curves.
+trajectories of several episodes over their maps, `--curves` the run's learning curves, and
+`--animate` plays the first held-out episodes step by step (GIF, or MP4 where ffmpeg exists).
 Bad input ends with one line on stderr and exit status 2.
 """
 
@@ -43,6 +45,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--targets", nargs="+", type=_target, default=None, metavar="X,Y",
                    help="fixed goal points; each gets --per-target episodes and a row in a per-target table")
     p.add_argument("--per-target", type=int, default=25)
+    p.add_argument("--animate", default=None, metavar="PATH",
+                   help="GIF (or MP4, with ffmpeg) of the first held-out episodes, step by step")
+    p.add_argument("--animate-episodes", type=int, default=3, help="episodes side by side in --animate (1-8)")
+    p.add_argument("--animate-stride", type=int, default=1, help="draw every N-th control step in --animate")
     p.add_argument("--no-spl", action="store_true", help="skip the A*-optimal path lengths (SPL)")
     return p
 
@@ -60,6 +66,10 @@ def main(argv: list[str] | None = None) -> dict:
     try:
         if args.episodes < 1 or args.per_target < 1:
             raise ValueError(f"--episodes={args.episodes}, --per-target={args.per_target}; both must be >= 1")
+        if args.animate:
+            from navjax.evaluate.animate import check_path
+
+            check_path(args.animate)
         result = evaluate_run(args.run_dir, args.scenario, args.episodes, args.seed, dynamics=args.dynamics,
                               targets=args.targets,
                               per_target=args.per_target, json_path=args.json, plot_path=args.plot,
@@ -68,6 +78,11 @@ def main(argv: list[str] | None = None) -> dict:
             from navjax.evaluate.plots import plot_learning_curves
 
             plot_learning_curves(args.run_dir, args.curves)
+        if args.animate:
+            from navjax.evaluate.run_dirs import animate_run
+
+            animate_run(args.run_dir, args.animate, args.scenario, args.animate_episodes, args.seed,
+                        dynamics=args.dynamics, stride=args.animate_stride)
     except (ValueError, CheckpointError, FileNotFoundError) as error:
         if os.environ.get("NAVJAX_DEBUG"):
             raise
@@ -80,7 +95,8 @@ def main(argv: list[str] | None = None) -> dict:
     if result.per_target is not None:
         print()
         print(format_per_target(result.per_target, result.name))
-    for what, path in (("summary", args.json), ("trajectories", args.plot), ("learning curves", args.curves)):
+    for what, path in (("summary", args.json), ("trajectories", args.plot), ("learning curves", args.curves),
+                       ("animation", args.animate)):
         if path:
             print(f"{what}: {path}")
     return json.loads(json.dumps(result.to_json()))

@@ -54,3 +54,20 @@ def evaluate_run(run_dir: str | Path, scenario: str | None = None, episodes: int
         plot_trajectories({result.name: result.episodes}, env.config, plot_path, episodes=plot_episodes,
                           title=f"{result.name} on {result.summary['scenario']} (held-out worlds)")
     return result
+
+
+def animate_run(run_dir: str | Path, path: str | Path, scenario: str | None = None, episodes: int = 3, seed: int = 0,
+                *, dynamics: str | None = None, stride: int = 1) -> Path:
+    """Animate a run's latest policy on the first `episodes` held-out worlds (see
+    `navjax.evaluate.animate`): a GIF, or an MP4 where ffmpeg is installed."""
+    from navjax.evaluate.animate import animate, check_path, record
+    from navjax.inference import load_policy
+    from navjax.world.layout import eval_keys
+
+    check_path(path)  # before the rollout, not after it
+    if not 1 <= episodes <= 8:
+        raise ValueError(f"--animate-episodes={episodes}; allowed: 1 to 8")
+    policy = load_policy(run_dir)
+    env = env_for_run(policy.meta, scenario, dynamics)
+    frames = record(env, policy.bundle, eval_keys(episodes, seed), seed)
+    return animate(frames, env.config, path, stride=stride)
