@@ -11,6 +11,8 @@ Each checkpoint step holds three items:
 from __future__ import annotations
 
 import json
+import os
+import signal
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +20,12 @@ import jax
 import orbax.checkpoint as ocp
 
 META_FILE = "policy_meta.json"
+
+KILL_DURING_SAVE = "NAVJAX_KILL_DURING_SAVE"
+"""Fault injection for the crash tests (tests/test_crash.py): with this variable set to N, the
+process SIGKILLs itself while its N-th checkpoint is being written."""
+
+_saves_started = 0
 
 
 class CheckpointError(ValueError):
@@ -49,8 +57,12 @@ def save(mngr: ocp.CheckpointManager, step: int, state: Any, policy: Any, meta: 
              "meta": ocp.args.JsonSave(meta)}
     if buffer is not None:
         items["buffer"] = ocp.args.StandardSave(_flat(buffer))
-    mngr.save(step, args=ocp.args.Composite(**items))
-    mngr.wait_until_finished()
+    global _saves_started
+    mngr.save(step, args=ocp.args.Composite(**items))  # orbax writes into a temporary folder ...
+    _saves_started += 1
+    if os.environ.get(KILL_DURING_SAVE) == str(_saves_started):
+        os.kill(os.getpid(), signal.SIGKILL)
+    mngr.wait_until_finished()  # ... and renames it to the step's folder once every item is written
 
 
 def restore_training(mngr: ocp.CheckpointManager, state_like: Any, buffer_like: Any | None) -> tuple[int, Any, Any]:

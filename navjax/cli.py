@@ -28,6 +28,12 @@ class RunArgs:
     robot: str = ""
     """Robot MJCF (a differential drive with the parts navjax.robot.model lists); empty: the packaged
     TurtleBot3 Burger."""
+    env: tuple[str, ...] = ()
+    """Any EnvConfig field as KEY=VALUE, by its name or dotted path, values as in YAML, e.g.
+    --env time_limit=30 lidar.num_rays=24 world.start_goal_distance=[1.0,3.0] (navjax.configure)."""
+    config: str = ""
+    """JSON or YAML file of run settings, laid out as a run's config.json (whose file re-runs that
+    run); flags given beside it win."""
     finetune_dynamics: str = ""
     """Second stage: after --total-steps, fine-tune the same learner (networks, optimisers, replay)
     on this dynamics (e.g. wheels) for --finetune-steps; empty: one stage."""
@@ -88,21 +94,34 @@ def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list
         ("run", RunArgs, dataclasses.field(default_factory=lambda: RunArgs(**(run_defaults or {})))),
         ("agent", config_cls, dataclasses.field(default_factory=config_cls)),
     ])
+    default = None
+    config_file = _config_path(sys.argv[1:] if argv is None else list(argv))
+    if config_file:
+        try:
+            default = Args(*_defaults_from_file(_read_config_file(config_file), name, config_cls, run_defaults))
+        except (ValueError, TypeError) as error:
+            fail(str(error).splitlines()[0])
 
-    args = tyro.cli(Annotated[Args, tyro.conf.OmitArgPrefixes], args=argv,
+    args = tyro.cli(Annotated[Args, tyro.conf.OmitArgPrefixes], args=argv, default=default,
                     description=f"Train {name.upper()} on a navjax scenario.")
     run, agent = args.run, args.agent
     if run.coordinator:
         start_distributed(run)
     run_dir = run.run_dir or os.path.join("runs", f"{name}-{run.scenario}-s{run.seed}-{time.strftime('%Y%m%d-%H%M%S')}")
     try:
+        saved_env = None
         if run.resume:
             saved = _saved_config(run_dir, name)
-            run = dataclasses.replace(run, **{k: v for k, v in saved["env"].items() if hasattr(run, k)},
+            spec = dict(saved["env"])
+            run = dataclasses.replace(run, **{k: v for k, v in spec.items() if hasattr(run, k) and k != "env"},
+                                      env=tuple(f"{k}={json.dumps(v)}" for k, v in spec.get("overrides", {}).items()),
                                       seed=saved["seed"], seeds=saved.get("seeds", 1),
-                                      finetune_dynamics=saved.get("finetune", {}).get("dynamics", ""),
-                                      finetune_steps=saved.get("finetune", {}).get("env_steps", 0))
+                                      finetune_dynamics=(saved.get("finetune") or {}).get("dynamics", ""),
+                                      finetune_steps=(saved.get("finetune") or {}).get("env_steps", 0))
+            run = dataclasses.replace(run, **{k: tuple(v) if isinstance(v, list) else v
+                                              for k, v in (saved.get("run") or {}).items() if k in _RUN_KEYS})
             agent = _from_json(config_cls, saved["learner"])
+            saved_env = _saved_env(saved)  # the full env the run trained on, whatever the scenario says now
         if agent.num_envs < 1:
             fail(f"--num-envs={agent.num_envs}; must be >= 1")
         if run.seeds < 1:
@@ -113,22 +132,24 @@ def main(name: str, config_cls: type, make_agent: Callable[..., Any], argv: list
         if run.finetune_dynamics and run.finetune_steps < 1:
             fail(f"--finetune-steps={run.finetune_steps}; a --finetune-dynamics stage needs >= 1")
         env_spec = {"scenario": run.scenario, "dynamics": run.dynamics, "observation": run.observation,
-                    "robot": run.robot, "randomize": run.randomize}
-        env = make_env(run.scenario, **_env_overrides(run))
+                    "robot": run.robot, "randomize": run.randomize, "overrides": env_options(run.env)}
+        env = saved_env or make_env(run.scenario, **_env_overrides(run))
         finetune = None
         if run.finetune_dynamics:
-            finetune_env = make_env(run.scenario, **{**_env_overrides(run), "dynamics": run.finetune_dynamics})
+            from navjax.env import NavEnv
+
+            finetune_env = NavEnv(dataclasses.replace(env.config, dynamics=run.finetune_dynamics))
             finetune = make_agent(finetune_env, dataclasses.replace(agent, total_steps=run.finetune_steps))
         init_from = None
         if run.init_from and not run.resume:
             parent = _saved_config(run.init_from, name, flag="--init-from")
-            parent_env = make_env(parent["env"]["scenario"], **_env_overrides(RunArgs(**{
-                k: v for k, v in parent["env"].items() if hasattr(RunArgs, k)})))
+            parent_env = _saved_env(parent)
             init_from = learned_from_run(make_agent(parent_env, _from_json(config_cls, parent["learner"])), run.init_from)
         return train(make_agent(env, agent), seed=run.seed, seeds=run.seeds, run_dir=run_dir, resume=run.resume,
                      eval_episodes=run.eval_episodes, checkpoint_every=run.checkpoint_every,
                      validation_episodes=run.validation_episodes, validate_every=run.validate_every,
                      save_buffer=run.save_buffer, progress=run.progress, env_spec=env_spec,
+                     run_options={k: getattr(run, k) for k in _RUN_KEYS},
                      finetune=finetune, init_from=init_from, eval_dynamics=tuple(run.eval_dynamics))
     except (ValueError, CheckpointError, json.JSONDecodeError) as error:
         if os.environ.get("NAVJAX_DEBUG"):
@@ -149,11 +170,109 @@ def start_distributed(run: RunArgs) -> None:
                                process_id=run.process_id)
 
 
+def env_options(items: tuple[str, ...] | list[str]) -> dict:
+    """--env KEY=VALUE items as a dict, each value read as YAML (numbers, true/false, [lists])."""
+    import yaml
+
+    options = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--env {item!r}; expected KEY=VALUE, e.g. time_limit=30")
+        try:
+            options[key] = yaml.safe_load(text) if text else ""
+        except yaml.YAMLError:
+            raise ValueError(f"--env {item!r}: {text!r} is not a value") from None
+    return options
+
+
 def _env_overrides(run: RunArgs) -> dict:
     overrides = {"dynamics": run.dynamics, "observation": run.observation}
     if run.randomize:
         overrides["randomization"] = run.randomize
-    return {**overrides, "robot": run.robot} if run.robot else overrides
+    if run.robot:
+        overrides["robot"] = run.robot
+    return {**overrides, **env_options(run.env)}
+
+
+def _read_config_file(path: str) -> dict:
+    """A --config file (JSON, or YAML by its suffix) as a dict."""
+    import json
+    from pathlib import Path
+
+    file = Path(path)
+    if not file.is_file():
+        raise ValueError(f"--config {path}: no such file")
+    text = file.read_text()
+    try:
+        if file.suffix.lower() in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text)
+        else:
+            data = json.loads(text)
+    except Exception as error:  # yaml.YAMLError / json.JSONDecodeError: one line either way
+        raise ValueError(f"--config {path}: not valid {file.suffix.lstrip('.').upper() or 'JSON'} "
+                         f"({str(error).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"--config {path}: expected a mapping at the top level")
+    return data
+
+
+_RUN_KEYS = ("eval_episodes", "validation_episodes", "validate_every", "checkpoint_every", "save_buffer",
+             "eval_dynamics")
+"""RunArgs a run's config.json records under "run" (beside seed, seeds, env and finetune)."""
+
+
+def _defaults_from_file(data: dict, name: str, config_cls: type, run_defaults: dict | None):
+    """(RunArgs, learner config) a --config file sets; a run's config.json gives that run's."""
+    if data.get("algorithm", name) != name:
+        raise ValueError(f"--config holds a {data['algorithm']!r} run; this script trains {name!r}")
+    allowed = {"algorithm", "seed", "seeds", "env", "env_config", "finetune", "learner", "run"}
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise ValueError(f"--config: unknown section {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
+    spec = dict(data.get("env") or {})
+    overrides = spec.pop("overrides", {}) or {}
+    run_fields = {f.name for f in dataclasses.fields(RunArgs)}
+    values = {**(run_defaults or {}), **{k: v for k, v in spec.items() if k in run_fields}}
+    for key in ("seed", "seeds"):
+        if key in data:
+            values[key] = data[key]
+    for key, value in (data.get("run") or {}).items():
+        if key not in _RUN_KEYS:
+            raise ValueError(f"--config: unknown run option {key!r}; allowed: {', '.join(_RUN_KEYS)}")
+        values[key] = tuple(value) if isinstance(value, list) else value
+    if "finetune" in data:  # a run's config.json always says; null there means one stage
+        finetune = data["finetune"] or {}
+        values.update(finetune_dynamics=finetune.get("dynamics", ""), finetune_steps=finetune.get("env_steps", 0))
+    import json
+
+    values["env"] = tuple(f"{k}={json.dumps(v)}" for k, v in overrides.items())
+    from navjax.config import config_from_json
+
+    return RunArgs(**values), config_from_json(config_cls, data.get("learner") or {}, "learner")
+
+
+def _config_path(argv: list[str]) -> str:
+    """The value of --config in argv (read before the other flags, whose defaults it sets)."""
+    for i, arg in enumerate(argv):
+        if arg == "--config" and i + 1 < len(argv):
+            return argv[i + 1]
+        if arg.startswith("--config="):
+            return arg.split("=", 1)[1]
+    return ""
+
+
+def _saved_env(saved: dict):
+    """The env a run's config.json describes: its full env config (older runs: scenario and flags)."""
+    from navjax.config import EnvConfig, config_from_json
+    from navjax.env import NavEnv, make_env
+
+    if saved.get("env_config"):
+        return NavEnv(config_from_json(EnvConfig, saved["env_config"], "env_config"))
+    spec = saved["env"]
+    return make_env(spec["scenario"], **_env_overrides(RunArgs(**{k: v for k, v in spec.items() if hasattr(RunArgs, k)})))
 
 
 def _saved_config(run_dir: str, name: str, flag: str = "--resume") -> dict:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 from typing import Literal
 
 Dynamics = Literal["kinematic", "wheels"]
@@ -305,3 +306,60 @@ class EnvConfig:
             if not ok:
                 raise ValueError(message)
         return self
+
+
+# -- JSON / YAML values to typed configs -----------------------------------------------------------
+
+
+def field_value(annotation, value, name: str):
+    """`value` (as JSON or YAML gives it) as the type a config field is annotated with, or a
+    one-line ValueError naming the field, the value and what it allows."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if dataclasses.is_dataclass(annotation):
+        if isinstance(value, annotation):
+            return value
+        return config_from_json(annotation, value, name)
+    if origin is typing.Literal:
+        if value not in args:
+            raise ValueError(f"{name}={value!r}; allowed: {', '.join(map(repr, args))}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"{name}={value!r}; must be a list")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(field_value(args[0], v, f"{name}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ValueError(f"{name}={list(value)!r}; must have {len(args)} entries")
+        return tuple(field_value(a, v, f"{name}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{name}={value!r}; must be true or false")
+        return value
+    if annotation is int:
+        if isinstance(value, bool) or not (isinstance(value, int) or (isinstance(value, float) and value.is_integer())):
+            raise ValueError(f"{name}={value!r}; must be a whole number")
+        return int(value)
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{name}={value!r}; must be a number")
+        return float(value)
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{name}={value!r}; must be a string")
+        return value
+    return value
+
+
+def config_from_json(cls, data, name: str = ""):
+    """The config dataclass `cls` from nested dicts and lists (`to_json`'s output, a config file):
+    fields it lacks keep their defaults, unknown or mistyped ones raise a one-line ValueError."""
+    label = name or cls.__name__
+    if not isinstance(data, dict):
+        raise ValueError(f"{label}: expected a mapping of fields, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ValueError(f"{label}: unknown field {unknown[0]!r}; allowed: {', '.join(names)}")
+    prefix = f"{name}." if name else ""
+    return cls(**{key: field_value(hints[key], value, prefix + key) for key, value in data.items()})

@@ -10,9 +10,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import typing
 from pathlib import Path
 
-from navjax.config import ROBOT_OVERRIDES, EnvConfig, LidarConfig, ObstacleConfig, WorldConfig
+from navjax.config import ROBOT_OVERRIDES, EnvConfig, LidarConfig, ObstacleConfig, WorldConfig, field_value
 
 
 def _box(hx: float, hy: float, speed: float = 0.0) -> ObstacleConfig:
@@ -76,17 +77,32 @@ def _flat_fields(config) -> dict[str, tuple[str, ...]]:
     return out
 
 
-def _replace_path(config, path: tuple[str, ...], value):
+def _replace_path(config, path: tuple[str, ...], value, name: str):
+    """`config` with the field at `path` set to `value`, converted to the field's type."""
     if len(path) == 1:
-        return dataclasses.replace(config, **{path[0]: value})
-    return dataclasses.replace(config, **{path[0]: _replace_path(getattr(config, path[0]), path[1:], value)})
+        hints = typing.get_type_hints(type(config))
+        return dataclasses.replace(config, **{path[0]: field_value(hints[path[0]], value, name)})
+    return dataclasses.replace(config, **{path[0]: _replace_path(getattr(config, path[0]), path[1:], value, name)})
+
+
+def _field_path(config, key: str, leaves: dict[str, tuple[str, ...]]) -> tuple[str, ...] | None:
+    """The path of option `key`: a leaf field name (`num_rays`) or a dotted path (`lidar.num_rays`)."""
+    if "." not in key:
+        return leaves.get(key)
+    path, node = tuple(key.split(".")), config
+    for part in path:
+        if not dataclasses.is_dataclass(node) or part not in {f.name for f in dataclasses.fields(node)}:
+            return None
+        node = getattr(node, part)
+    return path
 
 
 def configure(name: str = DEFAULT_SCENARIO, **overrides) -> EnvConfig:
     """The scenario `name` with overrides applied and validated.
 
     Overrides may name any field of the config tree by its leaf name (`num_rays=10`,
-    `dynamics="wheels"`, `v_max=0.7`), a whole sub-config (`lidar=LidarConfig(...)`),
+    `dynamics="wheels"`, `v_max=0.7`) or its dotted path (`world.half_extent=3.0`; values are
+    converted to the field's type, as from JSON or YAML), a whole sub-config (`lidar=LidarConfig(...)`),
     `observation=` one of OBSERVATION_PRESETS (keeping the scenario's noise setting), `randomization=`
     a `RandomizationConfig` or the name of one in `navjax.randomization.PRESETS`, `robot=` the
     path of a robot MJCF, or a robot geometry field of ROBOT_OVERRIDES (`wheel_radius=0.05`), which
@@ -114,9 +130,8 @@ def configure(name: str = DEFAULT_SCENARIO, **overrides) -> EnvConfig:
         overrides["randomization"] = randomization_preset(overrides["randomization"])
     fields = _flat_fields(config)
     for key, value in overrides.items():
-        if key not in fields:
-            raise ValueError(f"unknown env option {key!r}; allowed: {', '.join(sorted(fields))}")
-        if isinstance(value, list):
-            value = tuple(value)
-        config = _replace_path(config, fields[key], value)
+        path = _field_path(config, key, fields)
+        if path is None:
+            raise ValueError(f"unknown env option {key!r}; allowed: a dotted field path or {', '.join(sorted(fields))}")
+        config = _replace_path(config, path, value, key)
     return config.validate()

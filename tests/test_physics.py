@@ -23,7 +23,8 @@ from navjax.robot.actions import to_velocity, to_wheel_speeds
 from navjax.world.builder import build_model, set_pose
 
 # (v, omega) commands: straight, curves both ways, spin in place both ways.
-CASES = [(0.22, 0.0), (0.11, 0.0), (0.22, 2.0), (0.10, -1.5), (0.05, 1.0), (0.0, 2.0), (0.0, -2.0)]
+CASES = [(0.22, 0.0), (0.11, 0.0), (0.22, 2.0), (0.10, -1.5), (0.05, 1.0), (0.0, 2.0), (0.0, -2.0), (0.0, 0.0)]
+STILL = CASES.index((0.0, 0.0))  # wheels held still: the robot must stay at its spawn height
 RANDOM_WORLDS = 9
 STEPS = 25  # control steps (5 s at 0.2 s)
 SETTLED = 10  # speeds are measured from this control step on (after 2 s of spin-up)
@@ -88,7 +89,7 @@ def wheels_run(wheels_env):
     def rollout(start, wheel_speeds):
         def step(data, speeds):
             data = dyn.step(data, speeds)
-            out = {"pose": dyn.pose(data), "velocity": dyn.velocity(data), "tilt": dyn.tilt(data),
+            out = {"pose": dyn.pose(data), "velocity": dyn.velocity(data), "tilt": dyn.tilt(data), "height": data.qpos[2],
                    "finite": jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))}
             return data, out
 
@@ -179,18 +180,12 @@ def test_wheels_random_commands_mjx(wheels_env, wheels_run):
     assert np.all(wheels_run["velocity"][random, :, 0] < 1.2 * wheels_env.config.robot.v_max)
 
 
-def test_wheels_spawn_at_rest(wheels_env):
+def test_wheels_spawn_at_rest(wheels_env, wheels_run):
     """`init` puts the robot at its resting height: with the wheels held still it neither drops
     nor bounces (a spawn exactly at wheel radius fell ~2 mm in float32)."""
     dyn = wheels_env.dynamics
     assert dyn.spawn_height < wheels_env.config.robot.geometry.wheel_radius
-
-    def settle(data, _):
-        data = dyn.step(data, jnp.zeros(2))
-        return data, data.qpos[2]
-
-    heights = jax.jit(lambda d: jax.lax.scan(settle, d, None, length=10)[1])(dyn.init(jnp.array([0.3, -0.2, 1.0])))
-    np.testing.assert_allclose(heights, dyn.spawn_height, atol=2e-5)
+    np.testing.assert_allclose(wheels_run["height"][STILL], dyn.spawn_height, atol=2e-5)
 
 
 def test_wheels_mjx_matches_native(wheels_env, wheels_run):

@@ -12,6 +12,7 @@ from learner_checks import (check_beats_random, check_checkpoint_round_trip, che
 import navjax
 from navjax import checkpoint as ckpt
 from navjax.agents import ppo
+from navjax.inference import load_policy
 
 SMALL = ppo.PPOConfig(num_envs=32, unroll_length=8, total_steps=32 * 8 * 4 * 4, chunk_iterations=4,
                       num_minibatches=4, update_epochs=2, policy_hidden=(16, 16), value_hidden=(16, 16))
@@ -88,28 +89,32 @@ def test_trains_on_any_brax_env(tmp_path):
     check_trains_on_brax_env(ppo.train, SMALL, tmp_path / "run", "ppo", "value_loss")
 
 
-def test_cli_writes_run_dir_and_refuses_bad_input(tmp_path):
+def test_cli_trains_several_seeds_writes_run_dir_and_refuses_bad_input(tmp_path):
     run = tmp_path / "run"
-    # (SMALL's settings: the chunk compiled for the tests above serves the CLI run too)
+    # (SMALL's settings, as two seeds vmapped in one program)
     flags = ["--scenario", "empty", "--num-envs", "32", "--unroll-length", "8", "--num-minibatches", "4",
              "--update-epochs", "2", "--total-steps", str(32 * 8 * 4 * 2), "--chunk-iterations", "4",
-             "--policy-hidden", "16", "16",
-             "--value-hidden", "16", "16", "--eval-episodes", "20", "--validation-episodes", "20",
-             "--eval-dynamics", "kinematic", "--no-progress"]
-    result = run_cli("ppo", "--run-dir", str(run), *flags)
+             "--policy-hidden", "16", "16", "--value-hidden", "16", "16", "--eval-episodes", "20",
+             "--validation-episodes", "20", "--eval-dynamics", "kinematic", "--no-progress"]
+    result = run_cli("ppo", "--run-dir", str(run), "--seeds", "2", *flags)
     assert result.returncode == 0, result.stderr[-2000:]
-    assert len(metrics_rows(run)) == 2
+    assert [int(r["seed"]) for r in metrics_rows(run)] == [0, 1] * 2
     summary = json.loads((run / "eval.json").read_text())
-    assert summary["episodes"] == 20 and 0.0 <= summary["success_rate"] <= 1.0
+    assert summary["seeds"] == [0, 1] and summary["mean"]["success_rate"] == summary["success_rate"]
+    assert [s["episodes"] for s in summary["per_seed"]] == [20, 20]
+    assert 0.0 <= summary["success_rate"] <= 1.0
+    obs = np.random.default_rng(0).uniform(0, 1, (8, 44)).astype(np.float32)
+    a0, a1 = (np.asarray(load_policy(run, seed=i)(obs)) for i in (0, 1))
+    assert not np.allclose(a0, a1)  # the vmapped seeds learned different policies
     assert (run / "tensorboard").is_dir() and any((run / "tensorboard").iterdir())
     assert json.loads((run / "config.json").read_text())["algorithm"] == "ppo"
     _, meta = ckpt.read_meta(run)
     assert meta["network"]["kind"] == "tanh_gaussian_mlp"
     again = run_cli("ppo", "--run-dir", str(run), *flags)  # a fresh run into a used dir is refused
     assert again.returncode == 2 and "already holds checkpoints" in again.stderr.strip().splitlines()[-1]
-    bad = run_cli("ppo", "--run-dir", str(tmp_path / "bad"), "--num-envs", "24", "--unroll-length", "5",
-               "--num-minibatches", "7", "--total-steps", "1000")
-    assert bad.returncode == 2
-    lines = error_lines(bad.stderr)
-    assert len(lines) == 1 and "num-minibatches=7" in lines[0], bad.stderr
-    assert not (tmp_path / "bad" / "checkpoints").exists()
+    for args, needle in ((["--num-envs", "24", "--unroll-length", "5", "--num-minibatches", "7"], "num-minibatches=7"),
+                         (["--seeds", "0"], "--seeds=0")):
+        bad = run_cli("ppo", "--run-dir", str(tmp_path / "bad"), *args, "--total-steps", "1000")
+        lines = error_lines(bad.stderr)
+        assert bad.returncode == 2 and len(lines) == 1 and needle in lines[0], bad.stderr
+        assert not (tmp_path / "bad").exists()

@@ -1,5 +1,5 @@
 """`--seeds K`: K independent learners in one program, per-seed logs, checkpoints, resume and the
-held-out summary with its across-seed interval."""
+held-out summary with its across-seed interval (PPO's K seeds from the CLI: tests/test_ppo.py)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import json
 import jax
 import numpy as np
 import pytest
-from learner_checks import assert_same_rows, error_lines, metrics_rows, run_cli
+from learner_checks import assert_same_rows, metrics_rows
 
 import navjax
 from navjax.agents import td3
@@ -79,23 +79,3 @@ def test_k_seed_run_logs_checkpoints_resumes_and_reports_every_seed(tmp_path):
     untimed = lambda summary: json.dumps([{k: v for k, v in s.items()  # noqa: E731  (NaN-safe comparison)
                                            if not k.endswith(("_seconds", "_ms"))} for s in summary["per_seed"]])
     assert untimed(resumed) == untimed(full)
-
-
-def test_ppo_trains_several_seeds_from_the_cli(tmp_path):
-    run = tmp_path / "run"
-    flags = ["--scenario", "empty", "--num-envs", "32", "--unroll-length", "8", "--num-minibatches", "4",
-             "--total-steps", str(32 * 8 * 4), "--chunk-iterations", "2", "--policy-hidden", "16", "16",
-             "--value-hidden", "16", "16", "--eval-episodes", "20", "--validation-episodes", "0",
-             "--eval-dynamics", "kinematic", "--no-progress"]
-    result = run_cli("ppo", "--run-dir", str(run), "--seeds", "3", *flags)
-    assert result.returncode == 0, result.stderr[-2000:]
-    summary = json.loads((run / "eval.json").read_text())
-    assert summary["seeds"] == [0, 1, 2] and summary["mean"]["success_rate"] == summary["success_rate"]
-    assert len(metrics_rows(run)) == 2 * 3
-    obs = np.random.default_rng(0).uniform(0, 1, (8, 44)).astype(np.float32)
-    a0, a1 = (np.asarray(load_policy(run, seed=i)(obs)) for i in (0, 1))
-    assert not np.allclose(a0, a1)  # the vmapped seeds learned different policies
-    bad = run_cli("ppo", "--run-dir", str(tmp_path / "bad"), "--seeds", "0", *flags)
-    lines = error_lines(bad.stderr)
-    assert bad.returncode == 2 and len(lines) == 1 and "--seeds=0" in lines[0], bad.stderr
-    assert not (tmp_path / "bad").exists()

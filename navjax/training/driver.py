@@ -257,7 +257,8 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
            run_dir: str | Path | None = None, resume: bool = False,
            eval_episodes: int = 1000, checkpoint_every: int = 0, save_buffer: bool = True, progress: bool = True,
            validation_episodes: int = 0, validate_every: int = 0, env_spec: dict | None = None,
-           finetune: Agent | None = None, init_from: Any = None, eval_dynamics: tuple[str, ...] = ()) -> dict:
+           finetune: Agent | None = None, init_from: Any = None, eval_dynamics: tuple[str, ...] = (),
+           run_options: dict | None = None) -> dict:
     from tqdm import tqdm
 
     env = navjax_env(agent)
@@ -266,7 +267,9 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
         eval_episodes = validation_episodes = 0
     run_dir = Path(run_dir) if run_dir else None
     header = {"algorithm": agent.name, "seed": seed, "seeds": seeds, "env": env_spec or {},
-              "env_config": rundir.to_json(getattr(env, "config", None))}
+              "env_config": rundir.to_json(getattr(env, "config", None)), "finetune": None}
+    if run_options:
+        header["run"] = rundir.to_json(run_options)
     first_chunks = agent.total_chunks
     total_chunks = first_chunks + (finetune.total_chunks if finetune else 0)
     if finetune is not None:
