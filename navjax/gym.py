@@ -18,8 +18,6 @@ and info are in `info["final_obs"]` / `info["final_info"]`, masked by `info["_fi
 
 from __future__ import annotations
 
-from typing import Any
-
 import gymnasium
 import jax
 import jax.numpy as jnp
@@ -66,10 +64,15 @@ def _seed_key(seed: int | None, rng: np.random.Generator) -> jax.Array:
     return jax.random.PRNGKey(int(rng.integers(2**31)) if seed is None else int(seed))
 
 
-def _step_info(state) -> dict[str, Any]:
-    outcome = int(state.info["outcome"])
-    return {"outcome": OUTCOME_NAMES[outcome], "is_success": outcome == Outcome.SUCCESS,
-            "goal_distance": float(state.pipeline_state.goal_distance), "steps": int(state.pipeline_state.steps)}
+def _host_step(state) -> tuple:
+    """(obs, reward, done, truncated, info) of one world, copied to the host in one transfer."""
+    nav = state.pipeline_state
+    obs, reward, done, truncation, outcome, distance, steps = jax.device_get(
+        (state.obs, state.reward, state.done, state.info["truncation"], state.info["outcome"], nav.goal_distance,
+         nav.steps))
+    info = {"outcome": OUTCOME_NAMES[int(outcome)], "is_success": int(outcome) == Outcome.SUCCESS,
+            "goal_distance": float(distance), "steps": int(steps)}
+    return np.asarray(obs), float(reward), bool(done > 0), bool(truncation > 0), info
 
 
 class NavGymEnv(gymnasium.Env):
@@ -91,7 +94,8 @@ class NavGymEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self._state = self._reset(_seed_key(seed, self.np_random))
-        return np.asarray(self._state.obs), _step_info(self._state)
+        obs, _, _, _, info = _host_step(self._state)
+        return obs, info
 
     def step(self, action):
         if self._state is None:
@@ -99,9 +103,8 @@ class NavGymEnv(gymnasium.Env):
         if not self.action_space.contains(np.asarray(action, self.action_space.dtype)):
             raise ValueError(f"action {action!r} is outside the action space {self.action_space}")
         self._state = self._step(self._state, action)
-        done, truncated = bool(self._state.done > 0), bool(self._state.info["truncation"] > 0)
-        return (np.asarray(self._state.obs), float(self._state.reward), done and not truncated, truncated,
-                _step_info(self._state))
+        obs, reward, done, truncated, info = _host_step(self._state)
+        return obs, reward, done and not truncated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array" or self._state is None:
