@@ -116,14 +116,51 @@ class WorldConfig:
     """Minimum gap between the robot's footprint at the start and any obstacle or wall (m)."""
     goal_clearance: float = 0.2
     """Minimum distance from the goal point to any obstacle or wall surface (m)."""
+    maze_cells: int = 0
+    """Cells per side of a random maze that fills the arena (0: no maze). Each world carves its own
+    maze from its key (`navjax.world.maze`): a random spanning tree of the cell grid, so every cell
+    is reachable from every other, plus the loops `maze_loops` opens. The obstacles configured
+    beside it are placed at free cell centres instead of on the placement grid."""
+    maze_wall_thickness: float = 0.1
+    """Thickness of the maze's internal walls (m); a corridor is one cell minus this wide."""
+    maze_loops: float = 0.2
+    """Probability that each wall the spanning tree keeps is opened as well, giving the maze loops."""
+    maze_path_cells: tuple[int, int] = (2, 10)
+    """Range of the start-to-goal path length through the maze, in cells."""
+    motion: Literal["bounce", "social"] = "bounce"
+    """How moving obstacles move (`navjax.world.motion`). `bounce`: straight lines at constant
+    speed, reflected off walls, static obstacles and each other, never passing through them.
+    `social`: pedestrians walking to random goals at their slot's speed, pushed away from each
+    other, the obstacles, the walls and the robot by social forces, and never entering any of them."""
+    goal_speed: float = 0.0
+    """Speed (m/s) at which the robot's goal drifts during an episode, bouncing off walls and
+    obstacles (paper 001's shifting targets); 0 keeps it fixed."""
+
+    @property
+    def maze_cell(self) -> float:
+        """Side of one maze cell (m)."""
+        return 2 * self.half_extent / max(self.maze_cells, 1)
+
+    @property
+    def num_maze_walls(self) -> int:
+        """Wall slots of the maze: (cells - 1)^2, the walls a spanning tree of the cells leaves."""
+        return (self.maze_cells - 1) ** 2 if self.maze_cells else 0
+
+    @property
+    def slots(self) -> tuple[ObstacleConfig, ...]:
+        """Every obstacle slot of a world: the maze's wall segments first (boxes one cell long,
+        overlapping at the corners), then the configured obstacles."""
+        half_length = (self.maze_cell + self.maze_wall_thickness) / 2
+        wall = ObstacleConfig(kind="box", size=(half_length, self.maze_wall_thickness / 2))
+        return (wall,) * self.num_maze_walls + tuple(self.obstacles)
 
     @property
     def num_obstacles(self) -> int:
-        return len(self.obstacles)
+        return len(self.slots)
 
     @property
     def moving(self) -> tuple[bool, ...]:
-        return tuple(o.speed > 0 for o in self.obstacles)
+        return tuple(o.speed > 0 for o in self.slots)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,6 +277,10 @@ class EnvConfig:
     """(field, value) pairs overriding the reward's paper constants."""
     goal_distance_scale: float = 0.0
     """Goal distance is divided by this in the observation; 0 means the arena diagonal."""
+    waypoints: bool = False
+    """Replace the goal in the observation (and in the reward's progress terms) by a look-ahead
+    point on the shortest path through the maze to the goal (`navjax.world.maze.waypoint`): a
+    global planner on the static map feeding the learned local planner. Mazes only."""
 
     @property
     def max_steps(self) -> int:
@@ -275,7 +316,8 @@ class EnvConfig:
             (0 <= lid.range_min < lid.range_max, f"lidar range ({lid.range_min}, {lid.range_max}); need 0 <= min < max"),
             (lid.noise_std >= 0, f"noise_std={lid.noise_std}; must be >= 0"),
             (w.half_extent > 0, f"half_extent={w.half_extent}; must be > 0"),
-            (w.grid**2 >= w.num_obstacles, f"grid={w.grid} holds {w.grid**2} obstacles, world has {w.num_obstacles}"),
+            (w.maze_cells or w.grid**2 >= w.num_obstacles,
+             f"grid={w.grid} holds {w.grid**2} obstacles, world has {w.num_obstacles}"),
             (r.v_min <= r.v_max, f"v range ({r.v_min}, {r.v_max}); need v_min <= v_max"),
             (r.omega_max > 0, f"omega_max={r.omega_max}; must be > 0"),
             (self.max_wheel_speed <= r.geometry.wheel_speed_limit,
@@ -296,12 +338,33 @@ class EnvConfig:
              f"start_goal_distance={w.start_goal_distance}; need 0 < min <= max"),
         ]
         checks += [(False, problem) for problem in self.randomization.problems()]
-        cell = (2 * w.half_extent - w.passage) / w.grid
+        checks += [
+            (w.motion in ("bounce", "social"), f"motion={w.motion!r}; allowed: 'bounce', 'social'"),
+            (w.goal_speed >= 0, f"goal_speed={w.goal_speed}; must be >= 0"),
+            (not self.waypoints or w.maze_cells, "waypoints=True needs a maze (maze_cells > 0)"),
+        ]
+        if w.maze_cells:
+            lo, hi = w.maze_path_cells
+            corridor = w.maze_cell - w.maze_wall_thickness
+            checks += [
+                (w.maze_cells >= 2, f"maze_cells={w.maze_cells}; must be 0 (no maze) or >= 2"),
+                (0 < w.maze_wall_thickness < w.maze_cell / 2,
+                 f"maze_wall_thickness={w.maze_wall_thickness}; must be in (0, {w.maze_cell / 2:.3f}) for "
+                 f"{w.maze_cells} cells"),
+                (0 <= w.maze_loops <= 1, f"maze_loops={w.maze_loops}; must be in [0, 1]"),
+                (1 <= lo <= hi, f"maze_path_cells={w.maze_path_cells}; need 1 <= min <= max"),
+                (len(w.obstacles) <= w.maze_cells**2 - 2,
+                 f"{len(w.obstacles)} obstacles need as many free maze cells; the maze has {w.maze_cells**2 - 2}"),
+                (2 * r.geometry.radius + 2 * w.start_clearance < corridor,
+                 f"maze corridors of {corridor:.3f} m do not fit the robot (radius {r.geometry.radius:.3f} m, "
+                 f"start_clearance {w.start_clearance} m)"),
+            ]
+        cell = (w.maze_cell - w.maze_wall_thickness) if w.maze_cells else (2 * w.half_extent - w.passage) / w.grid
         for i, o in enumerate(w.obstacles):
             checks.append((o.kind in ("box", "capsule"), f"obstacle {i} kind={o.kind!r}; allowed: 'box', 'capsule'"))
             checks.append((2 * o.footprint_radius() + w.passage <= cell,
-                           f"obstacle {i} (radius {o.footprint_radius():.3f} m) does not fit a {cell:.3f} m cell "
-                           f"with passage {w.passage} m"))
+                           f"obstacle {i} (radius {o.footprint_radius():.3f} m) does not fit a {cell:.3f} m "
+                           f"{'corridor' if w.maze_cells else 'cell'} with passage {w.passage} m"))
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)

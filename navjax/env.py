@@ -27,7 +27,8 @@ from navjax.robot.actions import DISCRETE_ACTIONS, discrete_to_continuous, to_ve
 from navjax.robot.dynamics import make_dynamics
 from navjax.scenarios import DEFAULT_SCENARIO, configure
 from navjax.sensors import lidar
-from navjax.world.layout import Layout, Obstacles, clearance, move_obstacles, sample_layout
+from navjax.world import maze, motion
+from navjax.world.layout import Layout, Obstacles, clearance, sample_layout
 
 
 class Outcome(enum.IntEnum):
@@ -59,10 +60,15 @@ class NavState:
     executed: jax.Array  # (2,) (v, omega) the robot executed last: the command unless actuators are perturbed
     perturbation: randomization.Perturbation  # this world's domain-randomization draw
     scan_history: jax.Array  # (max latency, R) past observed scans, newest first; (0, R) without latency
+    goal_velocity: jax.Array  # (2,) drift of the goal (m/s); zero unless world.goal_speed > 0
+    route: jax.Array  # (cells^2,) next maze cell toward the goal from each cell; (0,) without a maze
+    waypoint: jax.Array  # (2,) the point the observation steers to: the goal, or a maze waypoint
 
 
 # fold_in constant of the key a world's perturbation is drawn from (the other streams stay unchanged)
 _PERTURBATION_STREAM = 0x5EED
+# ... and of the key the goal's drift direction is drawn from
+_GOAL_STREAM = 0x60A1
 
 
 def _wrap_angle(a: jax.Array) -> jax.Array:
@@ -126,6 +132,7 @@ class NavEnv(Env):
         axle = jnp.stack([fx - offset * jnp.cos(heading), fy - offset * jnp.sin(heading), heading])
         distance = jnp.linalg.norm(layout.goal - layout.start[:2])
         rnd = self.config.randomization
+        drift = jax.random.uniform(jax.random.fold_in(world_key, _GOAL_STREAM), (), minval=-jnp.pi, maxval=jnp.pi)
         nav = NavState(
             robot=self.dynamics.init(axle), obstacles=layout.obstacles, goal=layout.goal, key=world_key,
             steps=jnp.zeros((), jnp.int32), command=jnp.zeros(2), goal_distance=distance,
@@ -133,7 +140,10 @@ class NavEnv(Env):
             episode_return=jnp.zeros(()), executed=jnp.zeros(2),
             perturbation=randomization.draw(jax.random.fold_in(world_key, _PERTURBATION_STREAM), rnd),
             scan_history=jnp.zeros((int(rnd.latency[1]), self.config.lidar.num_rays)),
+            goal_velocity=self.config.world.goal_speed * jnp.stack([jnp.cos(drift), jnp.sin(drift)]),
+            route=layout.route, waypoint=layout.goal,
         )
+        nav = nav.replace(waypoint=self.target(nav))
         sense = self._sense(nav, noise_key, fresh=True)
         nav = nav.replace(min_clearance=sense["clearance"], scan_history=sense["history"])
         zero = jnp.zeros(())
@@ -156,10 +166,22 @@ class NavEnv(Env):
         before = self.footprint(nav)
         robot = self.dynamics.step(nav.robot, to_wheel_speeds(executed[0], executed[1], cfg.robot),
                                    nav.perturbation if rnd.robot else None, period)
-        obstacles = move_obstacles(nav.obstacles, dt, cfg.world)
+        obstacles = motion.move_obstacles(nav.obstacles, dt, cfg.world, key=jax.random.fold_in(noise_key, 3),
+                                          robot=(before, cfg.robot.geometry.radius))
+        goal, goal_velocity = nav.goal, nav.goal_velocity
+        if cfg.world.goal_speed > 0:
+            goal, goal_velocity = motion.drift_goal(goal, goal_velocity, dt, obstacles, cfg.world)
+        previous_waypoint = nav.waypoint
         nav = nav.replace(robot=robot, obstacles=obstacles, key=key, steps=nav.steps + 1, command=command,
-                          executed=executed)
+                          executed=executed, goal=goal, goal_velocity=goal_velocity)
+        nav = nav.replace(waypoint=self.target(nav))
         sense = self._sense(nav, noise_key)
+        # Progress is scored toward the goal, or with waypoints toward the waypoint the robot was
+        # steering to (the next waypoint is one cell further on: its distance would jump).
+        progress_to, progress_from = sense["goal_distance"], nav.goal_distance
+        if cfg.waypoints:
+            progress_to = jnp.linalg.norm(self.footprint(nav) - previous_waypoint)
+            progress_from = jnp.linalg.norm(before - previous_waypoint)
 
         reached = sense["goal_distance"] <= cfg.goal_radius
         hit_wall = sense["wall_clearance"] <= 0
@@ -172,7 +194,7 @@ class NavEnv(Env):
             Outcome.RUNNING,
         ).astype(jnp.int32)
         reward = self.reward_fn(RewardInput(
-            goal_dist=sense["goal_distance"], prev_goal_dist=nav.goal_distance,
+            goal_dist=progress_to, prev_goal_dist=progress_from,
             initial_goal_dist=nav.initial_goal_distance, heading_error=sense["heading_error"], v=v, omega=omega,
             min_scan=jnp.min(sense["ranges"]), min_obstacle_dist=jnp.maximum(sense["clearance"], 0.0),
             reached=reached, collided=(hit_wall | hit_obstacle) & ~reached, v_max=cfg.robot.v_max,
@@ -190,6 +212,12 @@ class NavEnv(Env):
                              done=done.astype(jnp.float32), info=info)
 
     # -- helpers ------------------------------------------------------------------------------
+    def target(self, nav: NavState) -> jax.Array:
+        """The point the observation steers to: a waypoint on the maze route, or the goal."""
+        if not self.config.waypoints:
+            return nav.goal
+        return maze.waypoint(self.footprint(nav), nav.goal, nav.route, self.config.world)
+
     def footprint(self, nav: NavState) -> jax.Array:
         """xy of the footprint centre (the lidar's axis) in the world."""
         x, y, yaw = self.dynamics.pose(nav.robot)
@@ -216,7 +244,11 @@ class NavEnv(Env):
         wall, obstacle = clearance(centre, nav.obstacles, cfg.world)
         wall, obstacle = wall - cfg.robot.geometry.radius, obstacle - cfg.robot.geometry.radius
         ranges = self.scan(nav, key)
-        distance, heading_error = goal_geometry(centre, self.dynamics.pose(nav.robot)[2], nav.goal)
+        heading = self.dynamics.pose(nav.robot)[2]
+        distance, heading_error = goal_geometry(centre, heading, nav.goal)
+        steer_distance = distance
+        if cfg.waypoints:
+            steer_distance, heading_error = goal_geometry(centre, heading, nav.waypoint)
         observed, history = ranges, nav.scan_history
         if cfg.randomization.sensor:
             observed = randomization.observe_scan(ranges, nav.perturbation, jax.random.fold_in(key, 1), cfg.lidar)
@@ -224,7 +256,7 @@ class NavEnv(Env):
             if fresh:
                 history = jnp.broadcast_to(observed, history.shape)
             history, observed = randomization.delay(history, observed, nav.perturbation.latency)
-        obs = observation_vector(observed, distance, heading_error, nav.command, cfg, self.distance_scale)
+        obs = observation_vector(observed, steer_distance, heading_error, nav.command, cfg, self.distance_scale)
         return {"obs": obs, "ranges": ranges, "history": history, "goal_distance": distance, "heading_error": heading_error,
                 "wall_clearance": wall, "obstacle_clearance": obstacle, "clearance": jnp.minimum(wall, obstacle)}
 

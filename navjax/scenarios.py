@@ -50,6 +50,21 @@ SCENARIOS: dict[str, EnvConfig] = {
         ARENA, obstacles=ARENA_OBSTACLES[:5] + (_round(0.15, 0.1), _round(0.15, 0.1), _round(0.15, 0.1)))),
 }
 
+# Paper 000's Env2: a 20 x 20 m maze, drawn per world (`navjax.world.maze`): 8 x 8 cells of 2.5 m
+# (2.4 m corridors, well above the paper's 0.6 m minimum), a spanning tree plus loops, start and
+# goal 2-10 cells apart along the maze, and the paper's 1000-step episodes.
+MAZE = WorldConfig(half_extent=10.0, maze_cells=8, maze_wall_thickness=0.1, maze_loops=0.2, maze_path_cells=(2, 10))
+SCENARIOS["maze"] = EnvConfig(world=MAZE, time_limit=200.0, goal_distance_scale=5.0)
+# Paper 000's Env3: the maze with three round obstacles moving back and forth along corridors.
+SCENARIOS["maze_dynamic"] = dataclasses.replace(SCENARIOS["maze"], world=dataclasses.replace(
+    MAZE, obstacles=(_round(0.2, 0.1), _round(0.2, 0.15), _round(0.2, 0.2))))
+# Paper 001's crowd: a 6 x 6 m room with four pieces of furniture and twelve pedestrians walking to
+# random goals at 0.10-0.30 m/s under social forces, while the robot's goal drifts at 5 cm/s.
+CROWD_PEOPLE = tuple(_round(0.15, 0.10 + 0.20 * i / 11) for i in range(12))
+SCENARIOS["crowd"] = EnvConfig(world=WorldConfig(
+    half_extent=3.0, grid=4, passage=0.6, motion="social", goal_speed=0.05, start_goal_distance=(1.5, 4.5),
+    obstacles=(_box(0.30, 0.12), _box(0.25, 0.15), _box(0.20, 0.20), _box(0.30, 0.10)) + CROWD_PEOPLE))
+
 DEFAULT_SCENARIO = "arena"
 
 # Observation presets (REFERENCE.md): paper 001's 44 inputs, papers 003/004's 14 inputs.

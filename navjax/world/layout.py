@@ -16,7 +16,7 @@ from flax import struct
 
 from navjax.arrays import first_accepted
 from navjax.config import EnvConfig, WorldConfig
-from navjax.world import geometry
+from navjax.world import geometry, maze
 
 CANDIDATES = 32
 """Start and goal candidates drawn per attempt; the first valid one is used."""
@@ -36,6 +36,7 @@ class Obstacles:
     pos: jax.Array  # (K, 2) centre xy (m)
     yaw: jax.Array  # (K,) box rotation about z (rad)
     vel: jax.Array  # (K, 2) velocity (m/s); zero for static obstacles
+    target: jax.Array  # (K, 2) where a pedestrian walks to (`social` motion); unused otherwise
 
 
 @struct.dataclass
@@ -43,12 +44,13 @@ class Layout:
     obstacles: Obstacles
     start: jax.Array  # (3,) footprint-centre x, y and heading (rad)
     goal: jax.Array  # (2,)
+    route: jax.Array  # (cells^2,) int32 next maze cell toward the goal from each cell; (0,) without a maze
 
 
 def shape_arrays(world: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
     """(is_box (K,) bool, size (K, 2)) of the configured obstacles, as static numpy arrays."""
-    is_box = np.array([o.kind == "box" for o in world.obstacles], dtype=bool)
-    size = np.array([o.size for o in world.obstacles], dtype=np.float32).reshape(-1, 2)
+    is_box = np.array([o.kind == "box" for o in world.slots], dtype=bool)
+    size = np.array([o.size for o in world.slots], dtype=np.float32).reshape(-1, 2)
     return is_box, size
 
 
@@ -68,7 +70,7 @@ def _place_obstacles(key: jax.Array, world: WorldConfig) -> Obstacles:
     k = world.num_obstacles
     if k == 0:
         z = jnp.zeros((0, 2))
-        return Obstacles(pos=z, yaw=jnp.zeros((0,)), vel=z)
+        return Obstacles(pos=z, yaw=jnp.zeros((0,)), vel=z, target=z)
     cell_key, offset_key, yaw_key, dir_key = jax.random.split(key, 4)
     inner = world.half_extent - world.passage / 2
     cell = 2 * inner / world.grid
@@ -81,7 +83,7 @@ def _place_obstacles(key: jax.Array, world: WorldConfig) -> Obstacles:
     heading = jax.random.uniform(dir_key, (k,), minval=-math.pi, maxval=math.pi)
     speed = np.array([o.speed for o in world.obstacles], dtype=np.float32)
     vel = jnp.stack([jnp.cos(heading), jnp.sin(heading)], axis=-1) * speed[:, None]
-    return Obstacles(pos=pos, yaw=yaw, vel=vel)
+    return Obstacles(pos=pos, yaw=yaw, vel=vel, target=pos)
 
 
 def _first_valid(valid: jax.Array, values: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -91,6 +93,8 @@ def _first_valid(valid: jax.Array, values: jax.Array) -> tuple[jax.Array, jax.Ar
 
 def _attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
     world = config.world
+    if world.maze_cells:
+        return _maze_attempt(key, config)
     obstacle_key, start_key, goal_key, heading_key = jax.random.split(key, 4)
     obstacles = _place_obstacles(obstacle_key, world)
     margin = config.robot.geometry.radius + world.start_clearance
@@ -106,8 +110,52 @@ def _attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
     goal_ok = (jnp.minimum(wall, obs) >= world.goal_clearance) & (distance >= dmin) & (distance <= dmax)
     goal, goal_ok = _first_valid(goal_ok, goals)
     heading = jax.random.uniform(heading_key, (), minval=-math.pi, maxval=math.pi)
-    layout = Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal)
+    layout = Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=NO_ROUTE)
     return layout, start_ok & goal_ok
+
+
+NO_ROUTE = jnp.zeros((0,), jnp.int32)
+
+
+def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
+    """A maze world (`navjax.world.maze`): start and goal in cells `maze_path_cells` apart along
+    the maze, the configured obstacles at the centres of other cells, movers heading down an open
+    side. `ok` is False when no cell lies at such a path length from the start cell."""
+    world = config.world
+    n, cell, half_wall = world.maze_cells, world.maze_cell, world.maze_wall_thickness / 2
+    keys = jax.random.split(key, 8)
+    opened = maze.carve(keys[0], world)
+    start_cell = jax.random.randint(keys[1], (), 0, n * n)
+    lo, hi = world.maze_path_cells
+    from_start = maze.distances(opened, start_cell, n)
+    reachable = (from_start >= lo) & (from_start <= hi)
+    goal_cell = jax.random.choice(keys[2], n * n, p=reachable / jnp.maximum(reachable.sum(), 1))
+
+    def jittered(k, c, margin):
+        room = max(cell / 2 - half_wall - margin, 0.0)
+        return maze.cell_centre(c, world) + jax.random.uniform(k, (2,), minval=-room, maxval=room)
+
+    start = jittered(keys[3], start_cell, config.robot.geometry.radius + world.start_clearance)
+    goal = jittered(keys[4], goal_cell, world.goal_clearance)
+
+    wall_pos, wall_yaw = maze.wall_poses(opened, world)
+    k = len(world.obstacles)
+    taken = jnp.zeros(n * n).at[start_cell].set(2.0).at[goal_cell].set(2.0)
+    cells = jnp.argsort(jax.random.uniform(keys[5], (n * n,)) + taken)[:k]
+    edges = jnp.asarray(maze.neighbours(n)[1])
+    open_sides = (edges[cells] >= 0) & opened[jnp.maximum(edges[cells], 0)]  # (k, 4) east, north, west, south
+    side = jax.random.categorical(keys[6], jnp.where(open_sides, 0.0, -jnp.inf))
+    angle = side * (jnp.pi / 2)
+    speed = np.array([o.speed for o in world.obstacles], np.float32)
+    vel = jnp.stack([jnp.cos(angle), jnp.sin(angle)], -1) * speed[:, None]
+    pos = maze.cell_centre(cells, world)
+    yaw = jax.random.uniform(keys[7], (k,), minval=-math.pi, maxval=math.pi)
+    obstacles = Obstacles(pos=jnp.concatenate([wall_pos, pos]), yaw=jnp.concatenate([wall_yaw, yaw]),
+                          vel=jnp.concatenate([jnp.zeros_like(wall_pos), vel]),
+                          target=jnp.concatenate([wall_pos, pos]))
+    route = maze.next_cells(opened, maze.distances(opened, goal_cell, n), n)
+    heading = jax.random.uniform(jax.random.fold_in(key, 9), (), minval=-math.pi, maxval=math.pi)
+    return Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=route), reachable.any()
 
 
 def sample_layout(key: jax.Array, config: EnvConfig) -> Layout:
@@ -163,23 +211,11 @@ def sample_layout_with_goal(key: jax.Array, config: EnvConfig, goal: jax.Array) 
         start, start_ok = _first_valid((jnp.minimum(wall, obs) >= margin) & (distance >= dmin) & (distance <= dmax),
                                        starts)
         heading = jax.random.uniform(heading_key, (), minval=-math.pi, maxval=math.pi)
-        return Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal), goal_ok & start_ok
+        return (Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=NO_ROUTE),
+                goal_ok & start_ok)
 
     layout, ok = first_accepted(attempt, key, GOAL_ATTEMPTS)
     return layout, ok
-
-
-def move_obstacles(obstacles: Obstacles, dt: float, world: WorldConfig) -> Obstacles:
-    """Advance moving obstacles by dt at constant velocity, reflecting off the arena walls."""
-    if world.num_obstacles == 0 or not any(world.moving):
-        return obstacles
-    radius = np.array([o.footprint_radius() for o in world.obstacles], dtype=np.float32)[:, None]
-    limit = world.half_extent - radius
-    pos = obstacles.pos + obstacles.vel * dt
-    over, under = pos > limit, pos < -limit
-    pos = jnp.where(over, 2 * limit - pos, jnp.where(under, -2 * limit - pos, pos))
-    vel = jnp.where(over | under, -obstacles.vel, obstacles.vel)
-    return obstacles.replace(pos=pos, vel=vel)
 
 
 def eval_keys(num_episodes: int, seed: int = 0) -> jax.Array:

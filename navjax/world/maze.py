@@ -1,0 +1,144 @@
+"""Random mazes drawn per world from a key (paper 000's Env2 and Env3), and routes through them.
+
+The arena is cut into `maze_cells x maze_cells` square cells. Neighbouring cells share an edge;
+the maze opens the edges of a random spanning tree of this grid (Kruskal's algorithm over random
+edge weights), so every cell is reachable from every other, then opens each remaining edge with
+probability `maze_loops`. Every closed edge is a wall slot: a box one cell long and
+`maze_wall_thickness` thick, overlapping its neighbours at the corners. A spanning tree keeps
+exactly (cells - 1)^2 of the 2 * cells * (cells - 1) internal edges closed, so that is the number
+of wall slots; the slots of walls that loops opened are parked far outside the arena.
+
+Cells are numbered row * cells + column from the south-west corner. Edge e < cells * (cells - 1)
+joins cell (row, col) to its east neighbour (a wall along y); the rest join a cell to its north
+neighbour (a wall along x).
+
+Routes: `distances` is a breadth-first search over the open edges (exact shortest paths in a grid
+graph with unit edges, the same as A* with any admissible heuristic), and `next_cells` the next
+cell on a shortest path to the goal from every cell; `waypoint` turns that into the look-ahead
+point the `waypoints` observation steers to.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from navjax.config import WorldConfig
+
+PARK = 100.0
+"""x (m) beyond which unused wall slots are parked, far outside any arena (as `builder.PARKED`)."""
+
+
+def edge_cells(n: int) -> np.ndarray:
+    """(E, 2) the two cells each internal edge of an n x n grid joins (E = 2 n (n - 1))."""
+    east = [(r * n + c, r * n + c + 1) for r in range(n) for c in range(n - 1)]
+    north = [(r * n + c, (r + 1) * n + c) for r in range(n - 1) for c in range(n)]
+    return np.array(east + north, dtype=np.int32).reshape(-1, 2)
+
+
+def edge_walls(world: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Centre (E, 2) and yaw (E,) of the wall box on each internal edge."""
+    n, cell, h = world.maze_cells, world.maze_cell, world.half_extent
+    centre, yaw = [], []
+    for a, b in edge_cells(n):
+        ra, ca = divmod(int(a), n)
+        rb, cb = divmod(int(b), n)
+        centre.append((-h + (ca + cb + 1) / 2 * cell, -h + (ra + rb + 1) / 2 * cell))
+        yaw.append(math.pi / 2 if ra == rb else 0.0)  # east edge: the wall runs along y
+    return np.array(centre, np.float32).reshape(-1, 2), np.array(yaw, np.float32)
+
+
+def neighbours(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(n*n, 4) neighbour cell of every cell to the east, north, west and south (the cell itself
+    beyond the border) and (n*n, 4) the edge between them (-1 beyond the border)."""
+    index = {tuple(map(int, e)): i for i, e in enumerate(edge_cells(n))}
+    cells, edges = np.zeros((n * n, 4), np.int32), np.full((n * n, 4), -1, np.int32)
+    for r in range(n):
+        for c in range(n):
+            i = r * n + c
+            for k, (dr, dc) in enumerate(((0, 1), (1, 0), (0, -1), (-1, 0))):
+                rr, cc = r + dr, c + dc
+                cells[i, k] = rr * n + cc if 0 <= rr < n and 0 <= cc < n else i
+                if 0 <= rr < n and 0 <= cc < n:
+                    edges[i, k] = index[(min(i, rr * n + cc), max(i, rr * n + cc))]
+    return cells, edges
+
+
+def carve(key: jax.Array, world: WorldConfig) -> jax.Array:
+    """(E,) bool: which internal edges of this world's maze are open."""
+    n = world.maze_cells
+    ends = jnp.asarray(edge_cells(n))
+    tree_key, loop_key = jax.random.split(key)
+    order = jnp.argsort(jax.random.uniform(tree_key, (len(ends),)))
+
+    def join(i, carry):  # Kruskal: open an edge if it joins two components, then merge them
+        component, opened = carry
+        e = order[i]
+        a, b = component[ends[e, 0]], component[ends[e, 1]]
+        joins = a != b
+        component = jnp.where(joins & (component == b), a, component)
+        return component, opened.at[e].set(joins)
+
+    _, tree = jax.lax.fori_loop(0, len(ends), join, (jnp.arange(n * n), jnp.zeros(len(ends), bool)))
+    return tree | (jax.random.uniform(loop_key, (len(ends),)) < world.maze_loops)
+
+
+def distances(opened: jax.Array, source: jax.Array, n: int) -> jax.Array:
+    """(n*n,) int32 path length in cells from `source` to every cell through the open edges."""
+    cells, edges = neighbours(n)
+    passable = (edges >= 0) & opened[jnp.maximum(edges, 0)]  # (n*n, 4)
+    far = n * n
+
+    def relax(_, dist):
+        through = jnp.where(passable, dist[cells] + 1, far)
+        return jnp.minimum(dist, through.min(axis=-1))
+
+    start = jnp.full(n * n, far, jnp.int32).at[source].set(0)
+    return jax.lax.fori_loop(0, n * n - 1, relax, start)
+
+
+def next_cells(opened: jax.Array, to_goal: jax.Array, n: int) -> jax.Array:
+    """(n*n,) int32 the neighbour one step closer to the goal from each cell (the goal: itself)."""
+    cells, edges = map(jnp.asarray, neighbours(n))
+    passable = (edges >= 0) & opened[jnp.maximum(edges, 0)]
+    through = jnp.where(passable, to_goal[cells], n * n + 1)
+    best = cells[jnp.arange(n * n), jnp.argmin(through, axis=-1)]
+    return jnp.where(to_goal == 0, jnp.arange(n * n), best)
+
+
+def cell_of(points: jax.Array, world: WorldConfig) -> jax.Array:
+    """Index (...,) of the maze cell holding each point (..., 2); points outside go to the border cell."""
+    n = world.maze_cells
+    rc = jnp.clip(jnp.floor((points + world.half_extent) / world.maze_cell), 0, n - 1).astype(jnp.int32)
+    return rc[..., 1] * n + rc[..., 0]
+
+
+def cell_centre(cell: jax.Array, world: WorldConfig) -> jax.Array:
+    """Centre (..., 2) of maze cell(s) `cell` (...,)."""
+    row, col = jnp.divmod(cell, world.maze_cells)
+    return (jnp.stack([col, row], axis=-1) + 0.5) * world.maze_cell - world.half_extent
+
+
+def waypoint(position: jax.Array, goal: jax.Array, route: jax.Array, world: WorldConfig) -> jax.Array:
+    """The look-ahead point (2,) from `position` (2,) toward `goal` along `route` (next_cells).
+
+    In the goal's cell it is the goal; elsewhere the centre of the next cell on the route. The
+    straight line from anywhere in a cell to a neighbour's centre crosses their shared edge in its
+    middle third, so following waypoints never cuts a corner into a wall.
+    """
+    cell = cell_of(position, world)
+    ahead = route[cell]
+    return jnp.where(ahead == cell, goal, cell_centre(ahead, world))
+
+
+def wall_poses(opened: jax.Array, world: WorldConfig) -> tuple[jax.Array, jax.Array]:
+    """(W, 2) centres and (W,) yaws of the wall slots for a maze whose open edges are `opened`."""
+    centre, yaw = edge_walls(world)
+    (closed,) = jnp.nonzero(~opened, size=world.num_maze_walls, fill_value=-1)
+    used = closed >= 0
+    parked = jnp.stack([PARK + 2.0 * jnp.arange(world.num_maze_walls), jnp.zeros(world.num_maze_walls)], -1)
+    pos = jnp.where(used[:, None], jnp.asarray(centre)[jnp.maximum(closed, 0)], parked)
+    return pos, jnp.where(used, jnp.asarray(yaw)[jnp.maximum(closed, 0)], 0.0)
