@@ -18,7 +18,7 @@ class RunArgs:
     """Where and on what to train."""
 
     scenario: str = DEFAULT_SCENARIO
-    """Scenario name: empty, cylinders, arena, dynamic."""
+    """Scenario name (navjax.scenarios.SCENARIOS): empty, cylinders, arena, dynamic, maze, maze_dynamic, crowd."""
     dynamics: str = "kinematic"
     """Robot dynamics: kinematic (fast) or wheels (MJX contact physics)."""
     observation: str = "drlnav44"
