@@ -62,8 +62,15 @@ SCENARIOS["maze_dynamic"] = dataclasses.replace(SCENARIOS["maze"], world=datacla
 # random goals at 0.10-0.30 m/s under social forces, while the robot's goal drifts at 5 cm/s.
 CROWD_PEOPLE = tuple(_round(0.15, 0.10 + 0.20 * i / 11) for i in range(12))
 SCENARIOS["crowd"] = EnvConfig(world=WorldConfig(
-    half_extent=3.0, grid=4, passage=0.6, motion="social", goal_speed=0.05, start_goal_distance=(1.5, 4.5),
+    half_extent=3.0, grid=5, passage=0.4, motion="social", goal_speed=0.05, start_goal_distance=(1.5, 4.5),
     obstacles=(_box(0.30, 0.12), _box(0.25, 0.15), _box(0.20, 0.20), _box(0.30, 0.10)) + CROWD_PEOPLE))
+
+# Fixed goal sets for `python -m navjax.evaluate RUN --targets NAME` (per-target tables).
+TARGET_SETS: dict[str, tuple[tuple[float, float], ...]] = {
+    # Paper 001's eleven target locations (its Tables 2 and 3), 25 trials each in the paper.
+    "paper001": ((0.5, 0.0), (2.0, 2.0), (2.0, 1.5), (2.0, -2.0), (-1.0, -1.2), (-2.0, 1.0), (-2.4, 2.4),
+                 (0.3, -1.0), (0.0, -1.0), (0.0, 2.0), (-1.0, 1.0)),
+}
 
 DEFAULT_SCENARIO = "arena"
 

@@ -2,7 +2,7 @@
 
     python -m navjax.evaluate RUN_DIR [--scenario NAME] [--dynamics kinematic|wheels] [--episodes 1000] [--seed S]
                               [--json PATH] [--plot PATH] [--curves PATH]
-                              [--targets X,Y [X,Y ...] [--per-target 25]]
+                              [--targets X,Y [X,Y ...] | paper001 [--per-target 25]]
                               [--animate PATH.gif|PATH.mp4 [--animate-episodes 3] [--animate-stride 1]]
 
 Prints the summary (success rate with its 95 % interval, collisions split into wall and obstacle,
@@ -22,12 +22,17 @@ import re
 import sys
 
 
-def _target(text: str) -> tuple[float, float]:
+def _target(text: str) -> list[tuple[float, float]]:
+    from navjax.scenarios import TARGET_SETS
+
+    if text.strip() in TARGET_SETS:
+        return list(TARGET_SETS[text.strip()])
     try:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"target {text!r} is not X,Y (e.g. 0.5,-1.0)") from None
-    return x, y
+        raise argparse.ArgumentTypeError(f"target {text!r} is not X,Y (e.g. 0.5,-1.0) nor a target set "
+                                         f"({', '.join(TARGET_SETS)})") from None
+    return [(x, y)]
 
 
 def parser() -> argparse.ArgumentParser:
@@ -43,7 +48,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--plot-episodes", type=int, default=6)
     p.add_argument("--curves", default=None, metavar="PATH", help="PNG of the run's learning curves")
     p.add_argument("--targets", nargs="+", type=_target, default=None, metavar="X,Y",
-                   help="fixed goal points; each gets --per-target episodes and a row in a per-target table")
+                   help="fixed goal points, or `paper001` for paper 001's eleven targets; each gets "
+                        "--per-target episodes and a row in a per-target table")
     p.add_argument("--per-target", type=int, default=25)
     p.add_argument("--animate", default=None, metavar="PATH",
                    help="GIF (or MP4, with ffmpeg) of the first held-out episodes, step by step")
@@ -71,7 +77,7 @@ def main(argv: list[str] | None = None) -> dict:
 
             check_path(args.animate)
         result = evaluate_run(args.run_dir, args.scenario, args.episodes, args.seed, dynamics=args.dynamics,
-                              targets=args.targets,
+                              targets=None if args.targets is None else [t for group in args.targets for t in group],
                               per_target=args.per_target, json_path=args.json, plot_path=args.plot,
                               plot_episodes=args.plot_episodes, spl=not args.no_spl)
         if args.curves:
