@@ -13,6 +13,7 @@ from typing import Literal
 
 Dynamics = Literal["kinematic", "wheels"]
 ObstacleKind = Literal["box", "capsule"]
+ObservationKind = Literal["lidar", "grid40"]
 
 
 ROBOT_OVERRIDES = ("wheel_radius", "wheel_separation", "footprint_offset")
@@ -245,6 +246,49 @@ class RandomizationConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class OccupancyConfig:
+    """Paper 000's egocentric occupancy grid (`EnvConfig.observation_kind="grid40"`, built by
+    `navjax.sensors.occupancy`): `cells x cells` cells of `resolution` m around the lidar, each
+    with three channels (occupancy probability, relative distance, relative angle), from the hit
+    points of the last `scans` observed lidar scans. The defaults are paper 000's 40 x 40 grid of
+    5 x 5 m (sec. 4.2, G_t); `scans` and `hit_probability` are navjax's choices (the paper gives
+    no accumulation rule)."""
+
+    cells: int = 40
+    """Cells per side (paper 000: 40)."""
+    resolution: float = 0.125
+    """Side of one cell (m; paper 000: 0.125, so the grid spans 5 x 5 m)."""
+    scans: int = 10
+    """Lidar scans whose returns accumulate in the grid, the newest included (2 s at the 5 Hz
+    control rate, in which the robot drives up to 0.44 m at the Burger's 0.22 m/s)."""
+    hit_probability: float = 0.5
+    """Occupancy probability of a cell holding one lidar return; n returns (over all kept scans)
+    give 1 - (1 - hit_probability)^n (0.5: 1, 2, 4 returns give 0.5, 0.75, 0.94)."""
+    polar_channels: Literal["fixed", "masked"] = "fixed"
+    """`fixed`: the distance and angle channels hold each cell's centre in polar coordinates
+    relative to the robot, the same in every step (paper 000). `masked`: the same values times the
+    cell's occupancy probability, so they vary with what is seen (a per-feature observation
+    normaliser maps constant inputs to 0)."""
+
+    @property
+    def extent(self) -> float:
+        """Side of the grid (m)."""
+        return self.cells * self.resolution
+
+    def problems(self) -> list[str]:
+        """One line per invalid setting (empty when the config is valid)."""
+        checks = [
+            (self.cells >= 1, f"occupancy.cells={self.cells}; must be >= 1"),
+            (self.resolution > 0, f"occupancy.resolution={self.resolution}; must be > 0 (m)"),
+            (self.scans >= 1, f"occupancy.scans={self.scans}; must be >= 1"),
+            (0 < self.hit_probability <= 1, f"occupancy.hit_probability={self.hit_probability}; must be in (0, 1]"),
+            (self.polar_channels in ("fixed", "masked"),
+             f"occupancy.polar_channels={self.polar_channels!r}; allowed: 'fixed', 'masked'"),
+        ]
+        return [message for ok, message in checks if not ok]
+
+
+@dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines one navigation task."""
 
@@ -253,6 +297,13 @@ class EnvConfig:
     robot: RobotConfig = RobotConfig()
     physics: PhysicsConfig = PhysicsConfig()
     randomization: RandomizationConfig = RandomizationConfig()
+    occupancy: OccupancyConfig = OccupancyConfig()
+    """The occupancy grid of `observation_kind="grid40"` (unused otherwise)."""
+    observation_kind: ObservationKind = "lidar"
+    """`lidar`: the scan's ranges lead the observation (num_rays + 4 entries). `grid40`: paper
+    000's egocentric occupancy grid (`occupancy`, cells^2 * 3 entries, flattened row-major
+    (x ahead, y left, channel)) takes the ranges' place; the four goal and motion entries follow
+    either (`navjax.env`)."""
     dynamics: Dynamics = "kinematic"
     """`kinematic`: exact differential-drive kinematics, no contacts (the TurtleBot3 fake node).
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction."""
@@ -298,6 +349,8 @@ class EnvConfig:
 
     @property
     def observation_size(self) -> int:
+        if self.observation_kind == "grid40":
+            return 3 * self.occupancy.cells**2 + 4
         return self.lidar.num_rays + 4
 
     @property
@@ -338,6 +391,9 @@ class EnvConfig:
              f"start_goal_distance={w.start_goal_distance}; need 0 < min <= max"),
         ]
         checks += [(False, problem) for problem in self.randomization.problems()]
+        checks.append((self.observation_kind in ("lidar", "grid40"),
+                       f"observation_kind={self.observation_kind!r}; allowed: 'lidar', 'grid40'"))
+        checks += [(False, problem) for problem in self.occupancy.problems()]
         checks += [
             (w.motion in ("bounce", "social"), f"motion={w.motion!r}; allowed: 'bounce', 'social'"),
             (w.goal_speed >= 0, f"goal_speed={w.goal_speed}; must be >= 0"),

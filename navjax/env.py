@@ -8,6 +8,8 @@ num_envs)` gives N worlds in one batched, auto-resetting env (see `navjax.wrappe
 Observation (all in [-1, 1] or [0, 1]):
     [lidar ranges / range_max (num_rays), goal distance / scale, heading error / pi,
      previous v / v_max, previous omega / omega_max]
+With `observation_kind="grid40"` the flattened egocentric occupancy grid (cells x cells x 3,
+`navjax.sensors.occupancy`) built from the observed scans takes the ranges' place.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from navjax.rewards import RewardInput, make_reward
 from navjax.robot.actions import DISCRETE_ACTIONS, discrete_to_continuous, to_velocity, to_wheel_speeds
 from navjax.robot.dynamics import make_dynamics
 from navjax.scenarios import DEFAULT_SCENARIO, configure
-from navjax.sensors import lidar
+from navjax.sensors import lidar, occupancy
 from navjax.world import maze, motion
 from navjax.world.layout import Layout, Obstacles, clearance, sample_layout
 
@@ -63,6 +65,7 @@ class NavState:
     goal_velocity: jax.Array  # (2,) drift of the goal (m/s); zero unless world.goal_speed > 0
     route: jax.Array  # (cells^2,) next maze cell toward the goal from each cell; (0,) without a maze
     waypoint: jax.Array  # (2,) the point the observation steers to: the goal, or a maze waypoint
+    scan_points: jax.Array  # (scans, R, 3) world-frame lidar returns of the occupancy grid, newest first; (0, R, 3) without it
 
 
 # fold_in constant of the key a world's perturbation is drawn from (the other streams stay unchanged)
@@ -82,11 +85,19 @@ def goal_geometry(centre: jax.Array, heading: jax.Array, goal: jax.Array) -> tup
 
 
 def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_error: jax.Array, command: jax.Array,
-                       config: EnvConfig, distance_scale: float) -> jax.Array:
+                       config: EnvConfig, distance_scale: float, grid: jax.Array | None = None) -> jax.Array:
     """The observation layout of the module docstring, from the scan (m) and the goal geometry;
-    `navjax.deploy` builds real-robot observations with it too."""
+    `navjax.deploy` builds real-robot observations with it too. With `observation_kind="grid40"`
+    `grid` is the occupancy grid (cells, cells, 3) that leads the vector instead of the ranges."""
+    if config.observation_kind == "grid40":
+        if grid is None:
+            raise ValueError("observation_kind='grid40' builds its observation from the occupancy grid "
+                             "(navjax.sensors.occupancy), which was not given")
+        leading = grid.reshape(-1)
+    else:
+        leading = ranges / config.lidar.range_max
     return jnp.concatenate([
-        ranges / config.lidar.range_max,
+        leading,
         jnp.stack([jnp.minimum(goal_distance / distance_scale, 1.0), heading_error / jnp.pi,
                    command[0] / config.robot.v_max, command[1] / config.robot.omega_max]),
     ])
@@ -142,10 +153,12 @@ class NavEnv(Env):
             scan_history=jnp.zeros((int(rnd.latency[1]), self.config.lidar.num_rays)),
             goal_velocity=self.config.world.goal_speed * jnp.stack([jnp.cos(drift), jnp.sin(drift)]),
             route=layout.route, waypoint=layout.goal,
+            scan_points=occupancy.empty_points(self.config.occupancy, self.config.lidar.num_rays,
+                                               self.config.observation_kind == "grid40"),
         )
         nav = nav.replace(waypoint=self.target(nav))
         sense = self._sense(nav, noise_key, fresh=True)
-        nav = nav.replace(min_clearance=sense["clearance"], scan_history=sense["history"])
+        nav = nav.replace(min_clearance=sense["clearance"], scan_history=sense["history"], scan_points=sense["points"])
         zero = jnp.zeros(())
         info = {"truncation": zero, "outcome": jnp.zeros((), jnp.int32)}
         return State(pipeline_state=nav, obs=sense["obs"], reward=zero, done=zero, metrics={}, info=info)
@@ -204,7 +217,7 @@ class NavEnv(Env):
             goal_distance=sense["goal_distance"],
             path_length=nav.path_length + jnp.linalg.norm(self.footprint(nav) - before),
             min_clearance=jnp.minimum(nav.min_clearance, sense["clearance"]),
-            episode_return=nav.episode_return + reward, scan_history=sense["history"],
+            episode_return=nav.episode_return + reward, scan_history=sense["history"], scan_points=sense["points"],
         )
         done = outcome != Outcome.RUNNING
         info = {**state.info, "truncation": (outcome == Outcome.TIMEOUT).astype(jnp.float32), "outcome": outcome}
@@ -256,8 +269,14 @@ class NavEnv(Env):
             if fresh:
                 history = jnp.broadcast_to(observed, history.shape)
             history, observed = randomization.delay(history, observed, nav.perturbation.latency)
-        obs = observation_vector(observed, steer_distance, heading_error, nav.command, cfg, self.distance_scale)
-        return {"obs": obs, "ranges": ranges, "history": history, "goal_distance": distance, "heading_error": heading_error,
+        points, grid = nav.scan_points, None
+        if cfg.observation_kind == "grid40":  # the grid of the observed scan and the ones before it
+            origin, rot = self.dynamics.lidar_frame(nav.robot)
+            points, grid = occupancy.observe(points, origin, rot, self.beams, observed, cfg.lidar.range_max,
+                                             cfg.occupancy)
+        obs = observation_vector(observed, steer_distance, heading_error, nav.command, cfg, self.distance_scale, grid)
+        return {"obs": obs, "ranges": ranges, "history": history, "points": points, "goal_distance": distance,
+                "heading_error": heading_error,
                 "wall_clearance": wall, "obstacle_clearance": obstacle, "clearance": jnp.minimum(wall, obstacle)}
 
 
