@@ -61,6 +61,11 @@ class PathFollower:
             return self.path[i].copy()
         return self.path[i] + self._seg[i] * ((s - self._cum[i]) / self._seg_len[i])
 
+    def remaining(self) -> np.ndarray:
+        """The part of the path still ahead, (M, 2): from the current progress point to the end."""
+        ahead = self.path[1:][self._cum[1:] > self.progress]
+        return np.vstack([self.point_at(self.progress), ahead])
+
     def _update_progress(self, p: np.ndarray) -> None:
         # Closest point on segments that start within one lookahead ahead.
         window = self._cum[:-1] <= self.progress + self.lookahead

@@ -112,16 +112,97 @@ class OccupancyGrid:
         return self.cell_to_world(np.stack([ix, iy], axis=-1))
 
 
+def in_arena(half_extent: float, kind, pos, yaw, size) -> np.ndarray:
+    """(K,) bool: which obstacles can reach into the arena ``[-half_extent, half_extent]^2``.
+
+    An obstacle whose bounding disc lies wholly outside the arena (e.g. a maze's unused wall slots,
+    parked at x >= 100 m) never changes the clearance of a point inside it: the walls are nearer.
+    Dropping such slots keeps rasterising and collision checking as cheap as the visible world.
+    """
+    is_box, pos, yaw, size = as_geometry(kind, pos, yaw, size)
+    reach = np.where(is_box, np.hypot(size[:, 0], size[:, 1]), size[:, 0])
+    return (np.abs(pos) - reach[:, None] < half_extent).all(axis=1)
+
+
+def visible(half_extent: float, kind, pos, yaw, size) -> tuple[np.ndarray, ...]:
+    """``(kind, pos, yaw, size)`` of only the obstacles that reach into the arena (:func:`in_arena`)."""
+    keep = in_arena(half_extent, kind, pos, yaw, size)
+    kind, pos, yaw, size = (np.asarray(kind).reshape(-1), np.asarray(pos).reshape(-1, 2),
+                            np.asarray(yaw).reshape(-1), np.asarray(size).reshape(-1, 2))
+    return kind[keep], pos[keep], yaw[keep], size[keep]
+
+
+def _centre_clearance(grid: "OccupancyGrid", half_extent: float, kind, pos, yaw, size,
+                      chunk: int = 1 << 16) -> np.ndarray:
+    """Exact clearance (ny, nx) of every cell centre, in row chunks of about ``chunk`` points
+    (the (points, K) distance table of a 400 x 400 grid would otherwise take hundreds of MB)."""
+    kind, pos, yaw, size = visible(half_extent, kind, pos, yaw, size)
+    centres = grid.cell_centres()
+    ny, nx = grid.shape
+    rows = max(1, chunk // max(nx, 1))
+    return np.concatenate([clearance(centres[i:i + rows], half_extent, kind, pos, yaw, size)
+                           for i in range(0, ny, rows)]) if ny else np.zeros((0, nx))
+
+
+def default_resolution(half_extent: float, base: float = 0.05, max_cells: int = 200) -> float:
+    """``base`` (m), coarsened so that a grid over the arena has at most ``max_cells`` a side:
+    5 cm in the 4 x 4 m arenas, 10 cm in the 20 x 20 m mazes."""
+    return max(base, 2.0 * half_extent / max_cells)
+
+
 def occupancy_grid(half_extent: float, kind, pos, yaw, size, resolution: float = 0.05,
                    inflate: float = 0.0) -> OccupancyGrid:
     """Rasterise the world onto a grid covering ``[-half_extent, half_extent]^2``.
 
     A cell is occupied iff the exact clearance of its centre is ``<= inflate``
     (i.e. the centre is inside an obstacle/wall or within ``inflate`` of one).
-    Use ``inflate=robot_radius`` to plan for the robot's centre.
+    Use ``inflate=robot_radius`` to plan for the robot's centre. Obstacles outside
+    the arena are ignored (:func:`in_arena`).
     """
     n = int(np.ceil(2.0 * half_extent / resolution - 1e-9))
     grid = OccupancyGrid(np.zeros((n, n), dtype=bool), float(resolution),
                          np.array([-half_extent, -half_extent]))
-    clr = clearance(grid.cell_centres(), half_extent, kind, pos, yaw, size)
+    clr = _centre_clearance(grid, half_extent, kind, pos, yaw, size)
     return OccupancyGrid(clr <= inflate, grid.resolution, grid.origin)
+
+
+class ClearanceField:
+    """A certified lower bound on the clearance of a static world, from a raster, plus discs.
+
+    The exact clearance is sampled once at the centres of a ``resolution`` grid over the arena;
+    since clearance is 1-Lipschitz and any point is within ``resolution / sqrt(2)`` of its cell's
+    centre, ``field[cell(p)] - resolution / sqrt(2)`` never exceeds the true clearance at ``p``.
+    Looking that up is a gather instead of a (points, K) distance table, so the RRT* collision
+    checks cost the same in a 49-wall maze as in an empty room. :meth:`with_discs` adds round
+    obstacles at given centres (e.g. moving obstacles at their current poses), checked exactly.
+    """
+
+    def __init__(self, half_extent: float, kind, pos, yaw, size, resolution: float = 0.05):
+        n = int(np.ceil(2.0 * half_extent / resolution - 1e-9))
+        grid = OccupancyGrid(np.zeros((n, n), dtype=bool), float(resolution), np.array([-half_extent, -half_extent]))
+        self.half_extent, self.resolution, self.origin, self.n = float(half_extent), float(resolution), grid.origin, n
+        self.slack = float(resolution) / np.sqrt(2.0)
+        self.values = _centre_clearance(grid, half_extent, kind, pos, yaw, size) - self.slack
+        self.disc_centres = np.zeros((0, 2))
+        self.disc_radii = np.zeros(0)
+
+    def with_discs(self, centres, radii) -> "ClearanceField":
+        """A copy (sharing the raster) with round obstacles of ``radii`` (M,) at ``centres`` (M, 2)."""
+        out = object.__new__(ClearanceField)
+        out.__dict__.update(self.__dict__)
+        out.disc_centres = np.asarray(centres, np.float64).reshape(-1, 2)
+        out.disc_radii = np.broadcast_to(np.asarray(radii, np.float64), (len(out.disc_centres),)).copy()
+        return out
+
+    def __call__(self, points) -> np.ndarray:
+        """Lower bound (...,) on the clearance of points (..., 2); exact for the discs, and at most
+        the (negative) wall distance outside the arena."""
+        points = np.asarray(points, np.float64)
+        idx = np.floor((points - self.origin) * (1.0 / self.resolution)).astype(np.intp)
+        np.minimum(np.maximum(idx, 0, out=idx), self.n - 1, out=idx)
+        out = np.minimum(self.values[idx[..., 1], idx[..., 0]], self.half_extent - np.abs(points).max(axis=-1))
+        if len(self.disc_radii):
+            rel = points[..., None, :] - self.disc_centres
+            gap = np.sqrt((rel * rel).sum(axis=-1)) - self.disc_radii
+            out = np.minimum(out, gap.min(axis=-1))
+        return out
