@@ -272,13 +272,17 @@ class HostController(Protocol):
     """A controller that runs on the host, one world at a time (e.g. a planner + path follower)."""
 
     name: str
+    wants_obstacles: bool
+    """Optional (default False): when True, `act` also gets `obstacle_pos=` (N, K, 2), every
+    obstacle slot's current centre in every world (moving obstacles where they are this step)."""
 
     def reset(self, worlds: list[World]) -> None:
         """Prepare for these episodes (plan); called once before the first step."""
 
-    def act(self, xy: np.ndarray, yaw: np.ndarray, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+    def act(self, xy: np.ndarray, yaw: np.ndarray, obs: np.ndarray, active: np.ndarray, **world) -> np.ndarray:
         """Actions (N, 2) in [-1, 1]^2 from footprint xy (N, 2), heading (N,), observations (N, O);
-        rows where `active` is False are ignored (their episode has ended)."""
+        rows where `active` is False are ignored (their episode has ended). `world` holds
+        `obstacle_pos` for a controller that `wants_obstacles`, and is empty otherwise."""
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -298,7 +302,8 @@ def rollout_host(env: NavEnv, controller: HostController, keys: jax.Array, goals
                  record: bool = True) -> Episodes:
     """Run a host controller on the worlds of `keys`: the jitted, vmapped env steps all worlds while
     the controller computes each world's action in NumPy. `timing` holds the controller's own time
-    (planning in `reset`, control in `act`), excluding the env."""
+    (planning in `reset`, control in `act`, re-planning included), excluding the env. A controller
+    that `wants_obstacles` also reads every obstacle's current centre each step (moving ones)."""
     first = reset_worlds(env, keys, goals)
     gap, xy, yaw = _host_start(env, first)
     probe = _records(env, first, first, gap, None)
@@ -307,14 +312,16 @@ def rollout_host(env: NavEnv, controller: HostController, keys: jax.Array, goals
     plan_seconds = time.perf_counter() - tick
     state, act_seconds, path = first, 0.0, [np.asarray(xy)]
     active_steps = 0
+    wants_obstacles = bool(getattr(controller, "wants_obstacles", False))
     for _ in range(env.config.max_steps):
         active = np.asarray(state.done) == 0
         if not active.any():
             path.extend([path[-1]] * (env.config.max_steps + 1 - len(path)))
             break
         obs = np.asarray(state.obs)
+        world = {"obstacle_pos": np.asarray(state.pipeline_state.obstacles.pos)} if wants_obstacles else {}
         tick = time.perf_counter()
-        action = np.asarray(controller.act(np.asarray(xy), np.asarray(yaw), obs, active), np.float32)
+        action = np.asarray(controller.act(np.asarray(xy), np.asarray(yaw), obs, active, **world), np.float32)
         act_seconds += time.perf_counter() - tick
         active_steps += int(active.sum())
         state, gap, xy, yaw = _host_step(env, state, jnp.asarray(action), gap)
