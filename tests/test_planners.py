@@ -356,3 +356,158 @@ def test_path_follower_slows_for_large_heading_error():
     assert v_ahead == pytest.approx(0.22) and abs(w_ahead) < 1e-9
     assert v_side < 0.05 and w_side < -1.0  # turn right towards +x
     assert v_back == 0.0 and abs(w_back) > 1.0
+
+
+# ------------------------------------------------ field, re-planning, mazes ----
+
+def dense(path, ds=0.01):
+    """Points every <= ds along a polyline."""
+    path = np.asarray(path, np.float64)
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        k = max(int(np.ceil(np.linalg.norm(b - a) / ds)), 1)
+        out.append(a + (b - a) * np.linspace(0, 1, k + 1)[1:, None])
+    return np.concatenate(out)
+
+
+def test_clearance_field_is_a_lower_bound_and_ignores_parked_slots():
+    from navjax.planners import ClearanceField, in_arena
+
+    world = dict(EASY)
+    parked = dict(half_extent=2.0, kind=np.append(world["kind"], 0), pos=np.vstack([world["pos"], [[100.0, 0.0]]]),
+                  yaw=np.append(world["yaw"], 0.0), size=np.vstack([world["size"], [[1.3, 0.05]]]))
+    assert in_arena(**parked).tolist() == [True, False, True, False]  # EASY's (5, 5) slot is off-arena too
+    points = np.random.default_rng(0).uniform(-2.0, 2.0, (4000, 2))
+    exact = clearance(points, **parked)
+    field = ClearanceField(**parked, resolution=0.1)
+    bound = field(points)
+    assert (bound <= exact + 1e-9).all() and (exact - bound).max() <= 2 * 0.1 * SQRT2 + 1e-9
+    assert np.array_equal(occupancy_grid(**parked, resolution=0.1, inflate=0.1).occupied,
+                          occupancy_grid(**world, resolution=0.1, inflate=0.1).occupied)
+    disc = field.with_discs([[0.0, 1.5]], 0.2)
+    assert disc([0.0, 1.5]) == pytest.approx(-0.2) and field([0.0, 1.5]) > 0
+
+
+def _open_world(config, movers):
+    """A `dynamic`-shaped World: every static slot parked outside the arena, movers at `movers`."""
+    from navjax.evaluate.episodes import World
+    from navjax.world.layout import shape_arrays
+
+    is_box, size = shape_arrays(config.world)
+    moving = np.flatnonzero(config.world.moving)
+    pos = np.stack([100.0 + 3.0 * np.arange(len(is_box)), np.zeros(len(is_box))], axis=1)
+    pos[moving] = movers
+    return World(half_extent=config.world.half_extent, kind=np.where(is_box, 0, 1), pos=pos,
+                 yaw=np.zeros(len(is_box)), size=size.astype(np.float64), start=np.array([-1.5, 0.0]), heading=0.0,
+                 goal=np.array([1.5, 0.0]), robot_radius=config.robot.geometry.radius), moving
+
+
+def test_replanning_rrt_star_detours_around_a_mover_that_steps_onto_its_path():
+    from navjax.env import make_env
+    from navjax.evaluate.baselines import ReplanningRRTStar
+
+    config = make_env("dynamic").config
+    world, moving = _open_world(config, [[0.0, 1.6], [0.8, -1.6], [-0.8, -1.6]])
+    planner = ReplanningRRTStar(config, replan_every=3, rrt_iterations=800, replan_iterations=400, record=True)
+    planner.reset([world])
+    first = planner.plans[0]
+    assert first.success and first.length < 3.1  # nearly straight: nothing in the way yet
+    xy, yaw, active = world.start[None], np.zeros(1), np.ones(1, bool)
+    now = world.pos.copy()
+    now[moving[0]] = (-0.6, 0.0)  # a mover steps onto the path just ahead of the robot
+    for _ in range(3):  # plans 2 and 3 of the episode happen at steps 3 and 6
+        planner.act(xy, yaw, None, active, obstacle_pos=now[None])
+    assert planner.plan_counts[0] == 1
+    planner.act(xy, yaw, None, active, obstacle_pos=now[None])
+    assert planner.plan_counts[0] == 2 and planner.repairs[0] == 1
+    step, path, movers = planner.history[0][-1]
+    assert step == 3 and np.allclose(movers[0], (-0.6, 0.0))
+    gap = np.linalg.norm(dense(path)[:, None] - movers[None], axis=-1) - planner.mover_radius
+    assert gap.min() >= world.robot_radius  # keeps the disc off every mover where it is now
+    assert planner.plans[0] is not first and planner.plans[0].length > first.length
+
+
+def test_replanning_rrt_star_replans_in_dynamic_worlds():
+    from navjax.env import make_env
+    from navjax.evaluate import evaluate
+    from navjax.evaluate.baselines import ReplanningRRTStar
+
+    env = make_env("dynamic")
+    planner = ReplanningRRTStar(env.config, replan_every=4, rrt_iterations=600, replan_iterations=200, record=True)
+    result = evaluate(env, planner, 3, seed=0, spl=False, timing=False, record=False)
+    assert (planner.plan_counts > 1).all() and result.episodes.info["plans"] == planner.plan_counts.sum()
+    radius = env.config.robot.geometry.radius
+    for i, (history, steps) in enumerate(zip(planner.history, result.episodes.steps)):
+        scheduled = list(range(0, int(steps), 4))  # a plan at the start, then one every 4 steps
+        assert set(h[0] for h in history) <= set(scheduled)
+        assert len(history) + planner.replan_failures[i] == len(scheduled)  # each one either found or failed
+        assert not np.allclose(history[0][2], history[-1][2])  # the movers moved between plans
+        for _, path, movers in history:
+            gap = np.linalg.norm(dense(path)[:, None] - movers[None], axis=-1) - planner.mover_radius
+            assert gap.min() >= radius - 1e-9
+    assert result.summary["success_rate"] >= 2 / 3
+
+
+def _maze_route_bound(world_config, start, goal, route):
+    """A lower bound on any start-to-goal path in a tree maze: the path crosses every edge of the
+    unique cell route in order, so its length is at least the sum of the gaps between the start,
+    those edge segments and the goal."""
+    n, cell, h = world_config.maze_cells, world_config.maze_cell, world_config.half_extent
+
+    def cell_of(p):
+        c, r = np.clip(np.floor((np.asarray(p) + h) / cell), 0, n - 1).astype(int)
+        return r * n + c
+
+    cells = [cell_of(start)]
+    while route[cells[-1]] != cells[-1]:
+        cells.append(int(route[cells[-1]]))
+    assert cells[-1] == cell_of(goal)
+    segments = []
+    for a, b in zip(cells[:-1], cells[1:]):
+        (ra, ca), (rb, cb) = divmod(a, n), divmod(b, n)
+        if ra == rb:  # east-west neighbours: a wall line along y
+            x, y0 = -h + max(ca, cb) * cell, -h + ra * cell
+            segments.append(np.array([[x, y0], [x, y0 + cell]]))
+        else:
+            x0, y = -h + ca * cell, -h + max(ra, rb) * cell
+            segments.append(np.array([[x0, y], [x0 + cell, y]]))
+
+    def point_segment(p, s):
+        d = s[1] - s[0]
+        t = np.clip(np.dot(p - s[0], d) / np.dot(d, d), 0, 1)
+        return np.linalg.norm(p - (s[0] + t * d))
+
+    def segment_segment(s, u):  # axis-aligned edges of one grid: touching, or apart at an endpoint
+        return min(min(point_segment(p, u) for p in s), min(point_segment(p, s) for p in u))
+
+    if not segments:
+        return np.linalg.norm(goal - start), cells
+    bound = point_segment(start, segments[0]) + point_segment(goal, segments[-1])
+    bound += sum(segment_segment(s, u) for s, u in zip(segments[:-1], segments[1:]))
+    return max(bound, np.linalg.norm(goal - start)), cells
+
+
+def test_astar_in_a_maze_is_at_least_the_route_bound_and_reaches_the_goal():
+    import dataclasses
+
+    from navjax.env import NavEnv, make_env
+    from navjax.evaluate import evaluate
+    from navjax.evaluate.baselines import PlannerController
+    from navjax.evaluate.episodes import reset_worlds
+    from navjax.world.layout import eval_keys
+
+    base = make_env("maze").config  # a tree maze (no loops): one route, crossed edge by edge
+    env = NavEnv(dataclasses.replace(base, world=dataclasses.replace(base.world, maze_loops=0.0)))
+    episodes = 3
+    planner = PlannerController(env.config, "astar")
+    result = evaluate(env, planner, episodes, seed=0, spl=False, timing=False, record=False)
+    routes = np.asarray(reset_worlds(env, eval_keys(episodes, 0)).pipeline_state.route)
+    assert (np.asarray(result.episodes.outcome) == 1).all()  # Outcome.SUCCESS
+    assert planner.resolution == pytest.approx(0.1)  # 200 x 200 cells over the 20 m maze
+    for i, plan in enumerate(planner.plans):
+        start, goal = result.episodes.start[i], result.episodes.goal[i]
+        bound, cells = _maze_route_bound(env.config.world, start, goal, routes[i])
+        assert len(cells) >= 3  # at least two cells of corridor between start and goal
+        assert plan.success and plan.length >= bound - 1e-6
+        assert result.episodes.path_length[i] >= bound - 0.05
+        assert plan.length <= 1.6 * bound + 2 * env.config.world.maze_cell  # not a wild detour either
