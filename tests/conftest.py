@@ -29,9 +29,11 @@ def pytest_configure(config):
 @pytest.fixture(scope="module")
 def fast_compiles():
     """XLA without most optimisations: for modules that compile many small programs and run
-    each briefly, where compile time dominates."""
-    previous = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", True)
-    yield
-    jax.config.update("jax_disable_most_optimizations", previous)
+    each briefly, where compile time dominates (about a third less compile time, measured on TD3
+    and MJX training chunks). A test that runs long (learning) turns them back on with
+    `most_optimizations_disabled(False)`."""
+    from learner_checks import most_optimizations_disabled
+
+    with most_optimizations_disabled():
+        yield
 

@@ -26,6 +26,28 @@ from navjax.world.layout import eval_keys
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@contextlib.contextmanager
+def most_optimizations_disabled(disabled: bool = True):
+    """XLA without most of its optimisations (`disabled=False`: with all of them) for what compiles
+    inside, in this process and in the subprocesses started inside (through the environment's
+    JAX_DISABLE_MOST_OPTIMIZATIONS), so that both compile the same programs and share the persistent
+    cache. The setting is part of that cache's key."""
+    previous, variable = jax.config.read("jax_disable_most_optimizations"), os.environ.get(_NO_OPT)
+    jax.config.update("jax_disable_most_optimizations", disabled)
+    os.environ[_NO_OPT] = "1" if disabled else "0"
+    try:
+        yield
+    finally:
+        jax.config.update("jax_disable_most_optimizations", previous)
+        if variable is None:
+            os.environ.pop(_NO_OPT, None)
+        else:
+            os.environ[_NO_OPT] = variable
+
+
+_NO_OPT = "JAX_DISABLE_MOST_OPTIMIZATIONS"
+
+
 def metrics_rows(run_dir: Path) -> list[dict]:
     with (run_dir / "metrics.csv").open() as f:
         return list(csv.DictReader(f))
@@ -65,10 +87,14 @@ def random_success(env, episodes: int = 200) -> float:
 
 
 def check_beats_random(train, config, margin: float) -> None:
-    """A short run on `empty` succeeds in at least `margin` more held-out episodes than random actions."""
+    """A short run on `empty` succeeds in at least `margin` more held-out episodes than random actions.
+
+    Compiled with XLA's optimisations whatever the module's setting: the run is long enough for
+    them to pay."""
     env = navjax.make_env("empty")
-    summary = train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
-    random = random_success(env)
+    with most_optimizations_disabled(False):
+        summary = train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
+        random = random_success(env)
     assert summary["success_rate"] >= random + margin, (summary["success_rate"], random)
 
 

@@ -12,7 +12,7 @@ import json
 
 import numpy as np
 import pytest
-from learner_checks import metrics_rows, random_success
+from learner_checks import metrics_rows, most_optimizations_disabled, random_success
 
 import navjax
 from navjax.agents import td3
@@ -20,9 +20,20 @@ from navjax.inference import load_policy
 from navjax.training import RunError, train
 from navjax.training.driver import learned_from_run
 
-PARENT = td3.TD3Config(num_envs=64, total_steps=64 * 1200, warmup_steps=3200, chunk_iterations=400,
+# tests/test_td3.py's learning run (the same compiled programs), held-out success about 1.0.
+PARENT = td3.TD3Config(num_envs=64, total_steps=64 * 400, warmup_steps=3200, chunk_iterations=400,
                        updates_per_step=4, batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64),
                        critic_hidden=(128, 128), normalize_obs=True, exploration_noise=0.2)
+# A child on other worlds of the same task whose first chunk is all warm-up: no update yet.
+CHILD = dataclasses.replace(PARENT, num_envs=32, total_steps=32 * 50, chunk_iterations=50, warmup_steps=1600)
+
+
+@pytest.fixture
+def unoptimized():
+    """The tests' own short runs compile without most of XLA's optimisations (about a third less
+    compile time, the MJX chunk's most of all); the parent's long run keeps them."""
+    with most_optimizations_disabled():
+        yield
 
 
 @pytest.fixture(scope="module")
@@ -33,11 +44,10 @@ def parent(tmp_path_factory):
     return run_dir, summary, env
 
 
-def test_init_from_starts_at_the_parents_level(parent):
+def test_init_from_starts_at_the_parents_level(parent, unoptimized):
     run_dir, parent_summary, env = parent
     learned = learned_from_run(td3.make_agent(env, PARENT), run_dir)
-    # A child on other worlds of the same task whose one chunk is all warm-up: no update yet.
-    child = dataclasses.replace(PARENT, num_envs=32, total_steps=32 * 50, chunk_iterations=50, warmup_steps=1600)
+    child = CHILD  # one chunk, all warm-up
     summary = train(td3.make_agent(env, child), seed=5, init_from=learned, eval_episodes=200, progress=False)
     # (Not exactly equal: the running observation statistics go on updating during warm-up.)
     assert summary["success_rate"] == pytest.approx(parent_summary["success_rate"], abs=0.05)
@@ -45,7 +55,7 @@ def test_init_from_starts_at_the_parents_level(parent):
     assert parent_summary["success_rate"] > max(fresh["success_rate"], random_success(env)) + 0.3
 
 
-def test_init_from_other_network_sizes_is_refused(parent):
+def test_init_from_other_network_sizes_is_refused(parent, unoptimized):
     run_dir, _, env = parent
     learned = learned_from_run(td3.make_agent(env, PARENT), run_dir)
     other = dataclasses.replace(PARENT, critic_hidden=(64, 64), total_steps=64 * 10, chunk_iterations=10)
@@ -54,21 +64,21 @@ def test_init_from_other_network_sizes_is_refused(parent):
     assert "\n" not in str(error.value)
 
 
-def test_kinematic_then_wheels_stage(tmp_path, parent):
+def test_kinematic_then_wheels_stage(tmp_path, parent, unoptimized):
     _, _, kinematic = parent
-    config = dataclasses.replace(PARENT, num_envs=16, total_steps=16 * 20 * 2, chunk_iterations=20,
-                                 warmup_steps=320, updates_per_step=1, batch_size=64, buffer_capacity=4096)
+    # CHILD's chunk (compiled for the test above): two kinematic chunks, the first all warm-up, then one on wheels
+    config = dataclasses.replace(CHILD, total_steps=CHILD.total_steps * 2)
     wheels = navjax.make_env("empty", dynamics="wheels")
-    second = td3.make_agent(wheels, dataclasses.replace(config, total_steps=16 * 20))
+    second = td3.make_agent(wheels, CHILD)
     summary = train(td3.make_agent(kinematic, config), seed=1, run_dir=tmp_path, eval_episodes=16,
                     validation_episodes=16, finetune=second, eval_dynamics=("kinematic", "wheels"), progress=False)
     rows = metrics_rows(tmp_path)
-    assert [int(float(r["env_steps"])) for r in rows] == [320, 640, 960]
+    assert [int(float(r["env_steps"])) for r in rows] == [1600, 3200, 4800]
     # The learner went on updating across the switch: the replay had passed warm-up already.
     assert all(np.isfinite(float(r["critic_loss"])) for r in rows[1:]), rows
     assert summary["dynamics"] == "wheels"
     assert set(summary["by_dynamics"]) == {"wheels", "kinematic"}
-    assert summary["policy_env_steps"] == 960  # the one validation of the wheels stage
+    assert summary["policy_env_steps"] == 4800  # the one validation of the wheels stage
     saved = json.loads((tmp_path / "eval.json").read_text())
     assert saved["by_dynamics"]["kinematic"]["dynamics"] == "kinematic"
     assert load_policy(tmp_path).meta["stage"] == "wheels"

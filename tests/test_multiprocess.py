@@ -40,8 +40,9 @@ def _free_port() -> int:
 def _child_env(devices: int) -> dict:
     env = {k: v for k, v in os.environ.items() if k.lower() not in ("http_proxy", "https_proxy", "all_proxy")}
     flags = [f for f in env.get("XLA_FLAGS", "").split() if "force_host_platform_device_count" not in f]
+    # XLA without most optimisations: the children compile small programs and run them briefly
     env.update(XLA_FLAGS=" ".join(flags + [f"--xla_force_host_platform_device_count={devices}"]),
-               JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
+               JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1", JAX_DISABLE_MOST_OPTIMIZATIONS="1")
     return env
 
 

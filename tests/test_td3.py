@@ -9,6 +9,10 @@ from learner_checks import (check_beats_random, check_checkpoint_round_trip, che
 import navjax
 from navjax.agents import ddpg, offpolicy, td3
 
+# Compiled without most of XLA's optimisations (conftest), as in test_offpolicy.py and test_seeds.py, whose
+# programs of SMALL these tests share; the learning test turns them back on (learner_checks).
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 SMALL = td3.TD3Config(num_envs=32, total_steps=32 * 40 * 4, warmup_steps=640, chunk_iterations=40,
                       batch_size=64, buffer_capacity=8192, actor_hidden=(32, 32), critic_hidden=(32, 32))
 
@@ -25,7 +29,11 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
 @pytest.mark.parametrize("module", [td3, ddpg])
 def test_short_training_beats_random_policy(module):
     base = module.DDPGConfig() if module is ddpg else module.TD3Config()
-    config = dataclasses.replace(base, num_envs=64, total_steps=64 * 1600, warmup_steps=3200, chunk_iterations=400,
+    # Held-out success against random's 0.075 (measured): TD3 after 400 iterations (1,600 updates) 1.0,
+    # 0.965 and 0.99 for seeds 0-2 (tests/test_finetune.py's parent is the same program); DDPG, slower
+    # to learn, 0.15, 0.385, 1.0 and 0.98 after 400, 800, 1,200 and 1,600.
+    iterations = 400 if module is td3 else 1600
+    config = dataclasses.replace(base, num_envs=64, total_steps=64 * iterations, warmup_steps=3200, chunk_iterations=400,
                                  updates_per_step=4, batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64),
                                  critic_hidden=(128, 128), normalize_obs=True, actor_lr=1e-3, critic_lr=1e-3,
                                  exploration_noise=0.2)
@@ -53,7 +61,8 @@ def test_run_dir_of_another_algorithm_is_refused(tmp_path):
                run_dir=run, eval_episodes=0, progress=False)
     before = sorted(p.name for p in (run / "checkpoints").iterdir())
     for extra in ([], ["--resume"]):
-        result = run_cli("td3", "--run-dir", str(run), "--scenario", "empty", *extra, new_process=True)
+        # one in this process, the resume in a real interpreter
+        result = run_cli("td3", "--run-dir", str(run), "--scenario", "empty", *extra, new_process=bool(extra))
         assert result.returncode == 2
         assert "holds a 'ddpg' run, not 'td3'" in result.stderr.strip().splitlines()[-1]
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == before
