@@ -86,7 +86,8 @@ def epsilon(config: DQNConfig, updates: jax.Array) -> jax.Array:
     return config.epsilon_start + (config.epsilon_final - config.epsilon_start) * progress
 
 
-def make_learner(config: DQNConfig, obs_size: int, action_size: int, actions: np.ndarray) -> Learner:
+def make_learner(config: DQNConfig, obs_size: int, action_size: int, actions: np.ndarray, observation=None) -> Learner:
+    """`observation`: the env's `ObservationLayout`, where `encoder="cnn"` finds its image."""
     actions = np.asarray(actions, np.float32)
     if actions.ndim != 2 or actions.shape[1] != action_size or len(actions) < 2:
         raise ValueError(f"discrete actions of shape {actions.shape}; need (K >= 2, {action_size}) env actions")
@@ -94,7 +95,8 @@ def make_learner(config: DQNConfig, obs_size: int, action_size: int, actions: np
     network = NetworkSpec(kind="discrete_q_mlp", hidden=tuple(config.critic_hidden), observation_size=obs_size,
                           action_size=action_size, normalize_obs=config.normalize_obs,
                           options=tuple(sorted({"actions": table, "dueling": config.dueling,
-                                                **({"cells": config.cells} if config.cells else {})}.items())))
+                                                **({"cells": config.cells} if config.cells else {}),
+                                                **dict(offpolicy.network_options(config, observation))}.items())))
     q_net = build_module(network)
     tx = config.make_optimizer(config.critic_lr, config.total_updates)
     num_actions = len(table)

@@ -1,7 +1,16 @@
-"""Flax MLPs for actors and critics."""
+"""Flax MLPs for actors and critics, and the CNN encoder any of them can put in front.
+
+Every network here takes the flat observation vector. With `encoder` (a `CNNEncoder`, set from a
+learner's `encoder="cnn"` through `navjax.agents.policy.encoder_options`) the image slice the
+observation layout names (the `grid40` occupancy grid) goes through `GridEncoder` first: strided
+convolutions, then a dense layer, whose features are concatenated with the vector's other
+entries and fed to the same MLP as before. Without it a network's parameters are what they always
+were, so older checkpoints load unchanged.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Sequence
 
 import flax.linen as nn
@@ -25,15 +34,64 @@ class MLP(nn.Module):
         return x
 
 
+@dataclasses.dataclass(frozen=True)
+class CNNEncoder:
+    """Where the image lies in the observation vector and the conv net that reads it."""
+
+    grid: tuple[int, int, int, int]
+    """(start, height, width, channels) of the image, stored row-major (H, W, C) from `start`
+    (`ObservationLayout.grid`)."""
+    channels: tuple[int, ...] = (16, 32, 32)
+    """Output channels of the 3 x 3, stride-2 convolutions (ReLU after each): 40 x 40 -> 20 -> 10 -> 5."""
+    features: int = 128
+    """Width of the dense layer (ReLU) after the flattened convolutions."""
+
+
+class GridEncoder(nn.Module):
+    """Flat observation (..., O) -> (..., features + O - H*W*C): the image slice through the conv
+    net and a dense layer, then the observation's entries before and after the image."""
+
+    config: CNNEncoder
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        start, height, width, channels = self.config.grid
+        stop = start + height * width * channels
+        lead = obs.shape[:-1]
+        x = obs[..., start:stop].reshape((-1, height, width, channels))
+        for width_out in self.config.channels:
+            x = nn.relu(nn.Conv(width_out, (3, 3), strides=(2, 2), padding="SAME")(x))
+        x = nn.relu(nn.Dense(self.config.features)(x.reshape((x.shape[0], -1))))
+        return jnp.concatenate([x.reshape(lead + (self.config.features,)), obs[..., :start], obs[..., stop:]], axis=-1)
+
+
+def encode(encoder: CNNEncoder | None, obs: jax.Array) -> jax.Array:
+    """`obs` through a `GridEncoder` (created in the calling module's compact scope), or unchanged."""
+    return obs if encoder is None else GridEncoder(encoder)(obs)
+
+
 class DeterministicActor(nn.Module):
     """obs -> action in [-1, 1]^A (TD3, DDPG)."""
 
     hidden: Sequence[int]
     action_size: int
+    encoder: CNNEncoder | None = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        return jnp.tanh(MLP((*self.hidden, self.action_size))(obs))
+        return jnp.tanh(MLP((*self.hidden, self.action_size))(encode(self.encoder, obs)))
+
+
+class EncodedQ(nn.Module):
+    """One critic with its own encoder: Q(encode(obs), action)."""
+
+    features: Sequence[int]
+    layer_norm: bool
+    encoder: CNNEncoder
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        return MLP(self.features, self.layer_norm)(jnp.concatenate([encode(self.encoder, obs), action], axis=-1))
 
 
 class QEnsemble(nn.Module):
@@ -42,9 +100,15 @@ class QEnsemble(nn.Module):
     hidden: Sequence[int]
     num_critics: int = 2
     layer_norm: bool = False
+    encoder: CNNEncoder | None = None
+    """Each critic gets its own encoder (none is shared with the actor)."""
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        if self.encoder is not None:
+            q = nn.vmap(EncodedQ, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
+                        out_axes=0, axis_size=self.num_critics)((*self.hidden, 1), self.layer_norm, self.encoder)
+            return q(obs, action)[..., 0]
         q = nn.vmap(
             MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
             out_axes=0, axis_size=self.num_critics,
@@ -60,7 +124,7 @@ class TanhGaussianActor(nn.Module):
     """obs -> (mean, log_std) of a diagonal Gaussian over pre-squash actions u; action = tanh(u).
 
     Used by SAC and PPO. Its only submodule is `MLP((*hidden, 2 * action_size))` (so its params
-    are `{'params': {'MLP_0': <that MLP's params>}}`); the first `action_size` outputs are the
+    are `{'params': {'MLP_0': <that MLP's params>}}`; with an `encoder`, `GridEncoder_0` beside it); the first `action_size` outputs are the
     mean, the last `action_size` are squashed into `[log_std_min, log_std_max]` with a tanh
     (bounded log-std, smooth gradients). The deterministic action is `tanh(mean)`, which is what
     inference runs (policy meta `{'kind': 'tanh_gaussian_mlp', 'hidden': [...], ...}`).
@@ -70,10 +134,11 @@ class TanhGaussianActor(nn.Module):
     action_size: int
     log_std_min: float = LOG_STD_MIN
     log_std_max: float = LOG_STD_MAX
+    encoder: CNNEncoder | None = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
-        out = MLP((*self.hidden, 2 * self.action_size))(obs)
+        out = MLP((*self.hidden, 2 * self.action_size))(encode(self.encoder, obs))
         mean, raw = jnp.split(out, 2, axis=-1)
         log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (jnp.tanh(raw) + 1.0)
         return mean, log_std
@@ -87,10 +152,11 @@ class ValueMLP(nn.Module):
     """obs -> V(obs), a scalar per observation (PPO's critic)."""
 
     hidden: Sequence[int]
+    encoder: CNNEncoder | None = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        return MLP((*self.hidden, 1))(obs)[..., 0]
+        return MLP((*self.hidden, 1))(encode(self.encoder, obs))[..., 0]
 
 
 class QNetwork(nn.Module):
@@ -107,10 +173,12 @@ class QNetwork(nn.Module):
     dueling: bool = False
     actions: tuple[tuple[float, ...], ...] = ()
     cells: int = 0
+    encoder: CNNEncoder | None = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
         hidden = tuple(self.hidden)
+        obs = encode(self.encoder, obs)
         if self.cells:
             index = jnp.clip(obs[..., 0].astype(jnp.int32), 0, self.cells - 1)
             if not hidden:  # a linear Q-function of the one-hot code: one row per cell, starting at 0

@@ -33,7 +33,7 @@ from navjax.agents import replay
 from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, leading_axis_is_worlds,
                                 reduce_chunk, replicated)
 from navjax.agents.losses import make_optimizer
-from navjax.agents.policy import NetworkSpec, PolicyBundle, layouts_of
+from navjax.agents.policy import NetworkSpec, ObservationLayout, PolicyBundle, encoder_options, layouts_of
 from navjax.agents.replay import Transition
 
 
@@ -83,6 +83,15 @@ class OffPolicyConfig:
     """Importance-weight exponent at the start; it rises linearly to 1 over the run."""
     chunk_iterations: int = 100
     """Iterations per compiled chunk, between host-side logging and checkpoints."""
+    encoder: str = "mlp"
+    """`mlp`: every network reads the flat observation. `cnn`: the occupancy grid of
+    `--env observation_kind=grid40` goes through a small CNN first (3 x 3 stride-2 convolutions,
+    a dense layer; `navjax.agents.networks.GridEncoder`), in the policy and in every critic or
+    value network, each with its own encoder."""
+    encoder_channels: tuple[int, ...] = (16, 32, 32)
+    """Output channels of the CNN's convolutions (one per layer); `encoder=cnn` only."""
+    encoder_features: int = 128
+    """Width of the CNN's dense layer; `encoder=cnn` only."""
 
     @property
     def iterations(self) -> int:
@@ -97,6 +106,11 @@ class OffPolicyConfig:
         """This config's optimizer at `learning_rate`, decaying over `decay_steps` updates."""
         return make_optimizer(self.optimizer, learning_rate, self.weight_decay, self.max_grad_norm,
                               self.lr_final_fraction, decay_steps)
+
+
+def network_options(config: OffPolicyConfig, observation: ObservationLayout | None) -> tuple[tuple[str, Any], ...]:
+    """NetworkSpec options of the config's encoder for an env with this observation layout."""
+    return encoder_options(config.encoder, observation, config.encoder_channels, config.encoder_features)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,7 +136,8 @@ class Learner(NamedTuple):
     reset_exploration: Callable[[Any, jax.Array], Any]
     """(exploration state, done mask (N,)) -> exploration state."""
     network: NetworkSpec
-    """The policy network (a registered kind, `navjax.agents.policy`)."""
+    """The policy network (a registered kind, `navjax.agents.policy`); its options carry the
+    encoder, which the learner's other networks share (`encoder_of`)."""
     policy_params: Callable[[Any], Any]
     """learner state -> the params of `network`."""
     discrete_actions: Any = None
@@ -213,8 +228,8 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
         raise ValueError(f"warmup-steps={config.warmup_steps} exceeds buffer-capacity={config.buffer_capacity}: "
                          f"warm-up would never end")
     vec = as_vec_env(env, config.num_envs)
-    learner = make_learner(config, vec.observation_size, vec.action_size)
     observation_layout, action_layout = layouts_of(vec)
+    learner = make_learner(config, vec.observation_size, vec.action_size, observation=observation_layout)
     cfg = config
 
     def init(key: jax.Array) -> TrainState:

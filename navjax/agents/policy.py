@@ -7,8 +7,9 @@ evaluator plays it, `navjax.inference` loads it and `jax.export` exports it; all
 
 A network kind is registered once, in `POLICY_KINDS`: how to build its module from a
 `NetworkSpec` and how to read the deterministic action from that module's output. The learners
-build their actor through `build_module(spec)`, so a new kind (a CNN encoder, a discrete argmax
-head) is added here and nowhere else.
+build their actor through `build_module(spec)`, so a new kind (a discrete argmax head) is added
+here and nowhere else. Any kind can read an image slice of the observation through a CNN encoder
+(`encoder_options`, `encoder_of`: options of the spec, so they travel with checkpoints).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ import jax.numpy as jnp
 from flax import struct
 
 from navjax.agents import normalizer as norm_lib
-from navjax.agents.networks import LOG_STD_MAX, LOG_STD_MIN, DeterministicActor, QNetwork, TanhGaussianActor
+from navjax.agents.networks import (LOG_STD_MAX, LOG_STD_MIN, CNNEncoder, DeterministicActor, QNetwork,
+                                    TanhGaussianActor)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,23 +69,57 @@ class PolicyKind(NamedTuple):
     """(module, params, normalised obs (N, O)) -> deterministic action (N, A)."""
 
 
+ENCODERS = ("mlp", "cnn")
+"""What a network reads the observation with: `mlp` the whole flat vector; `cnn` the image slice
+of the observation layout (the `grid40` occupancy grid) through `networks.GridEncoder` first."""
+
+
+def encoder_options(encoder: str, observation: "ObservationLayout | None", channels: tuple[int, ...] = (16, 32, 32),
+                    features: int = 128) -> tuple[tuple[str, Any], ...]:
+    """NetworkSpec options of a learner's `encoder` setting; the image's place and shape come from the
+    env's observation layout (`layouts_of`), never from the caller. One-line ValueError for an
+    unknown encoder or an observation without an image."""
+    if encoder not in ENCODERS:
+        raise ValueError(f"encoder={encoder!r}; allowed: {', '.join(map(repr, ENCODERS))}")
+    if encoder == "mlp":
+        return ()
+    if observation is None or observation.grid is None:
+        raise ValueError("encoder='cnn' needs an observation with an occupancy grid (e.g. --env observation_kind=grid40); "
+                         "this env's has none")
+    channels = tuple(int(c) for c in channels)
+    if not channels or min(channels) < 1 or features < 1:
+        raise ValueError(f"encoder-channels={list(channels)}, encoder-features={features}; need at least one "
+                         f"conv layer, every width >= 1")
+    return (("conv_channels", channels), ("conv_features", int(features)), ("encoder", "cnn"),
+            ("grid", tuple(int(g) for g in observation.grid)))
+
+
+def encoder_of(spec: "NetworkSpec") -> CNNEncoder | None:
+    """The CNN encoder a spec's options describe (None: the MLP reads the vector); the learners build
+    their critics with it too, so every network of a learner reads the observation the same way."""
+    if spec.option("encoder", "mlp") != "cnn":
+        return None
+    return CNNEncoder(grid=tuple(spec.option("grid")), channels=tuple(spec.option("conv_channels", (16, 32, 32))),
+                      features=int(spec.option("conv_features", 128)))
+
+
 POLICY_KINDS: dict[str, PolicyKind] = {
     # TD3 / DDPG: tanh(MLP(obs)).
     "deterministic_tanh_mlp": PolicyKind(
-        build=lambda s: DeterministicActor(hidden=s.hidden, action_size=s.action_size),
+        build=lambda s: DeterministicActor(hidden=s.hidden, action_size=s.action_size, encoder=encoder_of(s)),
         act=lambda module, params, obs: module.apply(params, obs)),
     # SAC / PPO: a tanh-squashed Gaussian; the deterministic action is tanh(mean).
     "tanh_gaussian_mlp": PolicyKind(
         build=lambda s: TanhGaussianActor(hidden=s.hidden, action_size=s.action_size,
                                           log_std_min=s.option("log_std_min", LOG_STD_MIN),
-                                          log_std_max=s.option("log_std_max", LOG_STD_MAX)),
+                                          log_std_max=s.option("log_std_max", LOG_STD_MAX), encoder=encoder_of(s)),
         act=lambda module, params, obs: module.deterministic(params, obs)),
     # DQN: Q-values for a table of env actions (option `actions`, K rows of action_size); the
     # policy plays the row of the largest Q-value.
     "discrete_q_mlp": PolicyKind(
         build=lambda s: QNetwork(hidden=s.hidden, num_actions=len(s.option("actions")),
                                  dueling=bool(s.option("dueling", False)), actions=s.option("actions"),
-                                 cells=int(s.option("cells", 0))),
+                                 cells=int(s.option("cells", 0)), encoder=encoder_of(s)),
         act=lambda module, params, obs: module.greedy(params, obs)),
 }
 
@@ -116,10 +152,16 @@ class ObservationLayout:
     scaling: str = ""
     lidar_fov: float | None = None
     lidar_range_max: float | None = None
+    grid: tuple[int, int, int, int] | None = None
+    """(start, height, width, channels) of an image inside the vector, stored row-major (H, W, C):
+    the occupancy grid of `observation_kind="grid40"`, which a CNN encoder reads."""
 
     def to_json(self) -> dict:
-        return {"size": self.size, **{name: [a, b] if b - a > 1 else a for name, a, b in self.slices},
-                "scaling": self.scaling, "lidar_fov": self.lidar_fov, "lidar_range_max": self.lidar_range_max}
+        out = {"size": self.size, **{name: [a, b] if b - a > 1 else a for name, a, b in self.slices},
+               "scaling": self.scaling, "lidar_fov": self.lidar_fov, "lidar_range_max": self.lidar_range_max}
+        if self.grid is not None:
+            out["grid"] = list(self.grid)
+        return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,16 +188,25 @@ def layouts_of(env: Any) -> tuple[ObservationLayout, ActionLayout]:
     config = getattr(inner, "config", None)
     lidar = getattr(config, "lidar", None)
     obs_size, action_size = int(env.observation_size), int(env.action_size)
-    if lidar is None or lidar.num_rays + 4 != obs_size:
+    if lidar is None or getattr(config, "observation_size", None) != obs_size:
         return ObservationLayout(obs_size), ActionLayout(action_size)
-    rays, robot = lidar.num_rays, config.robot
-    observation = ObservationLayout(
-        size=obs_size,
-        slices=(("lidar", 0, rays), ("goal_distance", rays, rays + 1), ("heading_error", rays + 1, rays + 2),
-                ("previous_v", rays + 2, rays + 3), ("previous_omega", rays + 3, rays + 4)),
-        scaling="lidar / range_max, goal distance / arena diagonal (clipped to 1), heading error / pi, "
-                "previous v / v_max, previous omega / omega_max",
-        lidar_fov=float(lidar.fov), lidar_range_max=float(lidar.range_max))
+    robot, lead = config.robot, obs_size - 4
+    features = (("goal_distance", lead, lead + 1), ("heading_error", lead + 1, lead + 2),
+                ("previous_v", lead + 2, lead + 3), ("previous_omega", lead + 3, lead + 4))
+    scaling = ("goal distance / arena diagonal (clipped to 1), heading error / pi, previous v / v_max, "
+               "previous omega / omega_max")
+    if getattr(config, "observation_kind", "lidar") == "grid40":
+        cells = config.occupancy.cells
+        observation = ObservationLayout(
+            size=obs_size, slices=(("occupancy_grid", 0, lead),) + features,
+            scaling=f"occupancy grid {cells} x {cells} x 3 (x ahead, y left, channel; row-major): occupancy "
+                    f"probability, cell distance / half diagonal, cell angle / pi (navjax.sensors.occupancy); "
+                    + scaling,
+            lidar_fov=float(lidar.fov), lidar_range_max=float(lidar.range_max), grid=(0, cells, cells, 3))
+    else:
+        observation = ObservationLayout(
+            size=obs_size, slices=(("lidar", 0, lead),) + features, scaling="lidar / range_max, " + scaling,
+            lidar_fov=float(lidar.fov), lidar_range_max=float(lidar.range_max))
     action = ActionLayout(size=action_size, names=("v", "omega"), low=(robot.v_min, -robot.omega_max),
                           high=(robot.v_max, robot.omega_max))
     return observation, action
@@ -203,16 +254,18 @@ def layouts_from_json(observation: dict | None, action: dict | None, network: Ne
                       ) -> tuple[ObservationLayout, ActionLayout]:
     """Inverse of the layouts' `to_json` (for bundles restored from a checkpoint)."""
     observation = observation or {}
-    reserved = {"size", "scaling", "lidar_fov", "lidar_range_max"}
+    reserved = {"size", "scaling", "lidar_fov", "lidar_range_max", "grid"}
     slices = []
     for name, where in observation.items():
         if name in reserved:
             continue
         start, stop = (where[0], where[1]) if isinstance(where, list) else (where, where + 1)
         slices.append((name, int(start), int(stop)))
+    grid = observation.get("grid")
     obs = ObservationLayout(size=network.observation_size, slices=tuple(sorted(slices, key=lambda s: s[1])),
                             scaling=observation.get("scaling", ""), lidar_fov=observation.get("lidar_fov"),
-                            lidar_range_max=observation.get("lidar_range_max"))
+                            lidar_range_max=observation.get("lidar_range_max"),
+                            grid=None if grid is None else tuple(int(g) for g in grid))
     action = action or {}
     names = tuple(k for k, v in action.items() if isinstance(v, dict))
     act = ActionLayout(size=network.action_size, names=names,

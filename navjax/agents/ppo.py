@@ -38,7 +38,7 @@ from navjax.agents import normalizer as norm_lib
 from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, leading_axis_is_worlds,
                                 reduce_chunk, replicated)
 from navjax.agents.networks import ValueMLP
-from navjax.agents.policy import NetworkSpec, PolicyBundle, build_module, layouts_of
+from navjax.agents.policy import NetworkSpec, PolicyBundle, build_module, encoder_of, encoder_options, layouts_of
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,6 +84,15 @@ class PPOConfig:
     """Scale of the policy's initial output-layer weights."""
     chunk_iterations: int = 10
     """PPO iterations per compiled chunk, between host-side logging and checkpoints."""
+    encoder: str = "mlp"
+    """`mlp`: every network reads the flat observation. `cnn`: the occupancy grid of
+    `--env observation_kind=grid40` goes through a small CNN first (3 x 3 stride-2 convolutions,
+    a dense layer; `navjax.agents.networks.GridEncoder`), in the policy and in every critic or
+    value network, each with its own encoder."""
+    encoder_channels: tuple[int, ...] = (16, 32, 32)
+    """Output channels of the CNN's convolutions (one per layer); `encoder=cnn` only."""
+    encoder_features: int = 128
+    """Width of the CNN's dense layer; `encoder=cnn` only."""
 
     @property
     def steps_per_iteration(self) -> int:
@@ -134,10 +143,13 @@ def gae(rewards: jax.Array, values: jax.Array, next_values: jax.Array, terminati
 # ------------------------------------------------------------------------------------------ networks
 
 
-def policy_network(config: PPOConfig, obs_size: int, action_size: int) -> NetworkSpec:
+def policy_network(config: PPOConfig, obs_size: int, action_size: int, observation=None) -> NetworkSpec:
+    """`observation`: the env's `ObservationLayout`, where `encoder="cnn"` finds its image."""
+    encoder = encoder_options(config.encoder, observation, config.encoder_channels, config.encoder_features)
     return NetworkSpec(kind="tanh_gaussian_mlp", hidden=tuple(config.policy_hidden), observation_size=obs_size,
                        action_size=action_size, normalize_obs=config.normalize_obs,
-                       options=(("log_std_max", config.log_std_max), ("log_std_min", config.log_std_min)))
+                       options=tuple(sorted((("log_std_max", config.log_std_max), ("log_std_min", config.log_std_min))
+                                            + encoder)))
 
 
 def scale_last_layer(params, scale: float):
@@ -239,11 +251,11 @@ def make_agent(env: Env, config: PPOConfig = PPOConfig(), name: str = "ppo") -> 
         raise ValueError(f"num-envs * unroll-length = {cfg.steps_per_iteration} does not divide into "
                          f"num-minibatches={cfg.num_minibatches}")
     vec = as_vec_env(env, cfg.num_envs)
-    network = policy_network(cfg, vec.observation_size, vec.action_size)
-    actor, critic = build_module(network), ValueMLP(hidden=cfg.value_hidden)
+    observation_layout, action_layout = layouts_of(vec)
+    network = policy_network(cfg, vec.observation_size, vec.action_size, observation_layout)
+    actor, critic = build_module(network), ValueMLP(hidden=cfg.value_hidden, encoder=encoder_of(network))
     adam = optax.adam(cfg.learning_rate, eps=1e-5)
     tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), adam) if cfg.max_grad_norm > 0 else adam
-    observation_layout, action_layout = layouts_of(vec)
 
     def init(key: jax.Array) -> PPOState:
         actor_key, critic_key, env_key, key = jax.random.split(key, 4)

@@ -29,7 +29,7 @@ from navjax.agents.base import Agent
 from navjax.agents.losses import polyak, regression
 from navjax.agents.networks import QEnsemble
 from navjax.agents.offpolicy import ActorCriticConfig, Learner
-from navjax.agents.policy import NetworkSpec, build_module
+from navjax.agents.policy import NetworkSpec, build_module, encoder_of
 from navjax.agents.replay import Transition
 
 
@@ -84,12 +84,14 @@ class SACState:
     updates: jax.Array
 
 
-def make_learner(config: SACConfig, obs_size: int, action_size: int) -> Learner:
+def make_learner(config: SACConfig, obs_size: int, action_size: int, observation=None) -> Learner:
+    """`observation`: the env's `ObservationLayout`, where `encoder="cnn"` finds its image."""
     network = NetworkSpec(kind="tanh_gaussian_mlp", hidden=tuple(config.actor_hidden), observation_size=obs_size,
-                          action_size=action_size, normalize_obs=config.normalize_obs)
+                          action_size=action_size, normalize_obs=config.normalize_obs,
+                          options=offpolicy.network_options(config, observation))
     actor = build_module(network)
     critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics,
-                       layer_norm=config.critic_layer_norm)
+                       layer_norm=config.critic_layer_norm, encoder=encoder_of(network))
     updates = config.total_updates
     actor_tx = config.make_optimizer(config.actor_lr, updates)
     critic_tx = config.make_optimizer(config.critic_lr, updates)

@@ -26,7 +26,7 @@ from navjax.agents.base import Agent
 from navjax.agents.losses import polyak, regression
 from navjax.agents.networks import QEnsemble
 from navjax.agents.offpolicy import ActorCriticConfig, Learner
-from navjax.agents.policy import NetworkSpec, build_module
+from navjax.agents.policy import NetworkSpec, build_module, encoder_of
 from navjax.agents.replay import Transition
 
 
@@ -85,12 +85,14 @@ def smoothed_target_action(target_action: jax.Array, key: jax.Array, config: TD3
     return jnp.clip(target_action + smoothing, -1.0, 1.0)
 
 
-def make_learner(config: TD3Config, obs_size: int, action_size: int) -> Learner:
+def make_learner(config: TD3Config, obs_size: int, action_size: int, observation=None) -> Learner:
+    """`observation`: the env's `ObservationLayout`, where `encoder="cnn"` finds its image."""
     network = NetworkSpec(kind="deterministic_tanh_mlp", hidden=tuple(config.actor_hidden),
-                          observation_size=obs_size, action_size=action_size, normalize_obs=config.normalize_obs)
+                          observation_size=obs_size, action_size=action_size, normalize_obs=config.normalize_obs,
+                          options=offpolicy.network_options(config, observation))
     actor = build_module(network)
     critic = QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics,
-                       layer_norm=config.critic_layer_norm)
+                       layer_norm=config.critic_layer_norm, encoder=encoder_of(network))
     updates = config.total_updates
     actor_tx = config.make_optimizer(config.actor_lr, updates // config.policy_delay)
     critic_tx = config.make_optimizer(config.critic_lr, updates)
