@@ -4,6 +4,7 @@ a rollout's loss or a gradient."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import navjax
 from navjax.agents import ppo, td3
@@ -11,6 +12,9 @@ from navjax.env import NavEnv
 from navjax.training.logbook import chunk_rows
 from navjax.training.program import Program
 from navjax.wrappers import VecEnv
+
+# Short runs, compiled without most of XLA's optimisations (conftest).
+pytestmark = pytest.mark.usefixtures("fast_compiles")
 
 POISON_STEP = 3
 

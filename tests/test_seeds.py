@@ -18,6 +18,10 @@ from navjax.training import train
 from navjax.training.program import Program
 from navjax.training.summary import mean_interval
 
+# Compiled without most of XLA's optimisations (conftest), as in test_td3.py and test_offpolicy.py,
+# whose programs of SMALL these tests share.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 SMALL = td3.TD3Config(num_envs=32, total_steps=32 * 40 * 4, warmup_steps=640, chunk_iterations=40,
                       batch_size=64, buffer_capacity=8192, actor_hidden=(32, 32), critic_hidden=(32, 32))
 
