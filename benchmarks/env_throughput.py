@@ -25,12 +25,20 @@ Times are the median of `--repeats` runs. Example:
 
     python benchmarks/env_throughput.py --worlds 64 1024 --dynamics kinematic --json out.json
     python benchmarks/env_throughput.py --worlds 1024 --dynamics wheels --devices 2   # worlds over both cores
+
+`--observation-kinds lidar grid40` measures navjax alone (no native baselines) once per
+observation kind (`EnvConfig.observation_kind`): the lidar observation against paper 000's
+occupancy grid (`navjax.sensors.occupancy`), e.g.
+
+    python benchmarks/env_throughput.py --worlds 512 --dynamics kinematic --observation-kinds lidar grid40 \
+        --json benchmarks/env_throughput_grid40.json
 """
 
 from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import dataclasses
 import json
 import math
 import os
@@ -297,6 +305,39 @@ def python_loop_rate(config: EnvConfig, layouts: dict, steps: int, repeats: int,
             "episodes_started": env.next_layout}
 
 
+# -- observation kinds ------------------------------------------------------------------------
+
+def observation_rates(args) -> dict:
+    """navjax steps/s for each dynamics x world count x observation kind (no native baselines)."""
+    rows = []
+    print(f"{'worlds':>7} {'dynamics':>9} {'observation':>12} {'obs size':>9} {'navjax/s':>10} {'vs lidar':>9} "
+          f"{'compile s':>9}", flush=True)
+    for dynamics in args.dynamics:
+        for n in args.worlds:
+            base = None
+            for kind in args.observation_kinds:
+                env = navjax.make_env(args.scenario, dynamics=dynamics, observation_kind=kind)
+                vec = navjax.VecEnv(env, n)
+                steps = args.steps or auto_steps(dynamics, n)
+                state = jax.jit(vec.reset)(jax.random.PRNGKey(args.seed))
+                compiled, compile_s = compile_navjax(vec, state, steps)
+                rate = navjax_rate(compiled, state, n, steps, args.repeats, args.seed)
+                base = rate["steps_per_s"] if kind == "lidar" else base
+                row = {"worlds": n, "dynamics": dynamics, "observation_kind": kind, "steps": steps,
+                       "observation_size": env.observation_size, "navjax_steps_per_s": rate["steps_per_s"],
+                       "relative_to_lidar": rate["steps_per_s"] / base if base else None,
+                       "compile_s": compile_s, "navjax": rate}
+                rows.append(row)
+                rel = f"{row['relative_to_lidar']:>9.2f}" if base else f"{'-':>9}"
+                print(f"{n:>7} {dynamics:>9} {kind:>12} {env.observation_size:>9} {rate['steps_per_s']:>10.0f} {rel} "
+                      f"{compile_s:>9.1f}", flush=True)
+    return {"scenario": args.scenario, "repeats": args.repeats, "navjax_devices": jax.device_count(),
+            "unit": "control steps (worlds x steps) per second",
+            "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "jax": jax.__version__,
+                        "jax_backend": jax.default_backend()},
+            "occupancy": dataclasses.asdict(navjax.configure(args.scenario).occupancy), "results": rows}
+
+
 # -- driver -----------------------------------------------------------------------------------
 
 def _row(row: dict) -> str:
@@ -324,12 +365,20 @@ def main(argv=None) -> dict:
     parser.add_argument("--devices", type=int, default=1,
                         help="host devices the navjax worlds are split over (XLA_FLAGS="
                              "--xla_force_host_platform_device_count; 2 = one per core of this machine)")
+    parser.add_argument("--observation-kinds", nargs="+", choices=["lidar", "grid40"], default=None,
+                        help="measure navjax alone, once per observation kind (no native baselines)")
     args = parser.parse_args(argv)
     if jax.device_count() != args.devices:
         if os.environ.get("NAVJAX_BENCH_CHILD"):
             raise SystemExit(f"--devices={args.devices}, but jax sees {jax.device_count()} devices")
         env = child_env(args.devices, NAVJAX_BENCH_CHILD="1")
         os.execve(sys.executable, [sys.executable, __file__, *(sys.argv[1:] if argv is None else argv)], env)
+    if args.observation_kinds:
+        report = observation_rates(args)
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(report, f, indent=2)
+        return report
 
     results, native_step = [], {}
     print(f"{'worlds':>7} {'dynamics':>9} {'navjax/s':>10} {'fair/s':>10} {'allsub/s':>10} {'python/s':>10} "
