@@ -6,6 +6,7 @@ import json
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from learner_checks import (check_beats_random, check_checkpoint_round_trip, check_resume_is_exact,
                             check_trains_on_brax_env, error_lines, metrics_rows, run_cli)
 
@@ -13,6 +14,9 @@ import navjax
 from navjax import checkpoint as ckpt
 from navjax.agents import ppo
 from navjax.inference import load_policy
+
+# Compiled without most of XLA's optimisations (conftest); the learning test turns them back on.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
 
 SMALL = ppo.PPOConfig(num_envs=32, unroll_length=8, total_steps=32 * 8 * 4 * 4, chunk_iterations=4,
                       num_minibatches=4, update_epochs=2, policy_hidden=(16, 16), value_hidden=(16, 16))
