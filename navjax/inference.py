@@ -113,7 +113,8 @@ class Policy:
         return self.bundle.act(obs)
 
     def __repr__(self) -> str:
-        return (f"Policy({self.algorithm}, {self.network.kind} {list(self.network.hidden)}, "
+        encoder = " after a cnn encoder" if self.network.option("encoder") == "cnn" else ""
+        return (f"Policy({self.algorithm}, {self.network.kind} {list(self.network.hidden)}{encoder}, "
                 f"obs {self.observation_size} -> action {self.action_size}, step {self.step}, {self.source})")
 
 

@@ -233,7 +233,7 @@ def test_cnn_policy_survives_checkpoint_inference_and_export(tmp_path):
     ckpt.save(ckpt.manager(tmp_path / "run"), 3, {"x": jnp.zeros(2)}, bundle, meta)
     policy = load_policy(tmp_path / "run")
     assert policy.network == learner.network  # options (grid, channels) round-trip exactly
-    assert policy.bundle.observation.grid == (0, 40, 40, 3)
+    assert policy.bundle.observation.grid == (0, 40, 40, 3) and "cnn encoder" in repr(policy)
     obs = rng.uniform(0, 1, (7, 4804)).astype(np.float32)
     actions = np.asarray(bundle.act(jnp.asarray(obs)))
     assert actions.shape == (7, 2) and np.abs(actions).max() > 1e-3
