@@ -24,6 +24,9 @@ from navjax.robot.model import RobotModelError, default_mjcf, geometry
 
 RADIUS, SEPARATION = 0.05, 0.30
 
+# The MJX run compiles without most of XLA's optimisations (conftest): it runs 15 steps.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 
 def _edited_robot(tmp_path, edit) -> str:
     tree = ET.parse(default_mjcf())

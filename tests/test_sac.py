@@ -8,6 +8,7 @@ import shutil
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from learner_checks import (assert_same_rows, check_beats_random, check_checkpoint_round_trip,
                             check_trains_on_brax_env, metrics_rows, run_cli)
 
@@ -16,6 +17,9 @@ from navjax import checkpoint as ckpt
 from navjax.agents import distributions as dist
 from navjax.agents import sac
 from navjax.agents.networks import TanhGaussianActor
+
+# Compiled without most of XLA's optimisations (conftest); the learning test turns them back on.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
 
 SMALL = sac.SACConfig(num_envs=32, total_steps=32 * 40 * 4, warmup_steps=640, chunk_iterations=40, batch_size=64,
                       buffer_capacity=8192, actor_hidden=(32, 32), critic_hidden=(32, 32))
@@ -99,9 +103,10 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
 
 
 def test_short_training_beats_random_policy():
-    # SAC needs more gradient steps than TD3's test gives it (alpha starts at 0.1 and takes ~2k
-    # updates to come down): two updates of 256 per step of 64 worlds.
-    config = dataclasses.replace(sac.SACConfig(), num_envs=64, total_steps=64 * 2400, warmup_steps=3200,
+    # SAC needs more gradient steps than TD3's test gives it (alpha starts at 0.1 and has to come
+    # down first): two updates of 256 per step of 64 worlds. Held-out success after 800
+    # iterations 1.0, 0.885 and 0.995 for seeds 0-2 (0.595, 0.285 and 0.44 after 400; random 0.075).
+    config = dataclasses.replace(sac.SACConfig(), num_envs=64, total_steps=64 * 800, warmup_steps=3200,
                                  chunk_iterations=800, batch_size=256, updates_per_step=2, buffer_capacity=65536,
                                  actor_hidden=(64, 64), critic_hidden=(128, 128))
     check_beats_random(sac.train, config, margin=0.4)
