@@ -22,6 +22,10 @@ from navjax.env import make_env
 from navjax.robot.actions import to_velocity, to_wheel_speeds
 from navjax.world.builder import build_model, set_pose
 
+# The MJX batch compiles without most of XLA's optimisations (conftest): it runs 25 steps, and its
+# trajectories agree with native MuJoCo to the same tolerances either way.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 # (v, omega) commands: straight, curves both ways, spin in place both ways.
 CASES = [(0.22, 0.0), (0.11, 0.0), (0.22, 2.0), (0.10, -1.5), (0.05, 1.0), (0.0, 2.0), (0.0, -2.0), (0.0, 0.0)]
 STILL = CASES.index((0.0, 0.0))  # wheels held still: the robot must stay at its spawn height
