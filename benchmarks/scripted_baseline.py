@@ -3,7 +3,10 @@
 The controller ignores obstacles, so its success rate says how much a scenario's clutter is in
 the way. The default `arena` is meant to defeat it in at least 40 % of episodes.
 
-    python benchmarks/scripted_baseline.py [--episodes 1000] [--seed 0] [--json]
+    python benchmarks/scripted_baseline.py [--episodes 1000] [--seed 0] [--scenarios NAME ...] [--json]
+
+A name `NAME+waypoints` runs the controller on NAME with `waypoints=True`: it then steers at the
+maze route's next waypoint instead of the goal (the global planner alone, no obstacle avoidance).
 """
 
 from __future__ import annotations
@@ -14,7 +17,8 @@ import time
 
 from navjax.controllers import go_to_goal, rollout_success
 
-SCENARIOS = ("empty", "cylinders", "arena", "dynamic")
+SCENARIOS = ("empty", "cylinders", "arena", "dynamic", "maze", "maze+waypoints", "maze_dynamic",
+             "maze_dynamic+waypoints", "crowd")
 ARENA_MAX_SUCCESS = 0.6
 
 
@@ -29,7 +33,11 @@ def main() -> None:
     results = {}
     for name in args.scenarios:
         start = time.perf_counter()
-        results[name] = rollout_success(name, args.episodes, args.seed, go_to_goal)
+        scenario, _, option = name.partition("+")
+        overrides = {"waypoints": True} if option == "waypoints" else {}
+        if option not in ("", "waypoints"):
+            parser.error(f"scenario {name!r}: the only option after '+' is 'waypoints'")
+        results[name] = rollout_success(scenario, args.episodes, args.seed, go_to_goal, **overrides)
         results[name]["seconds"] = round(time.perf_counter() - start, 2)
     if "arena" in results:
         results["arena_cluttered_enough"] = results["arena"]["success_rate"] <= ARENA_MAX_SUCCESS
@@ -39,10 +47,10 @@ def main() -> None:
                           "results": results}, indent=2))
         return
     print(f"go_to_goal, {args.episodes} held-out episodes per scenario (seed {args.seed})")
-    print(f"{'scenario':<10} {'success':>8} {'wall':>8} {'obstacle':>9} {'timeout':>8} {'steps':>7} {'s':>6}")
+    print(f"{'scenario':<23} {'success':>8} {'wall':>8} {'obstacle':>9} {'timeout':>8} {'steps':>7} {'s':>6}")
     for name in args.scenarios:
         r = results[name]
-        print(f"{name:<10} {r['success_rate']:>8.3f} {r['collision_wall_rate']:>8.3f} "
+        print(f"{name:<23} {r['success_rate']:>8.3f} {r['collision_wall_rate']:>8.3f} "
               f"{r['collision_obstacle_rate']:>9.3f} {r['timeout_rate']:>8.3f} {r['mean_length']:>7.1f} "
               f"{r['seconds']:>6.1f}")
     if "arena" in results:

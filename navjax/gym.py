@@ -34,10 +34,15 @@ OUTCOME_NAMES = {int(o): o.name.lower() for o in Outcome}
 
 
 def observation_space(env: NavEnv) -> spaces.Box:
-    """Bounds of navjax's observation: ranges and goal distance in [0, 1], the rest in [-1, 1]."""
-    rays = env.config.lidar.num_rays
-    low = np.concatenate([np.zeros(rays + 1), -np.ones(3)]).astype(np.float32)
-    return spaces.Box(low, np.ones(rays + 4, np.float32), dtype=np.float32)
+    """Bounds of navjax's observation: ranges (or the occupancy grid's occupancy and distance
+    channels) and goal distance in [0, 1], the rest (the grid's angle channel too) in [-1, 1]."""
+    if env.config.observation_kind == "grid40":
+        cells = env.config.occupancy.cells
+        leading = np.tile(np.array([0.0, 0.0, -1.0]), cells * cells)  # occupancy, distance, angle per cell
+    else:
+        leading = np.zeros(env.config.lidar.num_rays)
+    low = np.concatenate([leading, np.zeros(1), -np.ones(3)]).astype(np.float32)
+    return spaces.Box(low, np.ones(len(low), np.float32), dtype=np.float32)
 
 
 def _action_space(env: NavEnv, actions: str) -> spaces.Space:

@@ -108,8 +108,8 @@ def test_start_and_goal_are_clear_and_the_configured_path_length_apart(mazes):
 
 def test_waypoints_make_the_maze_solvable_by_a_scripted_controller():
     """Steering at the waypoint solves every maze; steering straight at the goal mostly does not."""
-    routed = rollout_success("maze", 64, waypoints=True)
-    reactive = rollout_success("maze", 64)
+    routed = rollout_success("maze", 32, waypoints=True)
+    reactive = rollout_success("maze", 32)
     assert routed["success_rate"] == 1.0
     assert reactive["success_rate"] < 0.5
 

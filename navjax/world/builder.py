@@ -85,7 +85,7 @@ def build_spec(config: EnvConfig, lidar: bool = True, scene: bool = True) -> muj
                       material="wall", contype=0, conaffinity=0)
 
     oh = world.obstacle_height / 2
-    for i, obstacle in enumerate(world.obstacles if scene else ()):
+    for i, obstacle in enumerate(world.slots if scene else ()):
         slot = body.add_body(name=f"obstacle_{i}", mocap=True, pos=[PARKED + 2 * i, 0, oh])
         if obstacle.kind == "box":
             slot.add_geom(name=f"obstacle_{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
