@@ -13,6 +13,9 @@ from navjax.agents import dqn, replay, sumtree, td3
 from navjax.agents.replay import Transition
 from navjax.inference import load_policy
 
+# Compiled without most of XLA's optimisations (conftest); the learning test turns them back on.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 SMALL = dqn.DQNConfig(num_envs=32, total_steps=32 * 40 * 2, warmup_steps=640, chunk_iterations=40, batch_size=64,
                       buffer_capacity=8192, critic_hidden=(32, 32))
 

@@ -26,8 +26,9 @@ FLAG = f"--xla_force_host_platform_device_count={DEVICES}"
 TRAINING_TESTS = {"td3": "test_two_device_td3_learns_with_worlds_and_replay_sharded",
                   "ppo": "test_two_device_ppo_keeps_its_worlds_sharded"}
 
-# tests/test_td3.py's learning config with 4 updates per step: 100k env steps, ~6k updates.
-TRAIN = dict(num_envs=64, total_steps=64 * 1600, warmup_steps=3200, chunk_iterations=400, updates_per_step=4,
+# tests/test_td3.py's learning config with 4 updates per step: 25.6k env steps, ~1.6k updates (held-out
+# success 1.0 and 0.965 on one device for seeds 0 and 1, random 0.075), in two chunks.
+TRAIN = dict(num_envs=64, total_steps=64 * 400, warmup_steps=3200, chunk_iterations=200, updates_per_step=4,
              batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64), critic_hidden=(128, 128),
              normalize_obs=True, actor_lr=1e-3, critic_lr=1e-3, exploration_noise=0.2)
 # PPO's layout check: two short chunks (PPO's learning is tests/test_ppo.py's; its sharded gradient
@@ -36,13 +37,17 @@ TRAIN_PPO = dict(num_envs=32, unroll_length=8, total_steps=32 * 8 * 4 * 2, chunk
                  update_epochs=2, policy_hidden=(16, 16), value_hidden=(16, 16))
 
 
-def _env() -> dict:
+def _env(optimized: bool = False) -> dict:
+    """The children's environment: 2 devices; XLA without most optimisations (about a third less
+    compile time) except for the long TD3 learning run."""
     flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "force_host_platform_device_count" not in f]
-    return {**os.environ, "XLA_FLAGS": " ".join(flags + [FLAG]), "JAX_PLATFORMS": "cpu"}
+    return {**os.environ, "XLA_FLAGS": " ".join(flags + [FLAG]), "JAX_PLATFORMS": "cpu",
+            "JAX_DISABLE_MOST_OPTIMIZATIONS": "0" if optimized else "1"}
 
 
 def _spawn(*check: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, __file__, *check], cwd=ROOT, env=_env(), stdout=subprocess.PIPE,
+    optimized = check == ("training", "td3")
+    return subprocess.Popen([sys.executable, __file__, *check], cwd=ROOT, env=_env(optimized), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 
@@ -109,7 +114,7 @@ def test_cli_indivisible_num_envs_exits_2_with_one_line(tmp_path):
 def test_two_device_td3_learns_with_worlds_and_replay_sharded(training_children):
     r = _result(training_children["td3"], timeout=600)
     assert r["devices"] == DEVICES
-    assert r["env_steps"] == 64 * 1600  # every iteration ran (the state's own counter)
+    assert r["env_steps"] == 64 * 400  # every iteration ran (the state's own counter)
     assert r["learned_success"] >= r["random_success"] + 0.4, r
     # every non-empty world / replay leaf is split in two along its leading axis ...
     assert r["split_env_leaves"] > 10 and r["unsplit_env_leaves"] == [], r
