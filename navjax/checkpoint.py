@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 from pathlib import Path
 from typing import Any
@@ -32,9 +33,20 @@ class CheckpointError(ValueError):
     """A missing, foreign or unreadable checkpoint (one-line message)."""
 
 
+TRASH = "_deleted"
+"""Sub-folder of `checkpoints/` that old steps are renamed into before they are removed."""
+
+
 def manager(run_dir: Path, max_to_keep: int = 2) -> ocp.CheckpointManager:
-    options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
+    # Orbax retires a step past max_to_keep by deleting its folder in place; a process killed
+    # during that deletion would leave a half-deleted step folder that looks like a checkpoint.
+    # Renaming it into TRASH first is atomic, so every step folder is complete or absent.
+    options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True, todelete_subdir=TRASH)
     return ocp.CheckpointManager(Path(run_dir).resolve() / "checkpoints", options=options)
+
+
+def _empty_trash(mngr: ocp.CheckpointManager) -> None:
+    shutil.rmtree(Path(mngr.directory) / TRASH, ignore_errors=True)
 
 
 def _flat(tree: Any) -> dict[str, Any]:
@@ -63,6 +75,7 @@ def save(mngr: ocp.CheckpointManager, step: int, state: Any, policy: Any, meta: 
     if os.environ.get(KILL_DURING_SAVE) == str(_saves_started):
         os.kill(os.getpid(), signal.SIGKILL)
     mngr.wait_until_finished()  # ... and renames it to the step's folder once every item is written
+    _empty_trash(mngr)
 
 
 def restore_training(mngr: ocp.CheckpointManager, state_like: Any, buffer_like: Any | None) -> tuple[int, Any, Any]:
