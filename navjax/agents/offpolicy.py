@@ -33,12 +33,12 @@ from navjax.agents import replay
 from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, leading_axis_is_worlds,
                                 reduce_chunk, replicated)
 from navjax.agents.losses import make_optimizer
-from navjax.agents.policy import NetworkSpec, ObservationLayout, PolicyBundle, encoder_options, layouts_of
+from navjax.agents.policy import EncoderConfig, NetworkSpec, ObservationLayout, PolicyBundle, encoder_options, layouts_of
 from navjax.agents.replay import Transition
 
 
 @dataclasses.dataclass(frozen=True)
-class OffPolicyConfig:
+class OffPolicyConfig(EncoderConfig):
     """Settings every off-policy learner shares. Learner configs subclass this."""
 
     num_envs: int = 512
@@ -83,15 +83,6 @@ class OffPolicyConfig:
     """Importance-weight exponent at the start; it rises linearly to 1 over the run."""
     chunk_iterations: int = 100
     """Iterations per compiled chunk, between host-side logging and checkpoints."""
-    encoder: str = "mlp"
-    """`mlp`: every network reads the flat observation. `cnn`: the occupancy grid of
-    `--env observation_kind=grid40` goes through a small CNN first (3 x 3 stride-2 convolutions,
-    a dense layer; `navjax.agents.networks.GridEncoder`), in the policy and in every critic or
-    value network, each with its own encoder."""
-    encoder_channels: tuple[int, ...] = (16, 32, 32)
-    """Output channels of the CNN's convolutions (one per layer); `encoder=cnn` only."""
-    encoder_features: int = 128
-    """Width of the CNN's dense layer; `encoder=cnn` only."""
 
     @property
     def iterations(self) -> int:

@@ -74,6 +74,21 @@ ENCODERS = ("mlp", "cnn")
 of the observation layout (the `grid40` occupancy grid) through `networks.GridEncoder` first."""
 
 
+@dataclasses.dataclass(frozen=True)
+class EncoderConfig:
+    """The encoder settings every learner's config shares (it inherits them from here)."""
+
+    encoder: str = "mlp"
+    """`mlp`: every network reads the flat observation. `cnn`: the occupancy grid of
+    `--env observation_kind=grid40` goes through a small CNN first (3 x 3 stride-2 convolutions,
+    a dense layer; `navjax.agents.networks.GridEncoder`), in the policy and in every critic or
+    value network, each with its own encoder."""
+    encoder_channels: tuple[int, ...] = (16, 32, 32)
+    """Output channels of the CNN's convolutions (one per layer); `encoder=cnn` only."""
+    encoder_features: int = 128
+    """Width of the CNN's dense layer; `encoder=cnn` only."""
+
+
 def encoder_options(encoder: str, observation: "ObservationLayout | None", channels: tuple[int, ...] = (16, 32, 32),
                     features: int = 128) -> tuple[tuple[str, Any], ...]:
     """NetworkSpec options of a learner's `encoder` setting; the image's place and shape come from the

@@ -38,11 +38,11 @@ from navjax.agents import normalizer as norm_lib
 from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, leading_axis_is_worlds,
                                 reduce_chunk, replicated)
 from navjax.agents.networks import ValueMLP
-from navjax.agents.policy import NetworkSpec, PolicyBundle, build_module, encoder_of, encoder_options, layouts_of
+from navjax.agents.policy import EncoderConfig, NetworkSpec, PolicyBundle, build_module, encoder_of, encoder_options, layouts_of
 
 
 @dataclasses.dataclass(frozen=True)
-class PPOConfig:
+class PPOConfig(EncoderConfig):
     """PPO with the defaults that reach the README's held-out success on `arena`
     (`python train/ppo.py`)."""
 
@@ -84,15 +84,6 @@ class PPOConfig:
     """Scale of the policy's initial output-layer weights."""
     chunk_iterations: int = 10
     """PPO iterations per compiled chunk, between host-side logging and checkpoints."""
-    encoder: str = "mlp"
-    """`mlp`: every network reads the flat observation. `cnn`: the occupancy grid of
-    `--env observation_kind=grid40` goes through a small CNN first (3 x 3 stride-2 convolutions,
-    a dense layer; `navjax.agents.networks.GridEncoder`), in the policy and in every critic or
-    value network, each with its own encoder."""
-    encoder_channels: tuple[int, ...] = (16, 32, 32)
-    """Output channels of the CNN's convolutions (one per layer); `encoder=cnn` only."""
-    encoder_features: int = 128
-    """Width of the CNN's dense layer; `encoder=cnn` only."""
 
     @property
     def steps_per_iteration(self) -> int:
