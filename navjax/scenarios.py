@@ -59,9 +59,13 @@ SCENARIOS["maze"] = EnvConfig(world=MAZE, time_limit=200.0, goal_distance_scale=
 SCENARIOS["maze_dynamic"] = dataclasses.replace(SCENARIOS["maze"], world=dataclasses.replace(
     MAZE, obstacles=(_round(0.2, 0.1), _round(0.2, 0.15), _round(0.2, 0.2))))
 # Paper 001's crowd: a 6 x 6 m room with four pieces of furniture and twelve pedestrians walking to
-# random goals at 0.10-0.30 m/s under social forces, while the robot's goal drifts at 5 cm/s.
+# random goals at 0.10-0.30 m/s under social forces, while the robot's goal drifts at 5 cm/s. The
+# reward keeps a wider berth from people than the default: its proximity penalty starts at 0.5 m
+# (not 0.25 m) at twice the weight, and a collision costs 20 (TD3: 5.3 % -> 1.1 % collisions,
+# docs/results.md).
 CROWD_PEOPLE = tuple(_round(0.15, 0.10 + 0.20 * i / 11) for i in range(12))
-SCENARIOS["crowd"] = EnvConfig(world=WorldConfig(
+CROWD_REWARD = (("proximity_threshold", 0.5), ("proximity_weight", 0.4), ("collision_reward", -20.0))
+SCENARIOS["crowd"] = EnvConfig(reward_overrides=CROWD_REWARD, world=WorldConfig(
     half_extent=3.0, grid=5, passage=0.4, motion="social", goal_speed=0.05, start_goal_distance=(1.5, 4.5),
     obstacles=(_box(0.30, 0.12), _box(0.25, 0.15), _box(0.20, 0.20), _box(0.30, 0.10)) + CROWD_PEOPLE))
 

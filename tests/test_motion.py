@@ -13,13 +13,15 @@ STEPS = 10_000
 WORLDS = 8
 
 
-def _simulate(name: str, steps: int = STEPS, robot=None):
-    """Obstacle (and goal) motion alone for `steps` control steps in WORLDS worlds."""
+def _simulate(name: str, steps: int = STEPS, robot_radius: float | None = None):
+    """Obstacle (and goal) motion alone for `steps` control steps in WORLDS worlds; with
+    `robot_radius`, a robot of that radius stands still at each world's start."""
     env = make_env(name)
     world, dt = env.config.world, env.config.control_dt
 
     def one(key):
         layout = sample_layout(key, env.config)
+        robot = None if robot_radius is None else (layout.start[:2], robot_radius)
         goal_velocity = jnp.array([world.goal_speed, 0.0])
 
         def step(carry, k):
@@ -31,10 +33,12 @@ def _simulate(name: str, steps: int = STEPS, robot=None):
 
         _, (pos, goal) = jax.lax.scan(step, (layout.obstacles, layout.goal, goal_velocity),
                                       jax.random.split(jax.random.fold_in(key, 7), steps))
-        return layout.obstacles, pos, goal
+        return layout, pos, goal
 
-    first, pos, goal = jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(3), WORLDS))
-    return env, first, np.asarray(pos), np.asarray(goal)
+    layout, pos, goal = jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(3), WORLDS))
+    if robot_radius is not None:
+        return env, layout, np.asarray(pos), np.asarray(goal)
+    return env, layout.obstacles, np.asarray(pos), np.asarray(goal)
 
 
 def _gaps(env, first, pos):
@@ -86,12 +90,13 @@ def test_bouncing_mover_in_a_corridor_goes_back_and_forth_on_a_line():
 
 def test_pedestrians_keep_off_the_robot_and_walk_at_their_speeds():
     env = make_env("crowd")
-    robot = (jnp.array([0.0, 0.0]), env.config.robot.geometry.radius)
-    _, first, pos, _ = _simulate("crowd", steps=3000, robot=robot)
+    radius = env.config.robot.geometry.radius
+    _, layout, pos, _ = _simulate("crowd", steps=3000, robot_radius=radius)
     world = env.config.world
     moving = np.flatnonzero(world.moving)
     r = motion.radii(world)[moving]
-    gap = np.linalg.norm(pos[:, :, moving], axis=-1) - r - robot[1]
+    start = np.asarray(layout.start)[:, None, None, :2]  # the robot stands at each world's start
+    gap = np.linalg.norm(pos[:, :, moving] - start, axis=-1) - r - radius
     assert gap.min() >= motion.ROBOT_MARGIN - 1e-4
     step = np.linalg.norm(np.diff(pos[:, :, moving], axis=1), axis=-1) / env.config.control_dt
     speed = np.array([world.slots[i].speed for i in moving])
