@@ -27,9 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from navjax.config import WorldConfig
-
-PARK = 100.0
-"""x (m) beyond which unused wall slots are parked, far outside any arena (as `builder.PARKED`)."""
+from navjax.world.builder import PARKED
 
 
 def edge_cells(n: int) -> np.ndarray:
@@ -139,6 +137,6 @@ def wall_poses(opened: jax.Array, world: WorldConfig) -> tuple[jax.Array, jax.Ar
     centre, yaw = edge_walls(world)
     (closed,) = jnp.nonzero(~opened, size=world.num_maze_walls, fill_value=-1)
     used = closed >= 0
-    parked = jnp.stack([PARK + 2.0 * jnp.arange(world.num_maze_walls), jnp.zeros(world.num_maze_walls)], -1)
+    parked = jnp.stack([PARKED + 2.0 * jnp.arange(world.num_maze_walls), jnp.zeros(world.num_maze_walls)], -1)
     pos = jnp.where(used[:, None], jnp.asarray(centre)[jnp.maximum(closed, 0)], parked)
     return pos, jnp.where(used, jnp.asarray(yaw)[jnp.maximum(closed, 0)], 0.0)

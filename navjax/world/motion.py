@@ -23,6 +23,7 @@ import numpy as np
 
 from navjax.config import WorldConfig
 from navjax.world import geometry
+from navjax.world.layout import shape_arrays
 
 SOCIAL_TAU = 0.5
 """Relaxation time (s) with which a pedestrian's velocity approaches its desired velocity."""
@@ -45,8 +46,6 @@ def radii(world: WorldConfig) -> np.ndarray:
 
 def _static(world: WorldConfig):
     moving = np.array(world.moving, bool)
-    from navjax.world.layout import shape_arrays
-
     is_box, size = shape_arrays(world)
     return moving, is_box[~moving], size[~moving]
 
