@@ -146,3 +146,14 @@ def test_dqn_learns_the_optimal_path_on_small_grids():
     lengths = np.asarray(learn.dqn_lengths(batch, keys, short))
     optimum = np.asarray(jax.vmap(shortest_path_length)(batch))
     np.testing.assert_array_equal(lengths, np.broadcast_to(optimum[:, None], lengths.shape))
+
+
+def test_exploring_starts_cover_the_free_cells_and_nothing_else():
+    inst = instance_of(["..#", ".#.", "..."], dynamic=[(2, 0)])
+    env = GridEnv(inst, exploring_starts=True)
+    starts = jax.vmap(lambda k: env.reset(k).pipeline_state.cell)(jax.random.split(jax.random.PRNGKey(3), 400))
+    seen = {tuple(int(v) for v in cell) for cell in np.asarray(starts)}
+    # free cells minus the goal (bottom-right) and the dynamic obstacle's cell
+    assert seen == {(0, 0), (0, 1), (1, 0), (1, 2), (2, 1)}
+    fixed = GridEnv(inst).reset(jax.random.PRNGKey(3)).pipeline_state.cell
+    np.testing.assert_array_equal(fixed, inst.start)

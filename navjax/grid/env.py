@@ -21,6 +21,8 @@ from flax import struct
 from navjax.grid.world import GridInstance, can_move, cell_index, moves, step_dynamic
 
 OBSERVATIONS = ("cell", "coords")
+START_DRAWS = 16
+"""Candidate cells an exploring start draws (with half the cells free, all miss once in 65536)."""
 
 
 @struct.dataclass
@@ -32,13 +34,14 @@ class GridState:
 
 class GridEnv(Env):
     def __init__(self, instance: GridInstance, observation: str = "cell", connectivity: int = 4,
-                 max_steps: int = 400, collision_reward: float = -10.0):
+                 max_steps: int = 400, collision_reward: float = -10.0, exploring_starts: bool = False):
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation={observation!r}; allowed: {', '.join(OBSERVATIONS)}")
         if max_steps < 1:
             raise ValueError(f"max_steps={max_steps}; must be >= 1")
         self.instance, self.observation, self.connectivity = instance, observation, connectivity
         self.max_steps, self.collision_reward = max_steps, collision_reward
+        self.exploring_starts = exploring_starts
         self.moves = moves(connectivity)
 
     @property
@@ -67,8 +70,22 @@ class GridEnv(Env):
             return cell_index(cell, self.instance.free.shape[-1]).astype(jnp.float32)[None]
         return cell.astype(jnp.float32) / self.instance.size.astype(jnp.float32)
 
+    def _start(self, key: jax.Array) -> jax.Array:
+        """The instance's start, or with `exploring_starts` a random free cell: the first free one
+        (not the goal, not a dynamic obstacle's) among `START_DRAWS` uniform draws inside the grid,
+        the start where none is (rejection sampling; a full categorical draw over every cell per
+        reset costs more than the rest of the step)."""
+        if not self.exploring_starts:
+            return self.instance.start
+        cells = jax.random.randint(key, (START_DRAWS, 2), 0, self.instance.size)
+        free = self.instance.free[cells[:, 0], cells[:, 1]] & ~jnp.all(cells == self.instance.goal, axis=-1)
+        free &= ~jnp.any(jnp.all(cells[:, None] == self.instance.dynamic[None], axis=-1), axis=-1)
+        first = jnp.argmax(free)
+        return jnp.where(free[first], cells[first], self.instance.start).astype(self.instance.start.dtype)
+
     def reset(self, rng: jax.Array) -> State:
-        nav = GridState(cell=self.instance.start, obstacles=self.instance.dynamic, key=rng)
+        rng, start_key = jax.random.split(rng)
+        nav = GridState(cell=self._start(start_key), obstacles=self.instance.dynamic, key=rng)
         zero = jnp.zeros(())
         return State(pipeline_state=nav, obs=self._obs(nav.cell), reward=zero, done=zero, metrics={},
                      info={"success": zero, "truncation": zero, "moves": zero})

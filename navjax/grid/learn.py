@@ -40,13 +40,13 @@ the learner is DQN's (replay, target network, double-DQN targets, Adam) on a tab
 
 
 def dqn_lengths(instances: GridInstance, keys: jax.Array, config: dqn.DQNConfig = GRID_DQN,
-                max_steps: int = 400, connectivity: int = 4) -> jax.Array:
+                max_steps: int = 400, connectivity: int = 4, exploring_starts: bool = False) -> jax.Array:
     """(instances, seeds) greedy path lengths of DQN trained on the `cell` observation."""
     cells = instances.free.shape[-2] * instances.free.shape[-1]
     config = dataclasses.replace(config, cells=cells, chunk_iterations=config.iterations)
 
     def one(instance, key):
-        agent = dqn.make_agent(GridEnv(instance, "cell", connectivity, max_steps), config)
+        agent = dqn.make_agent(GridEnv(instance, "cell", connectivity, max_steps, exploring_starts=exploring_starts), config)
         state, _ = agent.train_chunk(agent.init(key))
         bundle = agent.policy(state)
         values = build_module(bundle.network).apply(bundle.params, jnp.arange(cells, dtype=jnp.float32)[:, None])
