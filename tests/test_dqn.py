@@ -50,6 +50,27 @@ def test_the_loss_regresses_on_the_double_dqn_target_of_the_stored_action():
     np.testing.assert_allclose(metrics["q_loss"], np.mean(0.5 * (target - q) ** 2), rtol=1e-5)
 
 
+def test_a_pessimistic_q_table_takes_plain_sgd_steps_of_half_the_td_error():
+    # The grid DQN's setting: a 4-cell table from -1 / (1 - gamma), SGD at lr = 0.5 x batch.
+    config = dataclasses.replace(SMALL, critic_hidden=(), cells=4, initial_q=-10.0, gamma=0.9, critic_loss="mse",
+                                 optimizer="sgd", critic_lr=0.5 * 2, n_step=1, tau=1.0)
+    learner = dqn.make_learner(config, 1, 2, np.eye(2, dtype=np.float32))
+    state = learner.init(jax.random.PRNGKey(0))
+    net = dqn.build_module(learner.network)
+    table = lambda params: np.asarray(net.apply(params, jnp.arange(4.0)[:, None]))
+    np.testing.assert_array_equal(table(state.q), np.full((4, 2), -10.0))
+    # cell 1, action 0 reaches the goal (terminal, -1); cell 2, action 1 steps to cell 3 (-1 + 0.9 * -10)
+    batch = Transition(obs=jnp.array([[1.0], [2.0]]), action=jnp.array([0, 1]), reward=jnp.array([-1.0, -1.0]),
+                       discount=jnp.array([0.0, 1.0]), next_obs=jnp.array([[0.0], [3.0]]))
+    state, _, _ = learner.update(state, batch, jax.random.PRNGKey(1), jnp.ones(2))
+    expected = np.full((4, 2), -10.0)
+    expected[1, 0] = -10.0 + 0.5 * (-1.0 + 10.0)
+    expected[2, 1] = -10.0 + 0.5 * (-1.0 + 0.9 * -10.0 + 10.0)
+    np.testing.assert_allclose(table(state.q), expected, rtol=1e-6)
+    with pytest.raises(ValueError, match="optimizer='rmsprop'; allowed: 'adam', 'adamw', 'sgd'"):
+        dqn.make_learner(dataclasses.replace(config, optimizer="rmsprop"), 1, 2, np.eye(2, dtype=np.float32))
+
+
 def test_epsilon_falls_linearly_to_its_final_value():
     config = dataclasses.replace(SMALL, epsilon_start=1.0, epsilon_final=0.1, exploration_fraction=0.5)
     decay = int(0.5 * config.total_updates)

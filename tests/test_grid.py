@@ -142,7 +142,7 @@ def test_dqn_learns_the_optimal_path_on_small_grids():
     config = GridConfig(8, 8, 16, shape=(8, 8))
     batch = jax.vmap(lambda k: random_instance(k, config))(jax.random.split(jax.random.PRNGKey(11), 1))
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
-    short = dataclasses.replace(learn.GRID_DQN, total_steps=learn.GRID_DQN.num_envs * 1000)
+    short = dataclasses.replace(learn.GRID_DQN, total_steps=learn.GRID_DQN.num_envs * 300)
     lengths = np.asarray(learn.dqn_lengths(batch, keys, short))
     optimum = np.asarray(jax.vmap(shortest_path_length)(batch))
     np.testing.assert_array_equal(lengths, np.broadcast_to(optimum[:, None], lengths.shape))

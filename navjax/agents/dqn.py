@@ -61,6 +61,10 @@ class DQNConfig(OffPolicyConfig):
     cells: int = 0
     """> 0: the observation is a cell index below this (`navjax.grid`'s `cell` state) and the first
     hidden layer is an embedding of it (the same as a Dense layer on its one-hot code)."""
+    initial_q: float = 0.0
+    """With `cells` and no hidden layers (a Q-table): the value every entry starts at. 0 is
+    optimistic under -1 per step; -1 / (1 - gamma), the value of never arriving, is pessimistic,
+    so a pair the replay never held cannot look like a way to the goal."""
 
 
 @struct.dataclass
@@ -96,6 +100,7 @@ def make_learner(config: DQNConfig, obs_size: int, action_size: int, actions: np
                           action_size=action_size, normalize_obs=config.normalize_obs,
                           options=tuple(sorted({"actions": table, "dueling": config.dueling,
                                                 **({"cells": config.cells} if config.cells else {}),
+                                                **({"initial_q": config.initial_q} if config.initial_q else {}),
                                                 **dict(offpolicy.network_options(config, observation))}.items())))
     q_net = build_module(network)
     tx = config.make_optimizer(config.critic_lr, config.total_updates)

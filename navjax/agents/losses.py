@@ -21,7 +21,7 @@ def regression(prediction: jax.Array, target: jax.Array, kind: str, weights: jax
 
 def make_optimizer(name: str, learning_rate: float, weight_decay: float = 0.0, max_grad_norm: float = 0.0,
                    final_fraction: float = 1.0, decay_steps: int = 1) -> optax.GradientTransformation:
-    """Adam or AdamW; the learning rate falls linearly to `final_fraction` of itself over `decay_steps`."""
+    """Adam, AdamW or plain SGD; the learning rate falls linearly to `final_fraction` of itself over `decay_steps`."""
     schedule = learning_rate
     if final_fraction != 1.0:
         schedule = optax.linear_schedule(learning_rate, learning_rate * final_fraction, max(1, decay_steps))
@@ -29,8 +29,10 @@ def make_optimizer(name: str, learning_rate: float, weight_decay: float = 0.0, m
         opt = optax.adam(schedule)
     elif name == "adamw":
         opt = optax.adamw(schedule, weight_decay=weight_decay)
+    elif name == "sgd":
+        opt = optax.sgd(schedule)
     else:
-        raise ValueError(f"optimizer={name!r}; allowed: 'adam', 'adamw'")
+        raise ValueError(f"optimizer={name!r}; allowed: 'adam', 'adamw', 'sgd'")
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), opt) if max_grad_norm > 0 else opt
 
 

@@ -173,6 +173,8 @@ class QNetwork(nn.Module):
     dueling: bool = False
     actions: tuple[tuple[float, ...], ...] = ()
     cells: int = 0
+    initial_q: float = 0.0
+    """With `cells` and no hidden layers: every entry of the Q-table starts at this value."""
     encoder: CNNEncoder | None = None
 
     @nn.compact
@@ -181,8 +183,9 @@ class QNetwork(nn.Module):
         obs = encode(self.encoder, obs)
         if self.cells:
             index = jnp.clip(obs[..., 0].astype(jnp.int32), 0, self.cells - 1)
-            if not hidden:  # a linear Q-function of the one-hot code: one row per cell, starting at 0
-                return nn.Embed(self.cells, self.num_actions, embedding_init=nn.initializers.zeros)(index)
+            if not hidden:  # a linear Q-function of the one-hot code: one row per cell
+                init = nn.initializers.constant(self.initial_q)
+                return nn.Embed(self.cells, self.num_actions, embedding_init=init)(index)
             obs = nn.relu(nn.Embed(self.cells, hidden[0])(index))
             hidden = hidden[1:]
         if not self.dueling:

@@ -134,7 +134,8 @@ POLICY_KINDS: dict[str, PolicyKind] = {
     "discrete_q_mlp": PolicyKind(
         build=lambda s: QNetwork(hidden=s.hidden, num_actions=len(s.option("actions")),
                                  dueling=bool(s.option("dueling", False)), actions=s.option("actions"),
-                                 cells=int(s.option("cells", 0)), encoder=encoder_of(s)),
+                                 cells=int(s.option("cells", 0)), initial_q=float(s.option("initial_q", 0.0)),
+                                 encoder=encoder_of(s)),
         act=lambda module, params, obs: module.greedy(params, obs)),
 }
 

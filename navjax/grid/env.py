@@ -92,9 +92,10 @@ class GridEnv(Env):
 
     def step(self, state: State, action: jax.Array) -> State:
         nav = state.pipeline_state
-        key, move_key = jax.random.split(nav.key)
-        obstacles = step_dynamic(move_key, self.instance.free, nav.obstacles, nav.cell) \
-            if nav.obstacles.shape[0] else nav.obstacles
+        key, obstacles = nav.key, nav.obstacles
+        if nav.obstacles.shape[0]:  # static maps draw no numbers (a key split per step costs more than the move)
+            key, move_key = jax.random.split(nav.key)
+            obstacles = step_dynamic(move_key, self.instance.free, nav.obstacles, nav.cell)
         move = jnp.clip(jnp.round(action), -1, 1).astype(jnp.int32)
         new = jnp.where(can_move(self.instance.free, nav.cell, move), nav.cell + move, nav.cell)
         onto = jnp.any(jnp.all(obstacles == new, axis=-1))

@@ -31,17 +31,30 @@ def tabular_lengths(instances: GridInstance, keys: jax.Array, config: tabular.Ta
     return run(instances, keys, jnp.array([False, True]))
 
 
+GAMMA = 0.99
 GRID_DQN = dqn.DQNConfig(
-    num_envs=32, total_steps=32 * 3000, warmup_steps=640, chunk_iterations=3000, batch_size=128,
-    buffer_capacity=16384, n_step=4, critic_hidden=(), critic_lr=0.3, critic_loss="mse", tau=0.2,
-    normalize_obs=False, epsilon_start=1.0, epsilon_final=0.0, exploration_fraction=0.6)
-"""DQN for `grid_table`: a linear Q-function of the one-hot cell (an embedding row per cell), so
-the learner is DQN's (replay, target network, double-DQN targets, Adam) on a tabular state."""
+    num_envs=64, total_steps=64 * 800, warmup_steps=1280, chunk_iterations=800, batch_size=128, updates_per_step=8,
+    buffer_capacity=16384, n_step=1, gamma=GAMMA, critic_hidden=(), initial_q=-1.0 / (1.0 - GAMMA),
+    optimizer="sgd", critic_lr=0.5 * 128, critic_loss="mse", tau=0.5, normalize_obs=False,
+    epsilon_start=1.0, epsilon_final=1.0)
+"""DQN for `grid_table`: replay, a target network and double-DQN targets on a linear Q-function
+of the one-hot cell (an embedding row per cell). What makes it find the optimum on Table I's
+largest grids (measured in docs/results.md):
+
+- the behaviour is uniformly random throughout (epsilon 1; Q-learning is off-policy) and each
+  episode starts on a random free cell and lasts `DQN_EPISODE` moves (`exploring_starts`), so the
+  replay covers the whole map, not the corridors around the start;
+- the table starts at -1 / (1 - gamma), the value of never arriving: a pair the replay never held
+  cannot pass for a route to the goal (from 0, one such pair made every value near it too high);
+- plain SGD with a step of half the TD error per sample (lr = 0.5 x batch), 1-step targets.
+"""
+DQN_EPISODE = 20
+"""Moves per DQN training episode on the grids (then a new random start)."""
 
 
 def dqn_lengths(instances: GridInstance, keys: jax.Array, config: dqn.DQNConfig = GRID_DQN,
-                max_steps: int = 400, connectivity: int = 4, exploring_starts: bool = False) -> jax.Array:
-    """(instances, seeds) greedy path lengths of DQN trained on the `cell` observation."""
+                max_steps: int = DQN_EPISODE, connectivity: int = 4, exploring_starts: bool = True) -> jax.Array:
+    """(instances, seeds) greedy path lengths (from the start) of DQN trained on the `cell` observation."""
     cells = instances.free.shape[-2] * instances.free.shape[-1]
     config = dataclasses.replace(config, cells=cells, chunk_iterations=config.iterations)
 
