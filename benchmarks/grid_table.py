@@ -66,6 +66,67 @@ def timed(fn, *args):
     return out, time.perf_counter() - start
 
 
+def compute(seeds: int = 5, instances: int = 1, tabular_steps: int = TabularConfig.steps,
+            dqn_iterations: int = learn.GRID_DQN.iterations, seed: int = 0, rows: list | None = None) -> dict:
+    """Train all three algorithms on every row's instances; the JSON that `--json` writes."""
+    rows = PAPER if rows is None else rows
+    total_start = time.perf_counter()
+    print(f"jax {jax.__version__} on {jax.devices()[0].platform}; drawing {len(rows) * instances} instances")
+    labels, batch = instances_for(rows, instances, seed)
+    optimum = np.asarray(jax.jit(jax.vmap(shortest_path_length))(batch))
+    keys = jax.random.split(jax.random.PRNGKey(seed + 1), seeds)
+    tabular_config = TabularConfig(steps=tabular_steps)
+    (q_lengths, sarsa_lengths), tabular_seconds = timed(lambda: learn.tabular_lengths(batch, keys, tabular_config))
+    print(f"Q-learning and SARSA: {tabular_seconds:.1f} s")
+    dqn_config = dataclasses.replace(learn.GRID_DQN, total_steps=learn.GRID_DQN.num_envs * dqn_iterations)
+    dqn_lengths, dqn_seconds = timed(lambda: learn.dqn_lengths(batch, keys, dqn_config))
+    print(f"DQN: {dqn_seconds:.1f} s")
+    lengths = {"q_learning": q_lengths, "sarsa": sarsa_lengths, "dqn": dqn_lengths}
+
+    table, unreached = [], SHAPE[0] * SHAPE[1]
+    for index, ((r, i), best) in enumerate(zip(labels, optimum)):
+        name, side, obstacles, paper = rows[r]
+        row = {"name": name, "grid": f"{side}x{side}", "obstacles": obstacles, "instance": i, "bfs": int(best)}
+        for algorithm in ALGORITHMS:
+            got = lengths[algorithm][index]
+            row[algorithm] = {"lengths": [int(x) if x < unreached else None for x in got],
+                              "optimal_seeds": int(np.sum(got == best)), "paper_len": paper[algorithm][0],
+                              "paper_seconds": paper[algorithm][1]}
+        table.append(row)
+    return {"seeds": seeds, "instances_per_row": instances, "tabular": dataclasses.asdict(tabular_config),
+            "dqn": dataclasses.asdict(dqn_config),
+            "seconds": {"q_learning": tabular_seconds / 2, "sarsa": tabular_seconds / 2, "dqn": dqn_seconds},
+            "tabular_seconds": tabular_seconds, "total_seconds": time.perf_counter() - total_start, "rows": table}
+
+
+def print_table(result: dict) -> None:
+    seeds, rows, seconds = result["seeds"], result["rows"], result["seconds"]
+
+    def cell(entry):
+        values = sorted({x for x in entry["lengths"] if x is not None})
+        text = "-".join(str(v) for v in values) if values else "none"
+        return f"{text} ({entry['optimal_seeds']}/{seeds})"
+
+    head = f"{'row':4} {'grid':6} {'obs':>4} {'BFS':>4} | " + " | ".join(f"{a:^24}" for a in ALGORITHMS)
+    print("greedy path length in moves (optimal seeds / seeds) [paper's Len]")
+    print(head)
+    print("-" * len(head))
+    for row in rows:
+        cells = " | ".join(f"{cell(row[a]):>17} [{row[a]['paper_len']:>3}]" for a in ALGORITHMS)
+        print(f"{row['name']:4} {row['grid']:6} {row['obstacles']:>4} {row['bfs']:>4} | {cells}")
+    print()
+    runs = len(rows) * seeds
+    print(f"{runs} runs per algorithm ({len(rows)} instances x {seeds} seeds), wall time with compile:")
+    for algorithm in ALGORITHMS:
+        optimal = sum(row[algorithm]["optimal_seeds"] for row in rows)
+        paper_seconds = [row[algorithm]["paper_seconds"] for row in rows]
+        print(f"  {algorithm:10} optimal {optimal:3}/{runs}  {seconds[algorithm]:6.1f} s for all runs "
+              f"({seconds[algorithm] / runs * 1000:.0f} ms per run); paper {min(paper_seconds):.1f}-"
+              f"{max(paper_seconds):.1f} s per run")
+    print(f"  Q-learning and SARSA share one program ({result['tabular_seconds']:.1f} s, split evenly above)")
+    print(f"whole table: {result['total_seconds']:.1f} s")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
@@ -77,63 +138,11 @@ def main() -> None:
     args = parser.parse_args()
     if args.seeds < 1 or args.instances < 1:
         raise SystemExit(f"error: --seeds={args.seeds}, --instances={args.instances}; both must be >= 1")
-
-    total_start = time.perf_counter()
-    print(f"jax {jax.__version__} on {jax.devices()[0].platform}; drawing {len(PAPER) * args.instances} instances")
-    labels, batch = instances_for(PAPER, args.instances, args.seed)
-    optimum = np.asarray(jax.jit(jax.vmap(shortest_path_length))(batch))
-    keys = jax.random.split(jax.random.PRNGKey(args.seed + 1), args.seeds)
-    tabular_config = TabularConfig(steps=args.tabular_steps)
-    (q_lengths, sarsa_lengths), tabular_seconds = timed(lambda: learn.tabular_lengths(batch, keys, tabular_config))
-    print(f"Q-learning and SARSA: {tabular_seconds:.1f} s")
-    dqn_config = dataclasses.replace(learn.GRID_DQN, total_steps=learn.GRID_DQN.num_envs * args.dqn_iterations)
-    dqn_lengths, dqn_seconds = timed(lambda: learn.dqn_lengths(batch, keys, dqn_config))
-    print(f"DQN: {dqn_seconds:.1f} s")
-    total = time.perf_counter() - total_start
-    lengths = {"q_learning": q_lengths, "sarsa": sarsa_lengths, "dqn": dqn_lengths}
-    runs = len(labels) * args.seeds
-    seconds = {"q_learning": tabular_seconds / 2, "sarsa": tabular_seconds / 2, "dqn": dqn_seconds}
-
-    rows, unreached = [], SHAPE[0] * SHAPE[1]
-    for (r, i), best in zip(labels, optimum):
-        name, side, obstacles, paper = PAPER[r]
-        index = labels.index((r, i))
-        row = {"name": name, "grid": f"{side}x{side}", "obstacles": obstacles, "instance": i, "bfs": int(best)}
-        for algorithm in ALGORITHMS:
-            got = lengths[algorithm][index]
-            row[algorithm] = {"lengths": [int(x) if x < unreached else None for x in got],
-                              "optimal_seeds": int(np.sum(got == best)), "paper_len": paper[algorithm][0],
-                              "paper_seconds": paper[algorithm][1]}
-        rows.append(row)
-
-    def cell(entry):
-        values = sorted({x for x in entry["lengths"] if x is not None})
-        text = "-".join(str(v) for v in values) if values else "none"
-        return f"{text} ({entry['optimal_seeds']}/{args.seeds})"
-
-    head = f"{'row':4} {'grid':6} {'obs':>4} {'BFS':>4} | " + " | ".join(f"{a:^24}" for a in ALGORITHMS)
-    print("greedy path length in moves (optimal seeds / seeds) [paper's Len]")
-    print(head)
-    print("-" * len(head))
-    for row in rows:
-        cells = " | ".join(f"{cell(row[a]):>17} [{row[a]['paper_len']:>3}]" for a in ALGORITHMS)
-        print(f"{row['name']:4} {row['grid']:6} {row['obstacles']:>4} {row['bfs']:>4} | {cells}")
-    print()
-    print(f"{runs} runs per algorithm ({len(labels)} instances x {args.seeds} seeds), wall time with compile:")
-    for algorithm in ALGORITHMS:
-        optimal = sum(row[algorithm]["optimal_seeds"] for row in rows)
-        paper_seconds = [p[3][algorithm][1] for p in PAPER]
-        print(f"  {algorithm:10} optimal {optimal:3}/{runs}  {seconds[algorithm]:6.1f} s for all runs "
-              f"({seconds[algorithm] / runs * 1000:.0f} ms per run); paper {min(paper_seconds):.1f}-"
-              f"{max(paper_seconds):.1f} s per run")
-    print(f"  Q-learning and SARSA share one program ({tabular_seconds:.1f} s, split evenly above)")
-    print(f"whole table: {total:.1f} s")
+    result = compute(args.seeds, args.instances, args.tabular_steps, args.dqn_iterations, args.seed)
+    print_table(result)
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"seeds": args.seeds, "instances_per_row": args.instances, "tabular": dataclasses.asdict(tabular_config),
-                       "dqn": {k: v for k, v in dataclasses.asdict(dqn_config).items()},
-                       "seconds": seconds, "tabular_seconds": tabular_seconds, "total_seconds": total,
-                       "rows": rows}, f, indent=1, default=str)
+            json.dump(result, f, indent=1, default=str)
         print(f"wrote {args.json}")
 
 

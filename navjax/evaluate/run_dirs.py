@@ -42,12 +42,13 @@ def env_for_run(meta: dict, scenario: str | None = None, dynamics: str | None = 
 def evaluate_run(run_dir: str | Path, scenario: str | None = None, episodes: int = 1000, seed: int = 0, *,
                  dynamics: str | None = None,
                  targets: Sequence | None = None, per_target: int = 25, json_path: str | Path | None = None,
-                 plot_path: str | Path | None = None, plot_episodes: int = 6, spl: bool = True) -> Evaluation:
-    """Evaluate a run directory's (or checkpoint folder's) latest policy; optionally write the
-    summary as JSON and a trajectory plot as PNG."""
+                 plot_path: str | Path | None = None, plot_episodes: int = 6, spl: bool = True,
+                 policy_seed: int = 0) -> Evaluation:
+    """Evaluate a run directory's (or checkpoint folder's) latest policy (`policy_seed`: which of a
+    `--seeds K` run's); optionally write the summary as JSON and a trajectory plot as PNG."""
     from navjax.inference import load_policy
 
-    policy = load_policy(run_dir)
+    policy = load_policy(run_dir, seed=policy_seed)
     env = env_for_run(policy.meta, scenario, dynamics)
     result = evaluate(env, policy, episodes, seed, targets=targets, per_target=per_target, spl=spl,
                       record=plot_path is not None, name=policy.algorithm)

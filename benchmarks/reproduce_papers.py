@@ -1,0 +1,495 @@
+"""Reproduce the five source papers' tables on navjax and write them to `results/*.md`.
+
+    python benchmarks/reproduce_papers.py [--papers 000 001 002 003 004] [--seeds 3] [--quick]
+                                          [--rows PATTERN ...] [--out results] [--runs runs/reproduce]
+                                          [--fresh] [--list]
+
+Every row is a real run: the learners train through `train/ALGO.py` (all `--seeds` side by side in
+one program), are scored on held-out worlds and put beside the paper's number; the planners play
+the same held-out worlds through `benchmarks/compare_planners.py` once per evaluation seed; paper
+002's Table I comes from `benchmarks/grid_table.py`. Means over seeds carry the Student-t 95 %
+interval of the mean (`navjax.training.summary.mean_interval`), and every row states its wall
+time on this machine (compile and evaluation included; K seeds trained together).
+
+Rows are cached in `--runs`: a row whose run directory holds the results of the same command is
+reused, so an interrupted run continues where it stopped and `--papers` can fill in one paper at
+a time (`--fresh` retrains). The full run is hours on a 2-core CPU (`--list` prints every row's
+command); `--quick` runs one small row per table with tiny budgets, which checks the whole
+pipeline in a few minutes (its numbers measure nothing) and writes to `results/quick/`.
+
+The papers' own numbers come from their text (`../shared/seeds/`); where a paper reports no
+success rate the row says what it does report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import fnmatch
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+PAPERS = {
+    "000": "Paper 000: DDPG path planning against A*, RRT* and DQN (Env1 static, Env2 maze, Env3 dynamic)",
+    "001": "Paper 001: DQN, DDPG and TD3 among pedestrians (Table 3, eleven targets x 25 episodes)",
+    "002": "Paper 002: Q-learning, SARSA and DQN on grid worlds (Table I)",
+    "003": "Paper 003: SAC against DDPG with rewards R1 and R2, empty arena, then obstacles",
+    "004": "Paper 004: DDPG with the progress reward",
+}
+COMMON = {"--finetune-dynamics": "", "--eval-dynamics": "kinematic", "--validation-episodes": "200",
+          "--eval-episodes": "1000", "--no-progress": None}
+"""Flags every training row gets: one kinematic stage, 200 validation worlds, 1000 held-out ones."""
+QUICK_OFFPOLICY = {"--num-envs": "16", "--total-steps": "320", "--warmup-steps": "160", "--chunk-iterations": "20",
+                   "--validation-episodes": "0", "--eval-episodes": "10"}
+QUICK_PPO = {"--num-envs": "16", "--total-steps": "1024", "--chunk-iterations": "2", "--validation-episodes": "0",
+             "--eval-episodes": "10"}
+QUICK_EPISODES = {"planner": 2, "targets": 1}
+FULL_EPISODES = {"planner": 100, "targets": 25}
+MAZE_STATE = {"--env": "waypoints=true"}
+"""The mazes' learners get the route's next cell centre as their goal (`waypoints`); with lidar
+alone a reactive state cannot solve random mazes (docs/results.md)."""
+PAPER000_DDPG = {"--actor-hidden": ["256", "128"], "--critic-hidden": ["256", "128"], "--batch-size": "64",
+                 "--buffer-capacity": "100000", "--actor-lr": "1e-4", "--critic-lr": "1e-3", "--tau": "0.005",
+                 "--gamma": "0.99"}
+"""Paper 000's DDPG hyperparameters (its Table of settings); OU noise theta 0.15, sigma 0.2 is DDPG's default."""
+PAPER003_NET = {"--observation": "front14", "--actor-hidden": ["512", "512", "512"],
+                "--critic-hidden": ["512", "512", "512"]}
+"""Paper 003: 10 rays over 180 degrees + 4 (14 inputs), three layers of 512."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Row:
+    id: str
+    paper: str
+    group: str
+    """The paper's environment or setting, e.g. "Env1 (`cylinders`)"."""
+    method: str
+    kind: str
+    """`train` (a learner), `targets` (a learner, then paper 001's per-target table), `planner`, `grid`."""
+    paper_value: str = "-"
+    algorithm: str = ""
+    flags: tuple = ()
+    """(flag, value) pairs for `train/ALGO.py`; value None for a switch, a list for several values."""
+    parent: str = ""
+    """Row whose run this one starts from (`--init-from`), e.g. paper 003's transfer."""
+    planner: str = ""
+    scenario: str = ""
+    quick: bool = False
+    """Part of `--quick`."""
+
+
+def _train(id, paper, group, method, algorithm, scenario, paper_value="-", flags=None, kind="train", parent="",
+           quick=False):
+    options = {"--scenario": scenario, **(flags or {})}
+    return Row(id, paper, group, method, kind, paper_value, algorithm, tuple(options.items()), parent,
+               scenario=scenario, quick=quick)
+
+
+def _planner(id, paper, group, method, planner, scenario, paper_value="-", quick=False):
+    return Row(id, paper, group, method, "planner", paper_value, planner=planner, scenario=scenario, quick=quick)
+
+
+ENV000 = (("env1", "Env1 (`cylinders`)", "cylinders", {}), ("env2", "Env2 (`maze`, waypoints)", "maze", MAZE_STATE),
+          ("env3", "Env3 (`maze_dynamic`, waypoints)", "maze_dynamic", MAZE_STATE))
+PAPER000 = {  # paper 000's comparison table: success rate (%)
+    ("env1", "ddpg"): "98.0", ("env1", "dqn"): "90.0", ("env1", "astar"): "100.0",
+    ("env2", "ddpg"): "94.0", ("env2", "dqn"): "70.0", ("env2", "rrt_star"): "88.0",
+    ("env3", "ddpg"): "85.0", ("env3", "dqn"): "62.0", ("env3", "rrt_replanned"): "45.0",
+}
+LEARNERS000 = (("ddpg", "DDPG (paper 000's settings)", PAPER000_DDPG), ("td3", "TD3", {}), ("sac", "SAC", {}),
+               ("ppo", "PPO", {}), ("dqn", "DQN (five drlnav actions)", {}))
+PLANNERS000 = {"env1": (("astar", "A* (true map)"), ("rrt_star", "RRT* (true map)")),
+               "env2": (("astar", "A* (true map)"), ("rrt_star", "RRT* (true map)")),
+               "env3": (("astar", "A* (true map, planned once)"), ("rrt_replanned", "RRT* (re-planned)"))}
+PAPER001 = {  # Table 3: successes of 25 per target, in paper001's target order; overall success
+    "dqn": ((10, 25, 25, 20, 12, 2, 0, 25, 4, 25, 1), "79 %"),
+    "ddpg": ((10, 25, 25, 12, 25, 25, 25, 25, 25, 25, 25), "88 %"),
+    "td3": ((10, 25, 25, 25, 25, 1, 0, 25, 25, 25, 23), "92 %"),
+}
+PAPER003 = {"ddpg": "learned to reach the goal in ~100 episodes (no success rate reported)",
+            "sac": "learned to reach the goal in ~25 episodes (no success rate reported)"}
+PAPER003_TRANSFER = {"ddpg": "trained on from the empty-arena model (no success rate reported)",
+                     "sac": "converged within ~500 episodes (no success rate reported)"}
+
+
+def rows() -> list[Row]:
+    out = []
+    for key, group, scenario, state in ENV000:
+        for algorithm, name, flags in LEARNERS000:
+            out.append(_train(f"000-{key}-{algorithm}", "000", group, name, algorithm, scenario,
+                              PAPER000.get((key, algorithm), "-"), {**flags, **state},
+                              quick=key == "env1" and algorithm == "ddpg"))
+        for planner, name in PLANNERS000[key]:
+            out.append(_planner(f"000-{key}-{planner}", "000", group, name, planner, scenario,
+                                PAPER000.get((key, planner), "-"), quick=key == "env1" and planner == "astar"))
+    for algorithm in ("dqn", "ddpg", "td3"):
+        out.append(_train(f"001-crowd-{algorithm}", "001", "`crowd`", algorithm.upper(), algorithm, "crowd",
+                          PAPER001[algorithm][1], kind="targets", quick=algorithm == "td3"))
+    out.append(Row("002-table1", "002", "grid worlds", "Q-learning, SARSA, DQN", "grid", quick=True))
+    for algorithm in ("sac", "ddpg"):
+        for reward in ("r1", "r2"):
+            flags = {**PAPER003_NET, "--env": f"reward=sac_{reward}_003", "--total-steps": "1024000"}
+            first = f"003-empty-{algorithm}-{reward}"
+            quick = algorithm == "sac" and reward == "r1"
+            out.append(_train(first, "003", "empty arena (`empty`)", f"{algorithm.upper()}, {reward.upper()}",
+                              algorithm, "empty", PAPER003[algorithm], flags, quick=quick))
+            out.append(_train(f"003-transfer-{algorithm}-{reward}", "003", "then obstacles (`cylinders`)",
+                              f"{algorithm.upper()}, {reward.upper()}", algorithm, "cylinders",
+                              PAPER003_TRANSFER[algorithm], {**flags, "--total-steps": "2048000"}, parent=first,
+                              quick=quick))
+    for key, group in (("static", "cylinders"), ("dynamic", "dynamic")):
+        out.append(_train(f"004-{key}-ddpg", "004", f"{key} obstacles (`{group}`)", "DDPG, progress reward", "ddpg",
+                          group, "trained 36 h on a GTX 1050 (no success rate reported)",
+                          {"--observation": "front14", "--env": "reward=progress_004", "--total-steps": "4096000"},
+                          quick=key == "static"))
+    return out
+
+
+def argv_of(flags: dict) -> list[str]:
+    argv = []
+    for flag, value in flags.items():
+        argv.append(flag)
+        if isinstance(value, (list, tuple)):
+            argv.extend(value)
+        elif value is not None:
+            argv.append(value)
+    return argv
+
+
+def train_flags(row: Row, seeds: int, quick: bool, runs: Path) -> dict:
+    flags = {**COMMON, **dict(row.flags), "--seeds": str(seeds), "--run-dir": str(runs / row.id)}
+    if row.parent:
+        flags["--init-from"] = str(runs / row.parent)
+    if quick:
+        flags.update(QUICK_PPO if row.algorithm == "ppo" else QUICK_OFFPOLICY)
+    return flags
+
+
+def cached(path: Path, key: dict) -> dict | None:
+    """The record at `path` if it was made by the same command, else None."""
+    if path.exists():
+        record = json.loads(path.read_text())
+        if record.get("key") == key:
+            return record
+    return None
+
+
+def run_train(row: Row, seeds: int, quick: bool, runs: Path, fresh: bool, execute: bool = True) -> dict | None:
+    flags = train_flags(row, seeds, quick, runs)
+    argv = [f"train/{row.algorithm}.py", *argv_of(flags)]
+    episodes = (QUICK_EPISODES if quick else FULL_EPISODES)["targets"] if row.kind == "targets" else 0
+    key = {"argv": argv, "per_target": episodes}
+    if row.parent:  # a retrained parent invalidates its children
+        parent = runs / f"{row.parent}.json"
+        key["parent_seconds"] = json.loads(parent.read_text())["seconds"] if parent.exists() else None
+        if execute and not parent.exists():
+            raise SystemExit(f"error: row {row.id} starts from row {row.parent}, which has not run; "
+                             f"add it to --rows")
+    record_path = runs / f"{row.id}.json"
+    record = None if fresh else cached(record_path, key)
+    if record is not None or not execute:
+        return record
+    run_dir = runs / row.id
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    log = runs / f"{row.id}.log"
+    print(f"[{row.id}] python {' '.join(argv)}", flush=True)
+    start = time.perf_counter()
+    with open(log, "w") as out:
+        code = run_script(argv, out) if quick else subprocess.call([sys.executable, *argv], cwd=ROOT, stdout=out,
+                                                                   stderr=subprocess.STDOUT)
+    if code != 0:
+        raise SystemExit(f"error: row {row.id} failed (exit {code}); its output is in {log}")
+    evaluation = json.loads((run_dir / "eval.json").read_text())
+    record = {"key": key, "seconds": time.perf_counter() - start, "eval": evaluation}
+    if row.kind == "targets":
+        record["targets"] = per_target(run_dir, seeds, episodes)
+        record["seconds"] = time.perf_counter() - start
+    record_path.write_text(json.dumps(record, indent=1))
+    return record
+
+
+def run_script(argv: list[str], out) -> int:
+    """Run `train/ALGO.py argv` in this process (as `python` would: `__main__`, its own sys.argv),
+    output to `out`; the exit code. `--quick` does this to skip a fresh interpreter's imports."""
+    import contextlib
+    import runpy
+
+    saved = sys.argv
+    sys.argv = [str(ROOT / argv[0]), *argv[1:]]
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+            runpy.run_path(sys.argv[0], run_name="__main__")
+        return 0
+    except SystemExit as stop:
+        return stop.code if isinstance(stop.code, int) else 1
+    finally:
+        sys.argv = saved
+
+
+def per_target(run_dir: Path, seeds: int, episodes: int) -> list[list[dict]]:
+    """Paper 001's per-target rows for every seed's policy: [seed][target]."""
+    from navjax.evaluate.run_dirs import evaluate_run
+    from navjax.scenarios import TARGET_SETS
+
+    return [evaluate_run(run_dir, targets=TARGET_SETS["paper001"], per_target=episodes, spl=False,
+                         policy_seed=k).per_target for k in range(seeds)]
+
+
+def run_planner(row: Row, seeds: int, quick: bool, runs: Path, fresh: bool, execute: bool = True) -> dict | None:
+    import contextlib
+
+    import compare_planners
+
+    episodes = (QUICK_EPISODES if quick else FULL_EPISODES)["planner"]
+    key = {"scenario": row.scenario, "planner": row.planner, "episodes": episodes, "seeds": seeds}
+    record_path = runs / f"{row.id}.json"
+    record = None if fresh else cached(record_path, key)
+    if record is not None or not execute:
+        return record
+    print(f"[{row.id}] python benchmarks/compare_planners.py --no-policy --scenario {row.scenario} "
+          f"--methods {row.planner} --episodes {episodes} --seed K  (K < {seeds})", flush=True)
+    start = time.perf_counter()
+    with open(runs / f"{row.id}.log", "w") as log, contextlib.redirect_stdout(log):
+        per_seed = [compare_planners.main(["--no-policy", "--scenario", row.scenario, "--methods", row.planner,
+                                           "--episodes", str(episodes), "--seed", str(k)])["methods"][0]
+                    for k in range(seeds)]
+    record = {"key": key, "seconds": time.perf_counter() - start, "per_seed": per_seed}
+    record_path.write_text(json.dumps(record, indent=1))
+    return record
+
+
+def run_grid(row: Row, seeds: int, quick: bool, runs: Path, fresh: bool, execute: bool = True) -> dict | None:
+    import grid_table
+
+    table = [r for r in grid_table.PAPER if r[0] == "T1"] if quick else grid_table.PAPER
+    key = {"seeds": seeds, "rows": [list(r[:3]) for r in table], "instances": 1 if quick else 3,
+           "dqn_iterations": 300 if quick else grid_table.learn.GRID_DQN.iterations}
+    record_path = runs / f"{row.id}.json"
+    record = None if fresh else cached(record_path, key)
+    if record is not None or not execute:
+        return record
+    print(f"[{row.id}] python benchmarks/grid_table.py --seeds {seeds} --instances {key['instances']}", flush=True)
+    start = time.perf_counter()
+    result = grid_table.compute(seeds=seeds, instances=key["instances"], dqn_iterations=key["dqn_iterations"],
+                                rows=table)
+    record = {"key": key, "seconds": time.perf_counter() - start, "table": result}
+    record_path.write_text(json.dumps(record, indent=1, default=str))
+    return record
+
+
+RUNNERS = {"train": run_train, "targets": run_train, "planner": run_planner, "grid": run_grid}
+
+
+# -- tables --------------------------------------------------------------------------------------
+
+
+def interval(values: list[float]) -> dict:
+    from navjax.training.summary import mean_interval
+
+    mean, low, high = mean_interval(values)
+    return {"mean": mean, "low": max(0.0, low) if math.isfinite(low) else low,
+            "high": min(1.0, high) if math.isfinite(high) else high, "values": values}
+
+
+def success_of(row: Row, record: dict) -> dict:
+    """Success rate over seeds: each seed's held-out rate, their mean and 95 % interval."""
+    if row.kind == "planner":
+        return interval([s["success_rate"] for s in record["per_seed"]])
+    return interval([s["success_rate"] for s in record["eval"]["per_seed"]])
+
+
+def percent(summary: dict) -> str:
+    if not math.isfinite(summary["low"]):
+        return f"{100 * summary['mean']:.1f} %"
+    return f"**{100 * summary['mean']:.1f} %** ({100 * summary['low']:.1f}–{100 * summary['high']:.1f})"
+
+
+def minutes(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.1f} min"
+
+
+def command_of(row: Row, seeds: int, quick: bool, runs: Path) -> str:
+    if row.kind == "grid":
+        return "`python benchmarks/grid_table.py --seeds N --instances M`"
+    if row.kind == "planner":
+        episodes = (QUICK_EPISODES if quick else FULL_EPISODES)["planner"]
+        return (f"`python benchmarks/compare_planners.py --no-policy --scenario {row.scenario} --methods "
+                f"{row.planner} --episodes {episodes} --seed K` for K < {seeds}")
+    flags = {k: v for k, v in train_flags(row, seeds, quick, runs).items() if k not in COMMON}
+    flags.pop("--run-dir")
+    if "--init-from" in flags:
+        flags["--init-from"] = f"RUNS/{row.parent}"
+    return f"`python train/{row.algorithm}.py {' '.join(a or chr(34) * 2 for a in argv_of(flags))}`"
+
+
+def learner_table(selected: list[tuple[Row, dict]], seeds: int, quick: bool, runs: Path) -> list[str]:
+    lines = ["| setting | method | ours: held-out success, mean of seeds (95 % CI) | per seed | paper | wall time |",
+             "|---|---|---|---|---|---|"]
+    for row, record in selected:
+        summary = success_of(row, record)
+        seeds_text = " / ".join(f"{100 * v:.1f}" for v in summary["values"])
+        lines.append(f"| {row.group} | {row.method} | {percent(summary)} | {seeds_text} | {row.paper_value} | "
+                     f"{minutes(record['seconds'])} |")
+    common = " ".join(a or '""' for a in argv_of(COMMON))
+    lines += ["", f"Commands (every training row also gets `{common} --run-dir RUNS/ROW`; the planners' 95 % "
+              "intervals are over evaluation seeds, each a different set of held-out worlds):", ""]
+    lines += [f"- {row.group}, {row.method}: {command_of(row, seeds, quick, runs)}" for row, _ in selected]
+    return lines
+
+
+def targets_table(selected: list[tuple[Row, dict]]) -> list[str]:
+    from navjax.scenarios import TARGET_SETS
+
+    names = [row.algorithm for row, _ in selected]
+    head = "| # | target | " + " | ".join(f"{n.upper()} ours | {n.upper()} paper" for n in names) + " |"
+    lines = [head, "|" + "---|" * (2 + 2 * len(names))]
+    totals = {n: [0.0, 0] for n in names}
+    for i, target in enumerate(TARGET_SETS["paper001"]):
+        cells = []
+        for row, record in selected:
+            counts = [seed[i]["success"] for seed in record["targets"]]
+            episodes = record["targets"][0][i]["episodes"]
+            paper = PAPER001[row.algorithm][0][i]
+            totals[row.algorithm][0] += sum(counts) / len(counts)
+            totals[row.algorithm][1] += paper
+            cells.append(f"{sum(counts) / len(counts):.1f} of {episodes} ({'/'.join(str(c) for c in counts)}) | "
+                         f"{paper} of 25")
+        lines.append(f"| {i + 1} | [{target[0]:g}, {target[1]:g}] | " + " | ".join(cells) + " |")
+    total_cells = []
+    for row, record in selected:
+        episodes = sum(t["episodes"] for t in record["targets"][0])
+        total_cells.append(f"{totals[row.algorithm][0]:.1f} of {episodes} | {totals[row.algorithm][1]} of 275")
+    lines.append("| | all targets | " + " | ".join(total_cells) + " |")
+    lines += ["", "Per target: mean successes over the seeds (each seed's count in brackets). Overall held-out "
+              "success on random crowd worlds:", "",
+              "| method | ours (95 % CI of the mean over seeds) | paper | wall time |", "|---|---|---|---|"]
+    for row, record in selected:
+        lines.append(f"| {row.method} | {percent(success_of(row, record))} | {row.paper_value} | "
+                     f"{minutes(record['seconds'])} |")
+    return lines
+
+
+def grid_lines(record: dict) -> list[str]:
+    table = record["table"]
+    lines = ["| row | grid | obstacles | instance | BFS optimum | " + " | ".join(
+        f"{a} ours (optimal seeds) | {a} paper Len" for a in ("SARSA", "Q-learning", "DQN")) + " |",
+        "|" + "---|" * 11]
+    for r in table["rows"]:
+        cells = []
+        for algorithm in ("sarsa", "q_learning", "dqn"):
+            entry = r[algorithm]
+            values = sorted({x for x in entry["lengths"] if x is not None})
+            text = "-".join(str(v) for v in values) if values else "not reached"
+            cells.append(f"{text} ({entry['optimal_seeds']}/{table['seeds']}) | {entry['paper_len']}")
+        lines.append(f"| {r['name']} | {r['grid']} | {r['obstacles']} | {r['instance']} | {r['bfs']} | "
+                     + " | ".join(cells) + " |")
+    runs = len(table["rows"]) * table["seeds"]
+    lines += ["", "| algorithm | optimal runs | wall time, all runs (compile included) | paper, one run |",
+              "|---|---|---|---|"]
+    for algorithm, name in (("sarsa", "SARSA"), ("q_learning", "Q-learning"), ("dqn", "DQN")):
+        optimal = sum(r[algorithm]["optimal_seeds"] for r in table["rows"])
+        paper = [r[algorithm]["paper_seconds"] for r in table["rows"]]
+        lines.append(f"| {name} | {optimal} of {runs} | {table['seconds'][algorithm]:.1f} s | "
+                     f"{min(paper):.1f}–{max(paper):.1f} s |")
+    lines += ["", f"Whole table: {minutes(record['seconds'])}. The paper's maps are not published: its Len is for "
+              "other maps of the same size and obstacle count, so the comparison is each run's length against "
+              "its own map's BFS optimum."]
+    return lines
+
+
+def write_paper(paper: str, done: list[tuple[Row, dict]], missing: list[Row], args, runs: Path, out: Path) -> Path:
+    import jax
+
+    mode = "tiny budgets: these numbers check the pipeline, they measure nothing" if args.quick else "full budgets"
+    lines = [f"# {PAPERS[paper]}", "",
+             f"Regenerated by `python benchmarks/reproduce_papers.py{' --quick' if args.quick else ''} --papers "
+             f"{paper}` ({mode}) on {datetime.date.today().isoformat()}: {platform.machine()}, "
+             f"{os.cpu_count()} CPU cores, jax {jax.__version__} on {jax.devices()[0].platform}; "
+             f"{args.seeds} seeds per learner row (trained side by side, so a row's wall time covers all of them).",
+             ""]
+    kinds = {row.kind for row, _ in done}
+    if "grid" in kinds:
+        lines += grid_lines(done[0][1])
+    elif "targets" in kinds:
+        lines += targets_table(done)
+    elif done:
+        lines += learner_table(done, args.seeds, args.quick, runs)
+    if missing:
+        lines += ["", f"Not run yet (`python benchmarks/reproduce_papers.py --papers {paper}` runs them, "
+                  "reusing the rows above): " + "; ".join(f"{row.group} {row.method}" for row in missing) + "."]
+    path = out / f"paper{paper}.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--papers", nargs="+", default=sorted(PAPERS), metavar="ID")
+    parser.add_argument("--rows", nargs="+", default=["*"], metavar="PATTERN",
+                        help="run only the rows whose id matches (shell patterns, e.g. '000-env1-*'); the tables "
+                             "still show every row run before")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="one small row per table, tiny budgets")
+    parser.add_argument("--out", default=None, help="where the tables go (default results/, quick: results/quick/)")
+    parser.add_argument("--runs", default=None, help="run directories and cached rows (default runs/reproduce[-quick])")
+    parser.add_argument("--fresh", action="store_true", help="rerun rows even where a cached result exists")
+    parser.add_argument("--list", action="store_true", help="print the rows and their commands, run nothing")
+    args = parser.parse_args(argv)
+    unknown = [p for p in args.papers if p not in PAPERS]
+    if unknown:
+        parser.error(f"--papers {' '.join(unknown)}: unknown; allowed: {', '.join(sorted(PAPERS))}")
+    if args.seeds < 3:
+        parser.error(f"--seeds={args.seeds}; the tables need at least 3 seeds for their 95 % intervals")
+    if args.quick:  # compile time dominates tiny runs (the train/ subprocesses get it from the environment)
+        import jax
+
+        jax.config.update("jax_disable_most_optimizations", True)
+    out = Path(args.out or ("results/quick" if args.quick else "results"))
+    runs = Path(args.runs or ("runs/reproduce-quick" if args.quick else "runs/reproduce")).resolve()
+    chosen = [r for r in rows() if r.paper in args.papers and (r.quick or not args.quick)
+              and any(fnmatch.fnmatch(r.id, pattern) for pattern in args.rows)]
+    if not chosen:
+        parser.error(f"--rows {' '.join(args.rows)}: no row of papers {' '.join(args.papers)} matches (see --list)")
+    if args.list:
+        for row in chosen:
+            print(f"{row.id:28} {command_of(row, args.seeds, args.quick, runs)}")
+        return {}
+    out.mkdir(parents=True, exist_ok=True)
+    runs.mkdir(parents=True, exist_ok=True)
+    results, written = {}, []
+    for paper in sorted(set(args.papers)):
+        done, missing = [], []
+        for row in (r for r in rows() if r.paper == paper and (r.quick or not args.quick)):
+            execute = row in chosen
+            record = RUNNERS[row.kind](row, args.seeds, args.quick, runs, args.fresh and execute, execute)
+            if record is None:  # a row not chosen this time and not run before
+                missing.append(row)
+                continue
+            results[row.id] = {"paper": paper, "group": row.group, "method": row.method,
+                               "paper_value": row.paper_value, "seconds": record["seconds"],
+                               **({} if row.kind == "grid" else {"success": success_of(row, record)})}
+            done.append((row, record))
+            if execute:
+                print(f"[{row.id}] done in {minutes(record['seconds'])}", flush=True)
+        written.append(write_paper(paper, done, missing, args, runs, out))
+    summary = {"quick": args.quick, "seeds": args.seeds, "date": datetime.date.today().isoformat(), "rows": results}
+    (out / "reproduce.json").write_text(json.dumps(summary, indent=1))
+    for path in written:
+        print(f"wrote {path}")
+    return summary
+
+
+if __name__ == "__main__":
+    main()

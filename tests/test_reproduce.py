@@ -1,0 +1,96 @@
+"""`benchmarks/reproduce_papers.py --quick`: every paper's table is written from real runs, with
+three seeds per learner row, 95 % intervals that hold their mean, the paper's number beside ours
+and the wall time; a second call reuses the cached rows; bad flags fail with one line."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("reproduce_papers", ROOT / "benchmarks" / "reproduce_papers.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses resolve their annotations through sys.modules
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    script = load_script()
+    base = tmp_path_factory.mktemp("reproduce")
+    args = ["--quick", "--out", str(base / "results"), "--runs", str(base / "runs")]
+    summary = script.main(args)
+    return script, base, args, summary
+
+
+def test_quick_writes_every_paper_table_from_its_rows(quick):
+    script, base, _, summary = quick
+    results = base / "results"
+    assert sorted(p.name for p in results.glob("paper*.md")) == [f"paper{p}.md" for p in sorted(script.PAPERS)]
+    quick_rows = [r for r in script.rows() if r.quick]
+    assert sorted(summary["rows"]) == sorted(r.id for r in quick_rows)
+    for row in quick_rows:
+        entry = summary["rows"][row.id]
+        assert entry["seconds"] > 0
+        if row.kind == "grid":
+            continue
+        success = entry["success"]
+        assert len(success["values"]) == 3  # three seeds (learners) or evaluation seeds (planners)
+        assert all(0.0 <= v <= 1.0 for v in success["values"])
+        assert success["low"] <= success["mean"] <= success["high"]
+    # A* on the true map of a static world reaches every goal.
+    assert summary["rows"]["000-env1-astar"]["success"]["values"] == [1.0, 1.0, 1.0]
+    assert json.loads((results / "reproduce.json").read_text())["rows"].keys() == summary["rows"].keys()
+
+
+def test_tables_put_the_paper_beside_ours(quick):
+    script, base, _, _ = quick
+    results = base / "results"
+    paper000 = (results / "paper000.md").read_text()
+    ddpg = next(line for line in paper000.splitlines() if line.startswith("| Env1") and "DDPG" in line)
+    cells = [c.strip() for c in ddpg.strip("|").split("|")]
+    assert cells[4] == script.PAPER000[("env1", "ddpg")]  # the paper's 98.0 beside ours
+    assert len(cells[3].split(" / ")) == 3 and re.fullmatch(r"\d+ s|[\d.]+ min", cells[5])
+    paper001 = (results / "paper001.md").read_text()
+    target_rows = [line for line in paper001.splitlines() if re.match(r"\| \d+ \| \[", line)]
+    assert len(target_rows) == 11  # paper 001's eleven targets
+    assert "| 209 of 275" in paper001  # TD3's total in the paper's Table 3
+    paper002 = (results / "paper002.md").read_text()
+    grid_rows = [line for line in paper002.splitlines() if line.startswith("| T1 |")]
+    assert len(grid_rows) == 3
+    for line in grid_rows:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        bfs = int(cells[4])
+        assert bfs >= 18  # start and goal at opposite corners of 10 x 10: at least 18 moves
+        assert cells[5].startswith(f"{bfs} (") and cells[7].startswith(f"{bfs} (")  # SARSA, Q-learning optimal
+    paper003 = (results / "paper003.md").read_text()
+    assert "--init-from RUNS/003-empty-sac-r1" in paper003 and "no success rate reported" in paper003
+    assert "36 h on a GTX 1050" in (results / "paper004.md").read_text()
+
+
+def test_a_second_call_reuses_the_cached_rows(quick):
+    script, base, args, summary = quick
+    start = time.perf_counter()
+    again = script.main(args + ["--papers", "000", "004"])
+    assert time.perf_counter() - start < 20  # no training: the cached records are read back
+    for row_id, entry in again["rows"].items():
+        assert entry["seconds"] == summary["rows"][row_id]["seconds"]
+
+
+def test_bad_flags_fail_with_one_line(capsys):
+    script = load_script()
+    for argv, message in ((["--papers", "009"], "--papers 009: unknown"), (["--seeds", "2"], "--seeds=2"),
+                          (["--rows", "nothing-*"], "no row")):
+        with pytest.raises(SystemExit):
+            script.main(argv + ["--list"])
+        assert message in capsys.readouterr().err
