@@ -2,7 +2,7 @@
 
     python benchmarks/reproduce_papers.py [--papers 000 001 002 003 004] [--seeds 3] [--quick]
                                           [--rows PATTERN ...] [--out results] [--runs runs/reproduce]
-                                          [--fresh] [--list]
+                                          [--fresh] [--list] [--tables-only]
 
 Every row is a real run: the learners train through `train/ALGO.py` (all `--seeds` side by side in
 one program), are scored on held-out worlds and put beside the paper's number; the planners play
@@ -66,6 +66,9 @@ PAPER000_DDPG = {"--actor-hidden": ["256", "128"], "--critic-hidden": ["256", "1
 PAPER003_NET = {"--observation": "front14", "--actor-hidden": ["512", "512", "512"],
                 "--critic-hidden": ["512", "512", "512"]}
 """Paper 003: 10 rays over 180 degrees + 4 (14 inputs), three layers of 512."""
+PAPER003_BUDGET = {"--num-envs": "128", "--total-steps": "256000", "--chunk-iterations": "250"}
+"""2000 updates in the empty arena (4000 in the transfer): with three 512-wide layers and 3 seeds an
+update costs about 0.4 s on 2 cores. 512 worlds x 500 updates left DDPG with R1 at 1 %."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,14 +142,14 @@ def rows() -> list[Row]:
     out.append(Row("002-table1", "002", "grid worlds", "Q-learning, SARSA, DQN", "grid", quick=True))
     for algorithm in ("sac", "ddpg"):
         for reward in ("r1", "r2"):
-            flags = {**PAPER003_NET, "--env": f"reward=sac_{reward}_003", "--total-steps": "1024000"}
+            flags = {**PAPER003_NET, **PAPER003_BUDGET, "--env": f"reward=sac_{reward}_003"}
             first = f"003-empty-{algorithm}-{reward}"
-            quick = algorithm == "sac" and reward == "r1"
+            quick = algorithm == "ddpg" and reward == "r1"
             out.append(_train(first, "003", "empty arena (`empty`)", f"{algorithm.upper()}, {reward.upper()}",
                               algorithm, "empty", PAPER003[algorithm], flags, quick=quick))
             out.append(_train(f"003-transfer-{algorithm}-{reward}", "003", "then obstacles (`cylinders`)",
                               f"{algorithm.upper()}, {reward.upper()}", algorithm, "cylinders",
-                              PAPER003_TRANSFER[algorithm], {**flags, "--total-steps": "2048000"}, parent=first,
+                              PAPER003_TRANSFER[algorithm], {**flags, "--total-steps": "512000"}, parent=first,
                               quick=quick))
     for key, group in (("static", "cylinders"), ("dynamic", "dynamic")):
         out.append(_train(f"004-{key}-ddpg", "004", f"{key} obstacles (`{group}`)", "DDPG, progress reward", "ddpg",
@@ -275,7 +278,8 @@ def run_grid(row: Row, seeds: int, quick: bool, runs: Path, fresh: bool, execute
 
     table = [r for r in grid_table.PAPER if r[0] == "T1"] if quick else grid_table.PAPER
     key = {"seeds": seeds, "rows": [list(r[:3]) for r in table], "instances": 1 if quick else 3,
-           "dqn_iterations": 300 if quick else grid_table.learn.GRID_DQN.iterations}
+           "dqn_iterations": 300 if quick else grid_table.learn.GRID_DQN.iterations,
+           "dqn": json.loads(json.dumps(dataclasses.asdict(grid_table.learn.GRID_DQN)))}
     record_path = runs / f"{row.id}.json"
     record = None if fresh else cached(record_path, key)
     if record is not None or not execute:
@@ -446,6 +450,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--runs", default=None, help="run directories and cached rows (default runs/reproduce[-quick])")
     parser.add_argument("--fresh", action="store_true", help="rerun rows even where a cached result exists")
     parser.add_argument("--list", action="store_true", help="print the rows and their commands, run nothing")
+    parser.add_argument("--tables-only", action="store_true", help="rewrite the tables from the cached rows, run nothing")
     args = parser.parse_args(argv)
     unknown = [p for p in args.papers if p not in PAPERS]
     if unknown:
@@ -472,7 +477,7 @@ def main(argv: list[str] | None = None) -> dict:
     for paper in sorted(set(args.papers)):
         done, missing = [], []
         for row in (r for r in rows() if r.paper == paper and (r.quick or not args.quick)):
-            execute = row in chosen
+            execute = row in chosen and not args.tables_only
             record = RUNNERS[row.kind](row, args.seeds, args.quick, runs, args.fresh and execute, execute)
             if record is None:  # a row not chosen this time and not run before
                 missing.append(row)

@@ -74,7 +74,7 @@ def test_tables_put_the_paper_beside_ours(quick):
         assert bfs >= 18  # start and goal at opposite corners of 10 x 10: at least 18 moves
         assert cells[5].startswith(f"{bfs} (") and cells[7].startswith(f"{bfs} (")  # SARSA, Q-learning optimal
     paper003 = (results / "paper003.md").read_text()
-    assert "--init-from RUNS/003-empty-sac-r1" in paper003 and "no success rate reported" in paper003
+    assert "--init-from RUNS/003-empty-ddpg-r1" in paper003 and "no success rate reported" in paper003
     assert "36 h on a GTX 1050" in (results / "paper004.md").read_text()
 
 

@@ -4,7 +4,8 @@ The action is a move (d_row, d_col); `discrete_actions` lists the 4 (or 8) moves
 DQN picks among. Rewards follow `navjax.grid.tabular`: -1 per step, a blocked move stays put,
 reaching the goal ends the episode; `max_steps` moves end it as a time-out. With dynamic
 obstacles they move first (`step_dynamic`); stepping onto one, or swapping cells with one, is a
-collision that ends the episode with `collision_reward`.
+collision that ends the episode with `collision_reward`. Episodes start at the instance's start,
+or with `exploring_starts` on a random free cell (what DQN on the grids trains with).
 
 Observations: `cell` is the cell index (one number; pair it with DQN's `cells` embedding),
 `coords` is (row, col) / grid size.
