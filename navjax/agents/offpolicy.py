@@ -268,8 +268,8 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
                         ended=done, next_obs=next_obs, dropped=dropped)
             window = jax.tree.map(lambda w, x: jnp.concatenate([w[:, 1:], x[:, None]], axis=1), window, step)
             batch, valid = nstep_transition(window, cfg.gamma)
-            buffer = jax.lax.cond(state.iteration + 1 >= cfg.n_step, lambda b: replay.add(b, batch, valid),
-                                  lambda b: b, state.buffer)
+            # until the window first fills nothing enters (a mask, not a cond over the buffer; see replay.add)
+            buffer = replay.add(state.buffer, batch, valid & (state.iteration + 1 >= cfg.n_step))
         new_normalizer = norm_lib.update(state.normalizer, obs) if cfg.normalize_obs else state.normalizer
         exploration = learner.reset_exploration(exploration, done)
 

@@ -60,21 +60,31 @@ def add(buffer: ReplayBuffer, batch: Transition, valid: jax.Array | None = None)
 
     With `valid` (N,) bool, rows that are not valid (a world that went non-finite) never enter:
     each takes the place of a copy of the first valid row, so shapes stay static, and a batch
-    with no valid row leaves the buffer as it was."""
-    if valid is not None:
-        first = jnp.argmax(valid)
-        batch = jax.tree.map(lambda x: jnp.where(valid.reshape((-1,) + (1,) * (x.ndim - 1)), x, x[first]), batch)
-        return jax.lax.cond(jnp.any(valid), lambda b: add(b, batch), lambda b: b, buffer)
+    with no valid row leaves the buffer as it was: its N slots are written back with what they
+    held and the ring does not advance. (Not a `lax.cond` over the buffer: under `vmap` over seeds
+    a cond becomes a select, which copied every seed's whole buffer at every step.)"""
     shards, per_shard = buffer.data.reward.shape[:2]
     n = batch.reward.shape[0] // shards
     index = (buffer.position + jnp.arange(n)) % per_shard
-    data = jax.tree.map(
-        lambda store, x: store.at[:, index].set(x.reshape((shards, n) + x.shape[1:])), buffer.data, batch)
-    buffer = buffer.replace(data=data, position=(buffer.position + n) % per_shard,
-                            size=jnp.minimum(buffer.size + n, per_shard))
+    keep = jnp.ones((), bool)
+    if valid is not None:
+        first = jnp.argmax(valid)
+        batch = jax.tree.map(lambda x: jnp.where(valid.reshape((-1,) + (1,) * (x.ndim - 1)), x, x[first]), batch)
+        keep = jnp.any(valid)
+
+    def write(store, x):
+        rows = x.reshape((shards, n) + x.shape[1:])
+        return store.at[:, index].set(jnp.where(keep, rows, store[:, index]))
+
+    advance = jnp.where(keep, n, 0)
+    buffer = buffer.replace(data=jax.tree.map(write, buffer.data, batch), position=(buffer.position + advance) % per_shard,
+                            size=jnp.minimum(buffer.size + advance, per_shard))
     if buffer.priorities is not None:
-        top = jnp.full(index.shape, buffer.max_priority)
-        buffer = buffer.replace(priorities=jax.vmap(lambda t: sumtree.set_priorities(t, index, top))(buffer.priorities))
+        def set_new(tree):
+            held = sumtree.priorities(tree, per_shard)[index]
+            return sumtree.set_priorities(tree, index, jnp.where(keep, buffer.max_priority, held))
+
+        buffer = buffer.replace(priorities=jax.vmap(set_new)(buffer.priorities))
     return buffer
 
 
