@@ -431,8 +431,8 @@ def write_paper(paper: str, done: list[tuple[Row, dict]], missing: list[Row], ar
     elif done:
         lines += learner_table(done, args.seeds, args.quick, runs)
     if missing:
-        lines += ["", f"Not run yet (`python benchmarks/reproduce_papers.py --papers {paper}` runs them, "
-                  "reusing the rows above): " + "; ".join(f"{row.group} {row.method}" for row in missing) + "."]
+        lines += ["", f"Not run yet (`python benchmarks/reproduce_papers.py --papers {paper}` runs them; "
+                  "rows already run are reused): " + "; ".join(f"{row.group} {row.method}" for row in missing) + "."]
     path = out / f"paper{paper}.md"
     path.write_text("\n".join(lines) + "\n")
     return path
