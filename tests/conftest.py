@@ -37,3 +37,12 @@ def fast_compiles():
     with most_optimizations_disabled():
         yield
 
+
+
+FIRST = ("test_reproduce.py",)
+"""Modules that run for minutes: collected first, so that pytest-xdist starts them on one worker
+while the other works through the rest (last, one worker finished early and waited)."""
+
+
+def pytest_collection_modifyitems(session, config, items):
+    items.sort(key=lambda item: item.fspath.basename not in FIRST)  # stable: the rest keep their order
