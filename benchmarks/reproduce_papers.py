@@ -132,7 +132,7 @@ def rows() -> list[Row]:
         for algorithm, name, flags in LEARNERS000:
             out.append(_train(f"000-{key}-{algorithm}", "000", group, name, algorithm, scenario,
                               PAPER000.get((key, algorithm), "-"), {**flags, **state},
-                              quick=key == "env1" and algorithm == "ddpg"))
+                              quick=False))  # its quick learner row is paper 004's DDPG on `cylinders`
         for planner, name in PLANNERS000[key]:
             out.append(_planner(f"000-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env1" and planner == "astar"))

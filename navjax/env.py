@@ -113,6 +113,15 @@ class NavEnv(Env):
         self.beams = lidar.beam_directions(self.config.lidar)
         self.distance_scale = self.config.distance_scale
 
+    # Everything above follows from the config, so two envs of one config are one env: jitted
+    # functions that take the env as a static argument (the evaluator's rollout) then reuse their
+    # compiled program for a rebuilt env (each seed of a run directory, each CLI call in a process).
+    def __eq__(self, other):
+        return type(other) is type(self) and other.config == self.config
+
+    def __hash__(self):
+        return hash((type(self), self.config))
+
     # -- brax Env interface -------------------------------------------------------------------
     @property
     def observation_size(self) -> int:

@@ -1,5 +1,7 @@
 """Starting from another run (`--init-from`) and a second stage on MJX wheels (`finetune`).
 
+- The parent is TD3's learning check: after 400 iterations on `empty` its held-out success beats
+  random actions and an untrained start by more than 0.3.
 - A run started from a trained parent's networks and normaliser scores what the parent scored on
   the same held-out worlds before it has updated once, far above a random start.
 - The parent's networks must match: a run with other network sizes is refused in one line.
@@ -20,7 +22,7 @@ from navjax.inference import load_policy
 from navjax.training import RunError, train
 from navjax.training.driver import learned_from_run
 
-# tests/test_td3.py's learning run (the same compiled programs), held-out success about 1.0.
+# TD3's learning run (tests/test_td3.py checks DDPG's with the same settings), held-out success about 1.0.
 PARENT = td3.TD3Config(num_envs=64, total_steps=64 * 400, warmup_steps=3200, chunk_iterations=400,
                        updates_per_step=4, batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64),
                        critic_hidden=(128, 128), normalize_obs=True, exploration_noise=0.2)

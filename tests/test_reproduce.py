@@ -56,11 +56,14 @@ def test_quick_writes_every_paper_table_from_its_rows(quick):
 def test_tables_put_the_paper_beside_ours(quick):
     script, base, _, _ = quick
     results = base / "results"
-    paper000 = (results / "paper000.md").read_text()
-    ddpg = next(line for line in paper000.splitlines() if line.startswith("| Env1") and "DDPG" in line)
+    paper004 = (results / "paper004.md").read_text()
+    ddpg = next(line for line in paper004.splitlines() if line.startswith("| static") and "DDPG" in line)
     cells = [c.strip() for c in ddpg.strip("|").split("|")]
-    assert cells[4] == script.PAPER000[("env1", "ddpg")]  # the paper's 98.0 beside ours
+    assert cells[4] == "trained 36 h on a GTX 1050 (no success rate reported)"  # what paper 004 reports, beside ours
     assert len(cells[3].split(" / ")) == 3 and re.fullmatch(r"\d+ s|[\d.]+ min", cells[5])
+    paper000 = (results / "paper000.md").read_text()
+    astar = next(line for line in paper000.splitlines() if line.startswith("| Env1") and "A*" in line)
+    assert [c.strip() for c in astar.strip("|").split("|")][4] == script.PAPER000[("env1", "astar")]  # 100.0
     paper001 = (results / "paper001.md").read_text()
     target_rows = [line for line in paper001.splitlines() if re.match(r"\| \d+ \| \[", line)]
     assert len(target_rows) == 11  # paper 001's eleven targets
@@ -75,7 +78,6 @@ def test_tables_put_the_paper_beside_ours(quick):
         assert cells[5].startswith(f"{bfs} (") and cells[7].startswith(f"{bfs} (")  # SARSA, Q-learning optimal
     paper003 = (results / "paper003.md").read_text()
     assert "--init-from RUNS/003-empty-ddpg-r1" in paper003 and "no success rate reported" in paper003
-    assert "36 h on a GTX 1050" in (results / "paper004.md").read_text()
 
 
 def test_a_second_call_reuses_the_cached_rows(quick):

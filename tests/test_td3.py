@@ -26,18 +26,15 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
     check_checkpoint_round_trip(agent, tmp_path)
 
 
-@pytest.mark.parametrize("module", [td3, ddpg])
-def test_short_training_beats_random_policy(module):
-    base = module.DDPGConfig() if module is ddpg else module.TD3Config()
-    # Held-out success against random's 0.075 (measured): TD3 after 400 iterations (1,600 updates) 1.0,
-    # 0.965 and 0.99 for seeds 0-2 (tests/test_finetune.py's parent is the same program); DDPG, slower
-    # to learn, 0.15, 0.385, 1.0 and 0.98 after 400, 800, 1,200 and 1,600.
-    iterations = 400 if module is td3 else 1600
-    config = dataclasses.replace(base, num_envs=64, total_steps=64 * iterations, warmup_steps=3200, chunk_iterations=400,
-                                 updates_per_step=4, batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64),
-                                 critic_hidden=(128, 128), normalize_obs=True, actor_lr=1e-3, critic_lr=1e-3,
-                                 exploration_noise=0.2)
-    check_beats_random(module.train, config, margin=0.3)
+def test_short_training_beats_random_policy():
+    # TD3's learning run is tests/test_finetune.py's parent (held-out 1.0, 0.965 and 0.99 for seeds
+    # 0-2 after 400 iterations, checked there against random's 0.075); this is DDPG, slower to
+    # learn with the same settings: 0.15, 0.385, 1.0 and 0.98 after 400, 800, 1,200 and 1,600.
+    config = dataclasses.replace(ddpg.DDPGConfig(), num_envs=64, total_steps=64 * 1600, warmup_steps=3200,
+                                 chunk_iterations=400, updates_per_step=4, batch_size=128, buffer_capacity=65536,
+                                 actor_hidden=(64, 64), critic_hidden=(128, 128), normalize_obs=True, actor_lr=1e-3,
+                                 critic_lr=1e-3, exploration_noise=0.2)
+    check_beats_random(ddpg.train, config, margin=0.3)
 
 
 @pytest.mark.parametrize("args, needle", [

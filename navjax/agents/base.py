@@ -15,6 +15,7 @@ split across devices, the rest is replicated.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any, Callable
 
@@ -58,6 +59,38 @@ class Agent:
     """state -> its replay buffer, which checkpoints store as an item of its own (None: on-policy)."""
     with_replay: Callable[[Any, Any], Any] | None = None
     """(state, buffer) -> state holding that buffer."""
+
+    @functools.cached_property
+    def state_shape(self) -> Any:
+        """Shapes and dtypes of one seed's `init` state, traced once (an MJX env's reset takes seconds)."""
+        return jax.eval_shape(self.init, jax.random.PRNGKey(0))
+
+
+REUSED_AGENTS = 16
+"""How many agents `reuse_agents` keeps per learner: enough for a run's two stages and a few configs."""
+
+
+def reuse_agents(make: Callable[..., Agent]) -> Callable[..., Agent]:
+    """`make` (a learner's `make_agent`) memoised on its arguments where they are hashable: building
+    the agent again for an equal env and config (a resume, a second stage, the next run in a
+    notebook or test) gives the same `Agent`, and `Program.of` then hands back its compiled
+    programs instead of tracing and compiling them again. Unhashable arguments build afresh."""
+    cache: dict = {}
+
+    @functools.wraps(make)
+    def reused(*args, **kwargs) -> Agent:
+        key = (args, tuple(sorted(kwargs.items())), jax.device_count())
+        try:
+            hash(key)
+        except TypeError:
+            return make(*args, **kwargs)
+        if key not in cache:
+            if len(cache) >= REUSED_AGENTS:
+                cache.pop(next(iter(cache)))  # the oldest
+            cache[key] = make(*args, **kwargs)
+        return cache[key]
+
+    return reused
 
 
 def episode_metrics(info: dict) -> dict[str, jax.Array]:

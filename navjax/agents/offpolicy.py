@@ -31,7 +31,7 @@ from flax import struct
 from navjax.agents import normalizer as norm_lib
 from navjax.agents import replay
 from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, leading_axis_is_worlds,
-                                reduce_chunk, replicated)
+                                reduce_chunk, replicated, reuse_agents)
 from navjax.agents.losses import make_optimizer
 from navjax.agents.policy import EncoderConfig, NetworkSpec, ObservationLayout, PolicyBundle, encoder_options, layouts_of
 from navjax.agents.replay import Transition
@@ -201,6 +201,7 @@ def nstep_transition(window: Step, gamma: float) -> tuple[Transition, jax.Array]
     return transition, ~(dropped & (last == 0))
 
 
+@reuse_agents
 def make_agent(name: str, env: Env, config: OffPolicyConfig,
                make_learner: Callable[[Any, int, int], Learner]) -> Agent:
     """An off-policy `Agent` on `env` (a NavEnv, a batched env or any brax Env)."""

@@ -36,7 +36,7 @@ from flax import struct
 from navjax.agents import distributions as dist
 from navjax.agents import normalizer as norm_lib
 from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, leading_axis_is_worlds,
-                                reduce_chunk, replicated)
+                                reduce_chunk, replicated, reuse_agents)
 from navjax.agents.networks import ValueMLP
 from navjax.agents.policy import EncoderConfig, NetworkSpec, PolicyBundle, build_module, encoder_of, encoder_options, layouts_of
 
@@ -231,6 +231,7 @@ def loss(actor, critic, config: PPOConfig, params, norm, batch: Rollout, advanta
 # ------------------------------------------------------------------------------------------- the agent
 
 
+@reuse_agents
 def make_agent(env: Env, config: PPOConfig = PPOConfig(), name: str = "ppo") -> Agent:
     """PPO on `env` (a NavEnv, a batched env or any brax Env), as an `Agent`."""
     from navjax.wrappers import as_vec_env

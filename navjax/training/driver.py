@@ -88,7 +88,7 @@ def learned_from_run(parent: Agent, parent_dir: str | Path) -> Any:
     is not read."""
     parent_dir = Path(parent_dir)
     saved = json.loads((parent_dir / "config.json").read_text())
-    program = Program(parent, int(saved.get("seeds", 1)))
+    program = Program.of(parent, int(saved.get("seeds", 1)))
     state_like = program.abstract_state()
     if parent.replay is not None:
         state_like = parent.with_replay(state_like, None)
@@ -99,7 +99,7 @@ def learned_from_run(parent: Agent, parent_dir: str | Path) -> Any:
 
 def check_learned_fits(agent: Agent, learned: Any, source: str) -> None:
     """A one-line error unless `learned` has exactly the shapes `agent` learns."""
-    like = agent.learned(jax.eval_shape(agent.init, jax.random.PRNGKey(0)))
+    like = agent.learned(agent.state_shape)
     shapes = lambda tree: [(tuple(x.shape), np.dtype(x.dtype).name) for x in jax.tree.leaves(tree)]  # noqa: E731
     if jax.tree.structure(like) != jax.tree.structure(learned) or shapes(like) != shapes(learned):
         raise rundir.RunError(f"{source}: its networks do not match this run's (different algorithm options, "
@@ -109,7 +109,7 @@ def check_learned_fits(agent: Agent, learned: Any, source: str) -> None:
 def switch_stage(run: Run, finetune: Agent, seed: int) -> None:
     """Carry the learner (and the replay buffer) into fresh worlds of `finetune`'s env."""
     old = run.program.agent
-    program = Program(finetune, len(run.seeds))
+    program = Program.of(finetune, len(run.seeds))
     state = finetune.with_learned(program.init(seed, stream=FINETUNE_STREAM), old.learned(run.state))
     if old.replay and finetune.replay:
         buffer, fresh = old.replay(run.state), finetune.replay(state)
@@ -275,11 +275,11 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
     if finetune is not None:
         if finetune.steps_per_chunk != agent.steps_per_chunk or navjax_env(finetune) is None:
             raise rundir.RunError("finetune: the second stage needs a navjax env and the same env steps per chunk")
-        check_learned_fits(finetune, agent.learned(jax.eval_shape(agent.init, jax.random.PRNGKey(0))), "finetune")
+        check_learned_fits(finetune, agent.learned(agent.state_shape), "finetune")
         header["finetune"] = {"dynamics": navjax_env(finetune).config.dynamics,
                               "env_steps": finetune.total_chunks * finetune.steps_per_chunk}
     saved = start_run_dir(run_dir, agent, resume, header, cleanup)
-    program = Program(agent, seeds)
+    program = Program.of(agent, seeds)
     run = Run(program=program, state=program.init(seed), chunk=0, selections=[Selection() for _ in range(seeds)],
               seeds=program.seed_values(seed))
     if init_from is not None:

@@ -21,16 +21,37 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from navjax.agents.base import Agent
 from navjax.agents.policy import PolicyBundle
 
+REUSED_PROGRAMS = 16
+"""How many compiled programs `Program.of` keeps (each holds its executables)."""
+
 
 class Program:
     """`init(seed)`, `train_chunk(state)` and `policies(state)` of an agent for `seeds` seeds."""
+
+    _reused: dict = {}
+
+    @classmethod
+    def of(cls, agent: Agent, seeds: int = 1) -> "Program":
+        """`Program(agent, seeds)`, the same one again for the same agent (see `reuse_agents`), so
+        that a second run of it in this process finds its functions traced and compiled."""
+        key = (agent, seeds, tuple(jax.devices()))
+        try:
+            program = cls._reused.get(key)
+        except TypeError:  # an agent with an unhashable field
+            return cls(agent, seeds)
+        if program is None:
+            program = cls(agent, seeds)
+            if len(cls._reused) >= REUSED_PROGRAMS:
+                cls._reused.pop(next(iter(cls._reused)))
+            cls._reused[key] = program
+        return program
 
     def __init__(self, agent: Agent, seeds: int = 1):
         if not isinstance(seeds, int) or seeds < 1:
             raise ValueError(f"seeds={seeds!r}; must be a positive integer")
         self.agent, self.seeds, self.stacked = agent, seeds, seeds > 1
         self.mesh = Mesh(np.asarray(jax.devices()), ("data",))
-        single = jax.eval_shape(agent.init, jax.random.PRNGKey(0))
+        single = agent.state_shape
         self.sharding = jax.tree.map(self._leaf_sharding, agent.world_axis(single), single)
         self.replicated = NamedSharding(self.mesh, PartitionSpec())
         lift = jax.vmap if self.stacked else (lambda f: f)
