@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from unittest import mock
 
 import jax
 import jax.numpy as jnp
@@ -17,6 +18,7 @@ import navjax
 from navjax.agents import ddpg, sac, td3
 from navjax.agents.base import reduce_chunk
 from navjax.agents.replay import Transition
+from navjax.evaluate import episodes
 from navjax.training import train
 from navjax.training.program import Program
 
@@ -174,7 +176,7 @@ def test_resume_without_a_saved_buffer_warms_up_again(tmp_path):
 
 
 def test_validation_compiles_its_rollout_once():
-    from navjax.evaluate import episodes, evaluate
+    from navjax.evaluate import evaluate
 
     env = navjax.make_env("empty")
     program = Program(td3.make_agent(env, SMALL))
@@ -187,6 +189,20 @@ def test_validation_compiles_its_rollout_once():
     score = evaluate(env, second, 16, 0, spl=False, timing=False, record=False, validation=True)
     assert episodes._scan._cache_size() == compiled  # a new policy of the same network: no recompile
     assert 0.0 <= score.summary["success_rate"] <= 1.0
+
+
+def test_a_second_run_of_an_equal_agent_compiles_nothing():
+    env, again = navjax.make_env("empty"), navjax.make_env("empty")
+    assert env == again and hash(env) == hash(again) and env != navjax.make_env("arena")
+    assert td3.make_agent(again, SMALL) is td3.make_agent(env, SMALL)  # equal env and config: one agent
+    assert td3.make_agent(env, dataclasses.replace(SMALL, batch_size=32)) is not td3.make_agent(env, SMALL)
+    config = dataclasses.replace(SMALL, total_steps=32 * 40)
+    train(td3.make_agent(env, config), eval_episodes=16, progress=False)
+    program, rollouts = Program.of(td3.make_agent(again, config)), episodes._scan._cache_size()
+    with mock.patch.object(Program, "__init__", side_effect=AssertionError("a new Program was built")):
+        train(td3.make_agent(navjax.make_env("empty"), config), seed=3, eval_episodes=16, progress=False)
+    assert program.train_chunk._cache_size() == program._init._cache_size() == 1
+    assert episodes._scan._cache_size() == rollouts  # the held-out rollout of a rebuilt env: no recompile
 
 
 def test_n_step_transition_matches_hand_computed_returns():
