@@ -149,8 +149,7 @@ def rows() -> list[Row]:
                               algorithm, "empty", PAPER003[algorithm], flags, quick=quick))
             out.append(_train(f"003-transfer-{algorithm}-{reward}", "003", "then obstacles (`cylinders`)",
                               f"{algorithm.upper()}, {reward.upper()}", algorithm, "cylinders",
-                              PAPER003_TRANSFER[algorithm], {**flags, "--total-steps": "512000"}, parent=first,
-                              quick=quick))
+                              PAPER003_TRANSFER[algorithm], {**flags, "--total-steps": "512000"}, parent=first))
     for key, group in (("static", "cylinders"), ("dynamic", "dynamic")):
         out.append(_train(f"004-{key}-ddpg", "004", f"{key} obstacles (`{group}`)", "DDPG, progress reward", "ddpg",
                           group, "trained 36 h on a GTX 1050 (no success rate reported)",

@@ -77,7 +77,7 @@ def test_tables_put_the_paper_beside_ours(quick):
         assert bfs >= 18  # start and goal at opposite corners of 10 x 10: at least 18 moves
         assert cells[5].startswith(f"{bfs} (") and cells[7].startswith(f"{bfs} (")  # SARSA, Q-learning optimal
     paper003 = (results / "paper003.md").read_text()
-    assert "--init-from RUNS/003-empty-ddpg-r1" in paper003 and "no success rate reported" in paper003
+    assert "no success rate reported" in paper003
 
 
 def test_a_second_call_reuses_the_cached_rows(quick):
@@ -96,3 +96,23 @@ def test_bad_flags_fail_with_one_line(capsys):
         with pytest.raises(SystemExit):
             script.main(argv + ["--list"])
         assert message in capsys.readouterr().err
+
+
+def test_a_transfer_row_starts_from_its_parent_and_is_rerun_when_the_parent_is(tmp_path, capsys):
+    script = load_script()
+    script.main(["--papers", "003", "--rows", "003-transfer-*", "--list"])
+    listed = capsys.readouterr().out.splitlines()
+    assert len(listed) == 4 and all(f"--init-from RUNS/{line.split()[0].replace('transfer', 'empty')}" in line
+                                   for line in listed)
+    with pytest.raises(SystemExit, match="starts from row 003-empty-ddpg-r1, which has not run"):
+        script.main(["--papers", "003", "--rows", "003-transfer-ddpg-r1", "--runs", str(tmp_path)])
+    # A cached transfer record holds for the parent run it started from, and not once that is rerun.
+    row = next(r for r in script.rows() if r.id == "003-transfer-ddpg-r1")
+    parent = tmp_path / "003-empty-ddpg-r1.json"
+    parent.write_text(json.dumps({"seconds": 60.0}))
+    argv = [f"train/{row.algorithm}.py", *script.argv_of(script.train_flags(row, 3, False, tmp_path))]
+    key = {"argv": argv, "per_target": 0, "parent_seconds": 60.0}
+    (tmp_path / f"{row.id}.json").write_text(json.dumps({"key": key, "seconds": 1.0}))
+    assert script.run_train(row, 3, False, tmp_path, fresh=False, execute=False)["seconds"] == 1.0
+    parent.write_text(json.dumps({"seconds": 61.0}))
+    assert script.run_train(row, 3, False, tmp_path, fresh=False, execute=False) is None
