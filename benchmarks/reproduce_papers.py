@@ -51,10 +51,11 @@ COMMON = {"--finetune-dynamics": "", "--eval-dynamics": "kinematic", "--validati
           "--eval-episodes": "1000", "--no-progress": None}
 """Flags every training row gets: one kinematic stage, 200 validation worlds, 1000 held-out ones."""
 QUICK_OFFPOLICY = {"--num-envs": "16", "--total-steps": "320", "--warmup-steps": "160", "--chunk-iterations": "20",
-                   "--validation-episodes": "0", "--eval-episodes": "10"}
+                   "--validation-episodes": "0", "--eval-episodes": "11"}
 QUICK_PPO = {"--num-envs": "16", "--total-steps": "1024", "--chunk-iterations": "2", "--validation-episodes": "0",
-             "--eval-episodes": "10"}
+             "--eval-episodes": "11"}
 QUICK_EPISODES = {"planner": 2, "targets": 1}
+"""Quick held-out runs have 11 episodes, as many as paper 001's 11 targets x 1: one compiled rollout serves both."""
 FULL_EPISODES = {"planner": 100, "targets": 25}
 MAZE_STATE = {"--env": "waypoints=true"}
 """The mazes' learners get the route's next cell centre as their goal (`waypoints`); with lidar

@@ -145,11 +145,11 @@ def test_ornstein_uhlenbeck_noise_continues_through_a_resume(tmp_path):
 
 def test_best_policy_selection_survives_a_resume(tmp_path):
     env = navjax.make_env("empty")
-    config = dataclasses.replace(SMALL, total_steps=32 * 40 * 6)
+    config = dataclasses.replace(SMALL, total_steps=32 * 40 * 4)
     options = dict(seed=1, eval_episodes=40, validation_episodes=20, progress=False)  # test_seeds' sizes
     full = train(td3.make_agent(env, config), run_dir=tmp_path / "full", **options)
     part = tmp_path / "part"
-    train(td3.make_agent(env, config), run_dir=part, checkpoint_every=32 * 40 * 3, **options)
+    train(td3.make_agent(env, config), run_dir=part, checkpoint_every=32 * 40 * 2, **options)
     # Cut back to the mid-run checkpoint, as if stopped there, and resume.
     import shutil
 

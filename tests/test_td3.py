@@ -29,8 +29,9 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
 def test_short_training_beats_random_policy():
     # TD3's learning run is tests/test_finetune.py's parent (held-out 1.0, 0.965 and 0.99 for seeds
     # 0-2 after 400 iterations, checked there against random's 0.075); this is DDPG, slower to
-    # learn with the same settings: 0.15, 0.385, 1.0 and 0.98 after 400, 800, 1,200 and 1,600.
-    config = dataclasses.replace(ddpg.DDPGConfig(), num_envs=64, total_steps=64 * 1600, warmup_steps=3200,
+    # learn with the same settings: 0.15, 0.385, 1.0 and 0.98 after 400, 800, 1,200 and 1,600
+    # (1.0 again after 1,200 in a run of 1,200).
+    config = dataclasses.replace(ddpg.DDPGConfig(), num_envs=64, total_steps=64 * 1200, warmup_steps=3200,
                                  chunk_iterations=400, updates_per_step=4, batch_size=128, buffer_capacity=65536,
                                  actor_hidden=(64, 64), critic_hidden=(128, 128), normalize_obs=True, actor_lr=1e-3,
                                  critic_lr=1e-3, exploration_noise=0.2)

@@ -27,7 +27,7 @@ import optax
 from flax import struct
 
 from navjax.agents import offpolicy
-from navjax.agents.base import Agent
+from navjax.agents.base import Agent, reuse_agents
 from navjax.agents.losses import polyak, regression
 from navjax.agents.offpolicy import Learner, OffPolicyConfig
 from navjax.agents.policy import NetworkSpec, build_module
@@ -150,6 +150,7 @@ def discrete_actions_of(env: Any) -> np.ndarray:
                      f"its discrete actions as rows of env actions")
 
 
+@reuse_agents  # its learner factory is a fresh partial each call, so the memo sits here
 def make_agent(env, config: DQNConfig = DQNConfig(), name: str = "dqn") -> Agent:
     """DQN on any brax-API env with a `discrete_actions` table, as an `Agent` for `navjax.training.train`."""
     if not 0.0 <= config.epsilon_final <= config.epsilon_start <= 1.0:
