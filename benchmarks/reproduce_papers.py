@@ -40,6 +40,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from navjax.scenarios import TARGET_SETS  # noqa: E402
+
 PAPERS = {
     "000": "Paper 000: DDPG path planning against A*, RRT* and DQN (Env1 static, Env2 maze, Env3 dynamic)",
     "001": "Paper 001: DQN, DDPG and TD3 among pedestrians (Table 3, eleven targets x 25 episodes)",
@@ -50,12 +52,14 @@ PAPERS = {
 COMMON = {"--finetune-dynamics": "", "--eval-dynamics": "kinematic", "--validation-episodes": "200",
           "--eval-episodes": "1000", "--no-progress": None}
 """Flags every training row gets: one kinematic stage, 200 validation worlds, 1000 held-out ones."""
-QUICK_OFFPOLICY = {"--num-envs": "16", "--total-steps": "320", "--warmup-steps": "160", "--chunk-iterations": "20",
-                   "--validation-episodes": "0", "--eval-episodes": "11"}
-QUICK_PPO = {"--num-envs": "16", "--total-steps": "1024", "--chunk-iterations": "2", "--validation-episodes": "0",
-             "--eval-episodes": "11"}
 QUICK_EPISODES = {"planner": 2, "targets": 1}
-"""Quick held-out runs have 11 episodes, as many as paper 001's 11 targets x 1: one compiled rollout serves both."""
+QUICK_EVAL = str(len(TARGET_SETS["paper001"]) * QUICK_EPISODES["targets"])
+"""Quick held-out runs have as many episodes as paper 001's per-target table (11 targets x 1), so one
+compiled rollout serves both."""
+QUICK_OFFPOLICY = {"--num-envs": "16", "--total-steps": "320", "--warmup-steps": "160", "--chunk-iterations": "20",
+                   "--validation-episodes": "0", "--eval-episodes": QUICK_EVAL}
+QUICK_PPO = {"--num-envs": "16", "--total-steps": "1024", "--chunk-iterations": "2", "--validation-episodes": "0",
+             "--eval-episodes": QUICK_EVAL}
 FULL_EPISODES = {"planner": 100, "targets": 25}
 MAZE_STATE = {"--env": "waypoints=true"}
 """The mazes' learners get the route's next cell centre as their goal (`waypoints`); with lidar
@@ -244,7 +248,6 @@ def run_script(argv: list[str], out) -> int:
 def per_target(run_dir: Path, seeds: int, episodes: int) -> list[list[dict]]:
     """Paper 001's per-target rows for every seed's policy: [seed][target]."""
     from navjax.evaluate.run_dirs import evaluate_run
-    from navjax.scenarios import TARGET_SETS
 
     return [evaluate_run(run_dir, targets=TARGET_SETS["paper001"], per_target=episodes, spl=False,
                          policy_seed=k).per_target for k in range(seeds)]
@@ -354,8 +357,6 @@ def learner_table(selected: list[tuple[Row, dict]], seeds: int, quick: bool, run
 
 
 def targets_table(selected: list[tuple[Row, dict]]) -> list[str]:
-    from navjax.scenarios import TARGET_SETS
-
     names = [row.algorithm for row, _ in selected]
     head = "| # | target | " + " | ".join(f"{n.upper()} ours | {n.upper()} paper" for n in names) + " |"
     lines = [head, "|" + "---|" * (2 + 2 * len(names))]

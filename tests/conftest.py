@@ -38,7 +38,6 @@ def fast_compiles():
         yield
 
 
-
 FIRST = ("test_reproduce.py",)
 """Modules that run for minutes: collected first, so that pytest-xdist starts them on one worker
 while the other works through the rest (last, one worker finished early and waited)."""

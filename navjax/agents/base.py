@@ -66,6 +66,20 @@ class Agent:
         return jax.eval_shape(self.init, jax.random.PRNGKey(0))
 
 
+def remember(cache: dict, key: Any, build: Callable[[], Any], limit: int) -> Any:
+    """`cache[key]`, from `build()` on a miss (dropping the oldest entry past `limit`); an
+    unhashable key builds afresh and caches nothing."""
+    try:
+        found = cache.get(key)
+    except TypeError:
+        return build()
+    if found is None:
+        if len(cache) >= limit:
+            cache.pop(next(iter(cache)))
+        found = cache[key] = build()
+    return found
+
+
 REUSED_AGENTS = 16
 """How many agents `reuse_agents` keeps per learner: enough for a run's two stages and a few configs."""
 
@@ -80,15 +94,7 @@ def reuse_agents(make: Callable[..., Agent]) -> Callable[..., Agent]:
     @functools.wraps(make)
     def reused(*args, **kwargs) -> Agent:
         key = (args, tuple(sorted(kwargs.items())), jax.device_count())
-        try:
-            hash(key)
-        except TypeError:
-            return make(*args, **kwargs)
-        if key not in cache:
-            if len(cache) >= REUSED_AGENTS:
-                cache.pop(next(iter(cache)))  # the oldest
-            cache[key] = make(*args, **kwargs)
-        return cache[key]
+        return remember(cache, key, lambda: make(*args, **kwargs), REUSED_AGENTS)
 
     return reused
 

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from navjax.agents.base import Agent
+from navjax.agents.base import Agent, remember
 from navjax.agents.policy import PolicyBundle
 
 REUSED_PROGRAMS = 16
@@ -34,17 +34,7 @@ class Program:
     def of(cls, agent: Agent, seeds: int = 1) -> "Program":
         """`Program(agent, seeds)`, the same one again for the same agent (see `reuse_agents`), so
         that a second run of it in this process finds its functions traced and compiled."""
-        key = (agent, seeds, tuple(jax.devices()))
-        try:
-            program = cls._reused.get(key)
-        except TypeError:  # an agent with an unhashable field
-            return cls(agent, seeds)
-        if program is None:
-            program = cls(agent, seeds)
-            if len(cls._reused) >= REUSED_PROGRAMS:
-                cls._reused.pop(next(iter(cls._reused)))
-            cls._reused[key] = program
-        return program
+        return remember(cls._reused, (agent, seeds, tuple(jax.devices())), lambda: cls(agent, seeds), REUSED_PROGRAMS)
 
     def __init__(self, agent: Agent, seeds: int = 1):
         if not isinstance(seeds, int) or seeds < 1:
