@@ -38,10 +38,17 @@ def fast_compiles():
         yield
 
 
-FIRST = ("test_reproduce.py",)
-"""Modules that run for minutes: collected first, so that pytest-xdist starts them on one worker
-while the other works through the rest (last, one worker finished early and waited)."""
+# Modules by their time in a CI run (`--durations=0`, summed per file, longest first; the rest take
+# under 30 s each and follow in file order). pytest-xdist hands whole files to whichever worker is
+# free in this order (`--no-loadscope-reorder`: by default it orders files by their number of tests,
+# which put the few long ones last), so the run ends on short files and neither worker waits long.
+SLOWEST_FIRST = ("test_reproduce.py", "test_finetune.py", "test_offpolicy.py", "test_sac.py", "test_ppo.py",
+                 "test_dqn.py", "test_td3.py", "test_grid.py", "test_multiprocess.py", "test_config.py",
+                 "test_multidevice.py", "test_motion.py", "test_maze.py", "test_brax_compat.py", "test_env.py",
+                 "test_randomization.py", "test_evaluate.py", "test_seeds.py", "test_nan_safety.py",
+                 "test_crowd.py", "test_gym.py", "test_robot_model.py", "test_planners.py")
 
 
 def pytest_collection_modifyitems(session, config, items):
-    items.sort(key=lambda item: item.fspath.basename not in FIRST)  # stable: the rest keep their order
+    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.fspath.basename, len(rank)))  # stable: order within a file kept
