@@ -232,7 +232,7 @@ class GymStyleEnv:
         i = self.next_layout % len(self.layouts["pose"])
         self.next_layout += 1
         load_world(self.model, self.data, self.config, self.layouts, i)
-        mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_kinematics(self.model, self.data)  # what navjax's reset computes (WheelDynamics.init)
         self.obstacle_pos, self.obstacle_yaw = self.layouts["obstacle_pos"][i], self.layouts["obstacle_yaw"][i]
         self.goal = self.layouts["goal"][i]
         self.command = np.zeros(2)

@@ -17,6 +17,9 @@ from navjax.config import EnvConfig, config_from_json
 from navjax.inference import load_policy
 from navjax.training.rundir import to_json
 
+# Compiled without most of XLA's optimisations (conftest): compiling dominates these short runs.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 # TD3 small enough to train 2 chunks in seconds; 2 s (10-step) episodes
 FLAGS = ["--scenario", "empty", "--num-envs", "16", "--total-steps", str(16 * 20 * 2), "--warmup-steps", "160",
          "--chunk-iterations", "20", "--batch-size", "32", "--buffer-capacity", "1024", "--actor-hidden", "16", "16",

@@ -3,12 +3,16 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from navjax.controllers import go_to_goal, scripted_policy
 from navjax.env import make_env
 from navjax.evaluate import evaluate
 from navjax.evaluate.__main__ import parser
 from navjax.scenarios import TARGET_SETS
+
+# Compiled without most of XLA's optimisations (conftest): compiling dominates these short runs.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
 
 
 def test_crowd_has_ten_or_more_pedestrians_at_walking_speeds():

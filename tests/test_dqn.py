@@ -34,7 +34,7 @@ def test_the_loss_regresses_on_the_double_dqn_target_of_the_stored_action():
     config = dataclasses.replace(SMALL, critic_hidden=(8,), gamma=0.5, critic_loss="mse", n_step=1)
     actions = np.eye(3, 2, dtype=np.float32)
     learner = dqn.make_learner(config, 4, 2, actions)
-    state = learner.init(jax.random.PRNGKey(0))
+    state = jax.jit(learner.init)(jax.random.PRNGKey(0))
     state = state.replace(target_q=jax.tree.map(lambda x: x * 2.0 + 0.1, state.target_q))
     k = jax.random.split(jax.random.PRNGKey(1), 2)
     batch = Transition(obs=jax.random.normal(k[0], (5, 4)), action=jnp.array([0, 1, 2, 1, 0]),
@@ -45,7 +45,7 @@ def test_the_loss_regresses_on_the_double_dqn_target_of_the_stored_action():
     best = np.argmax(np.asarray(q_next), axis=1)
     target = np.asarray(batch.reward) + 0.5 * np.asarray(batch.discount) * np.asarray(q_next_target)[np.arange(5), best]
     q = np.asarray(net.apply(state.q, batch.obs))[np.arange(5), np.asarray(batch.action)]
-    _, metrics, td = learner.update(state, batch, jax.random.PRNGKey(2), jnp.ones(5))
+    _, metrics, td = jax.jit(learner.update)(state, batch, jax.random.PRNGKey(2), jnp.ones(5))
     np.testing.assert_allclose(td, target - q, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(metrics["q_loss"], np.mean(0.5 * (target - q) ** 2), rtol=1e-5)
 
@@ -133,21 +133,22 @@ def test_short_training_with_prioritized_replay_and_a_dueling_head_beats_random_
 def test_prioritized_replay_serves_td3_too():
     # TD3's update takes the importance weights and returns the TD errors that become priorities.
     learner = td3.make_learner(dataclasses.replace(td3.TD3Config(), actor_hidden=(8,), critic_hidden=(8,)), 3, 2)
-    state = learner.init(jax.random.PRNGKey(0))
+    state = jax.jit(learner.init)(jax.random.PRNGKey(0))
     k = jax.random.split(jax.random.PRNGKey(1), 3)
     example = Transition(obs=jnp.zeros(3), action=jnp.zeros(2), reward=jnp.zeros(()), discount=jnp.zeros(()),
                          next_obs=jnp.zeros(3))
     data = Transition(obs=jax.random.normal(k[0], (16, 3)), action=jnp.zeros((16, 2)),
                       reward=jax.random.normal(k[1], (16,)), discount=jnp.ones(16),
                       next_obs=jax.random.normal(k[2], (16, 3)))
-    buffer = replay.add(replay.init(example, 16, prioritized=True), data)
-    buffer = replay.set_priorities(buffer, jnp.arange(16)[None], jnp.arange(16.0), alpha=1.0)
-    batch, index, weights = replay.sample_prioritized(buffer, jax.random.PRNGKey(2), 8, beta=0.4)
+    # jitted, each a single compile instead of one per operation
+    buffer = jax.jit(lambda: replay.add(replay.init(example, 16, prioritized=True), data))()
+    buffer = jax.jit(lambda b: replay.set_priorities(b, jnp.arange(16)[None], jnp.arange(16.0), alpha=1.0))(buffer)
+    batch, index, weights = jax.jit(lambda b: replay.sample_prioritized(b, jax.random.PRNGKey(2), 8, beta=0.4))(buffer)
     update = jax.jit(learner.update)
     _, metrics, td = update(state, batch, jax.random.PRNGKey(3), weights)
     _, plain, _ = update(state, batch, jax.random.PRNGKey(3), jnp.ones(8))
     assert td.shape == (8,) and np.all(np.isfinite(td))
-    buffer = replay.set_priorities(buffer, index, td, alpha=0.6)
+    buffer = jax.jit(lambda b: replay.set_priorities(b, index, td, alpha=0.6))(buffer)
     leaves = sumtree.priorities(buffer.priorities[0], 16)
     np.testing.assert_allclose(leaves[np.asarray(index[0])], (np.abs(np.asarray(td)) + 1e-6) ** 0.6, rtol=1e-5)
     assert float(jnp.min(weights)) < 0.9  # unequal priorities give unequal weights ...

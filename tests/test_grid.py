@@ -13,6 +13,9 @@ from navjax.grid.env import GridEnv
 from navjax.grid.world import (UNREACHABLE, GridConfig, GridInstance, bfs_distances, random_instance,
                                shortest_path_length, step_dynamic)
 
+# Compiled without most of XLA's optimisations (conftest): compiling dominates these small runs.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 MAP = np.array([  # '#' obstacle
     "..#.",
     ".##.",

@@ -11,6 +11,9 @@ from navjax.sensors import lidar
 from navjax.world.layout import clearance
 from navjax.world.builder import build_model, set_obstacles, set_pose
 
+# Compiled without most of XLA's optimisations (conftest): compiling dominates these short runs.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 
 def _native_ranges(env, model, data, layout_obstacles, goal):
     set_obstacles(model, data, np.asarray(layout_obstacles.pos), np.asarray(layout_obstacles.yaw), np.asarray(goal))

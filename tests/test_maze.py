@@ -13,6 +13,9 @@ from navjax.env import make_env
 from navjax.world import maze
 from navjax.world.layout import clearance, sample_layout
 
+# Compiled without most of XLA's optimisations (conftest): compiling dominates these short runs.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 KEYS = jax.random.split(jax.random.PRNGKey(11), 16)
 
 

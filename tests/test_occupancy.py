@@ -190,30 +190,31 @@ def test_cnn_networks_of_every_learner_run_on_the_flat_observation():
     # TD3 / DDPG: the actor and both critics read the grid through their own CNN.
     learner = td3.make_learner(td3.TD3Config(actor_hidden=(16,), critic_hidden=(16,), **TINY_CNN), 4804, 2,
                                observation=observation)
-    state = learner.init(jax.random.PRNGKey(1))
+    state = jax.jit(learner.init)(jax.random.PRNGKey(1))  # jitted: one compile, not one per operation
     assert "GridEncoder_0" in state.actor["params"]
     kernel = state.actor["params"]["GridEncoder_0"]["Conv_0"]["kernel"]
     assert kernel.shape == (3, 3, 3, 4)
     assert state.critic["params"]["VmapEncodedQ_0"]["GridEncoder_0"]["Conv_1"]["kernel"].shape == (2, 3, 3, 4, 8)
     assert learner.network.option("grid") == (0, 40, 40, 3)
-    assert policy_lib.build_module(learner.network).apply(state.actor, obs).shape == (5, 2)
+    assert jax.jit(policy_lib.build_module(learner.network).apply)(state.actor, obs).shape == (5, 2)
     critic = QEnsemble(hidden=(16,), encoder=encoder_of(learner.network))
-    assert critic.apply(state.critic, obs, action).shape == (2, 5)
+    assert jax.jit(critic.apply)(state.critic, obs, action).shape == (2, 5)
     # SAC, DQN, PPO.
     sac_learner = sac.make_learner(sac.SACConfig(actor_hidden=(16,), critic_hidden=(16,), **TINY_CNN), 4804, 2,
                                    observation=observation)
-    sac_state = sac_learner.init(jax.random.PRNGKey(2))
-    mean, log_std = policy_lib.build_module(sac_learner.network).apply(sac_state.actor, obs)
+    sac_state = jax.jit(sac_learner.init)(jax.random.PRNGKey(2))
+    mean, log_std = jax.jit(policy_lib.build_module(sac_learner.network).apply)(sac_state.actor, obs)
     assert mean.shape == log_std.shape == (5, 2)
     table = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], np.float32)
     dqn_learner = dqn.make_learner(dqn.DQNConfig(critic_hidden=(16,), **TINY_CNN), 4804, 2, table,
                                    observation=observation)
-    q = policy_lib.build_module(dqn_learner.network).apply(dqn_learner.init(jax.random.PRNGKey(3)).q, obs)
+    q = jax.jit(policy_lib.build_module(dqn_learner.network).apply)(jax.jit(dqn_learner.init)(jax.random.PRNGKey(3)).q,
+                                                                obs)
     assert q.shape == (5, 3)
     network = ppo.policy_network(ppo.PPOConfig(policy_hidden=(16,), **TINY_CNN), 4804, 2, observation)
     assert network.option("log_std_min") == -3.0 and encoder_of(network).channels == (4, 8)
     value = ValueMLP(hidden=(16,), encoder=encoder_of(network))
-    assert value.apply(value.init(jax.random.PRNGKey(4), obs), obs).shape == (5,)
+    assert jax.jit(value.apply)(jax.jit(value.init)(jax.random.PRNGKey(4), obs), obs).shape == (5,)
     # One unbatched observation works too.
     assert policy_lib.build_module(learner.network).apply(state.actor, obs[0]).shape == (2,)
 

@@ -22,6 +22,9 @@ from navjax.planners import (
 )
 from navjax.world import geometry
 
+# Compiled without most of XLA's optimisations (conftest): compiling dominates these short runs.
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
 SQRT2 = math.sqrt(2.0)
 
 

@@ -100,7 +100,11 @@ class WheelDynamics:
         x, y, yaw = pose
         quat = jnp.stack([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
         qpos = self.template.qpos.at[:3].set(jnp.stack([x, y, jnp.full_like(x, self.spawn_height)])).at[3:7].set(quat)
-        return mjx.forward(self.model, self.template.replace(qpos=qpos))
+        # Kinematics only, not a full forward pass: until the first step only the base's frame
+        # (xpos, xmat) is read, and `mjx.step` recomputes everything else from qpos, qvel and ctrl,
+        # so the trajectories are bit-identical. A reset without the contact solver compiles about
+        # 3x faster, and every auto-resetting program (training, evaluation) holds one.
+        return mjx.kinematics(self.model, self.template.replace(qpos=qpos))
 
     def step(self, data: mjx.Data, wheel_speeds: jax.Array, perturbation=None, period=None) -> mjx.Data:
         model = self.model if perturbation is None else self.perturbed_model(perturbation)
