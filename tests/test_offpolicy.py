@@ -59,14 +59,14 @@ def test_smoothing_noise_is_clipped_before_it_is_added():
 def test_policy_delay_and_polyak_toward_the_updated_actor():
     config = dataclasses.replace(td3.TD3Config(), actor_hidden=(16,), critic_hidden=(16,), policy_delay=2, tau=0.1)
     learner = td3.make_learner(config, OBS, ACT)
-    update = jax.jit(learner.update)
+    update, batch = jax.jit(learner.update), jax.jit(_batch)
     state = jax.jit(learner.init)(jax.random.PRNGKey(0))
     # A target that differs from the online actor, so the Polyak average is visible.
     state = state.replace(target_actor=jax.tree.map(lambda x: x + 0.5, state.target_actor))
     history = [state]
     losses = []
     for i in range(4):
-        state, metrics, _ = update(state, jax.jit(_batch)(jax.random.PRNGKey(10 + i)), jax.random.PRNGKey(20 + i))
+        state, metrics, _ = update(state, batch(jax.random.PRNGKey(10 + i)), jax.random.PRNGKey(20 + i))
         history.append(state)
         losses.append(float(metrics["actor_loss"]))
     for i in range(4):
@@ -102,10 +102,10 @@ def test_sac_temperature_moves_toward_the_target_entropy(target_entropy, directi
                                  target_entropy=target_entropy, alpha_lr=0.01)
     learner = sac.make_learner(config, OBS, ACT)
     state = jax.jit(learner.init)(jax.random.PRNGKey(0))
-    update = jax.jit(learner.update)  # one compile, not one per operation
+    update, batch = jax.jit(learner.update), jax.jit(_batch)  # one compile, not one per operation
     alphas = [float(jnp.exp(state.log_alpha))]
     for i in range(5):
-        state, metrics, _ = update(state, jax.jit(_batch)(jax.random.PRNGKey(i)), jax.random.PRNGKey(100 + i))
+        state, metrics, _ = update(state, batch(jax.random.PRNGKey(i)), jax.random.PRNGKey(100 + i))
         alphas.append(float(metrics["alpha"]))
     assert all(np.sign(b - a) == direction for a, b in zip(alphas, alphas[1:])), alphas
 
