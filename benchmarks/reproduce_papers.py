@@ -11,9 +11,11 @@ the same held-out worlds through `benchmarks/compare_planners.py` once per evalu
 interval of the mean (`navjax.training.summary.mean_interval`), and every row states its wall
 time on this machine (compile and evaluation included; K seeds trained together).
 
-Rows are cached in `--runs`: a row whose run directory holds the results of the same command is
-reused, so an interrupted run continues where it stopped and `--papers` can fill in one paper at
-a time (`--fresh` retrains). The full run is hours on a 2-core CPU (`--list` prints every row's
+Each finished row is recorded in `OUT/rows/ROW.json` (its command, wall time and held-out
+evaluation), beside the tables and committed with them; run directories (checkpoints, metrics) go to
+`--runs`. A row whose record holds the same command is reused, so an interrupted run continues where
+it stopped, `--papers` can fill in one paper at a time, and a fresh clone rewrites every table
+(`--tables-only`) or adds rows without rerunning the others (`--fresh` retrains). The full run is hours on a 2-core CPU (`--list` prints every row's
 command); `--quick` runs one small row per table with tiny budgets, which checks the whole
 pipeline in a few minutes (its numbers measure nothing) and writes to `results/quick/`.
 
@@ -183,6 +185,11 @@ def train_flags(row: Row, seeds: int, quick: bool, runs: Path) -> dict:
     return flags
 
 
+KEY_RUNS = Path("RUNS")
+"""Commands in a record's key name run directories under this placeholder, so a record made in one
+checkout holds in another."""
+
+
 def cached(path: Path, key: dict) -> dict | None:
     """The record at `path` if it was made by the same command, else None."""
     if path.exists():
@@ -192,21 +199,23 @@ def cached(path: Path, key: dict) -> dict | None:
     return None
 
 
-def run_train(row: Row, seeds: int, quick: bool, runs: Path, fresh: bool, execute: bool = True) -> dict | None:
-    flags = train_flags(row, seeds, quick, runs)
-    argv = [f"train/{row.algorithm}.py", *argv_of(flags)]
+def run_train(row: Row, seeds: int, quick: bool, runs: Path, records: Path, fresh: bool,
+              execute: bool = True) -> dict | None:
+    argv = [f"train/{row.algorithm}.py", *argv_of(train_flags(row, seeds, quick, runs))]
     episodes = (QUICK_EPISODES if quick else FULL_EPISODES)["targets"] if row.kind == "targets" else 0
-    key = {"argv": argv, "per_target": episodes}
+    key = {"argv": [argv[0], *argv_of(train_flags(row, seeds, quick, KEY_RUNS))], "per_target": episodes}
     if row.parent:  # a retrained parent invalidates its children
-        parent = runs / f"{row.parent}.json"
+        parent = records / f"{row.parent}.json"
         key["parent_seconds"] = json.loads(parent.read_text())["seconds"] if parent.exists() else None
-        if execute and not parent.exists():
-            raise SystemExit(f"error: row {row.id} starts from row {row.parent}, which has not run; "
-                             f"add it to --rows")
-    record_path = runs / f"{row.id}.json"
+    record_path = records / f"{row.id}.json"
     record = None if fresh else cached(record_path, key)
     if record is not None or not execute:
         return record
+    if row.parent and key["parent_seconds"] is None:
+        raise SystemExit(f"error: row {row.id} starts from row {row.parent}, which has not run; add it to --rows")
+    if row.parent and not (runs / row.parent).is_dir():
+        raise SystemExit(f"error: row {row.id} starts from row {row.parent}'s checkpoint, but {runs / row.parent} "
+                         f"is not on this machine; rerun the parent with --rows {row.parent} --fresh")
     run_dir = runs / row.id
     if run_dir.exists():
         shutil.rmtree(run_dir)
@@ -253,14 +262,15 @@ def per_target(run_dir: Path, seeds: int, episodes: int) -> list[list[dict]]:
                          policy_seed=k).per_target for k in range(seeds)]
 
 
-def run_planner(row: Row, seeds: int, quick: bool, runs: Path, fresh: bool, execute: bool = True) -> dict | None:
+def run_planner(row: Row, seeds: int, quick: bool, runs: Path, records: Path, fresh: bool,
+                execute: bool = True) -> dict | None:
     import contextlib
 
     import compare_planners
 
     episodes = (QUICK_EPISODES if quick else FULL_EPISODES)["planner"]
     key = {"scenario": row.scenario, "planner": row.planner, "episodes": episodes, "seeds": seeds}
-    record_path = runs / f"{row.id}.json"
+    record_path = records / f"{row.id}.json"
     record = None if fresh else cached(record_path, key)
     if record is not None or not execute:
         return record
@@ -276,14 +286,15 @@ def run_planner(row: Row, seeds: int, quick: bool, runs: Path, fresh: bool, exec
     return record
 
 
-def run_grid(row: Row, seeds: int, quick: bool, runs: Path, fresh: bool, execute: bool = True) -> dict | None:
+def run_grid(row: Row, seeds: int, quick: bool, runs: Path, records: Path, fresh: bool,
+             execute: bool = True) -> dict | None:
     import grid_table
 
     table = [r for r in grid_table.PAPER if r[0] == "T1"] if quick else grid_table.PAPER
     key = {"seeds": seeds, "rows": [list(r[:3]) for r in table], "instances": 1 if quick else 3,
            "dqn_iterations": 300 if quick else grid_table.learn.GRID_DQN.iterations,
            "dqn": json.loads(json.dumps(dataclasses.asdict(grid_table.learn.GRID_DQN)))}
-    record_path = runs / f"{row.id}.json"
+    record_path = records / f"{row.id}.json"
     record = None if fresh else cached(record_path, key)
     if record is not None or not execute:
         return record
@@ -448,7 +459,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="one small row per table, tiny budgets")
     parser.add_argument("--out", default=None, help="where the tables go (default results/, quick: results/quick/)")
-    parser.add_argument("--runs", default=None, help="run directories and cached rows (default runs/reproduce[-quick])")
+    parser.add_argument("--runs", default=None, help="run directories (default runs/reproduce[-quick]); each row's "
+                                                     "record goes to OUT/rows/")
     parser.add_argument("--fresh", action="store_true", help="rerun rows even where a cached result exists")
     parser.add_argument("--list", action="store_true", help="print the rows and their commands, run nothing")
     parser.add_argument("--tables-only", action="store_true", help="rewrite the tables from the cached rows, run nothing")
@@ -473,13 +485,16 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"{row.id:28} {command_of(row, args.seeds, args.quick, runs)}")
         return {}
     out.mkdir(parents=True, exist_ok=True)
+    records = out / "rows"
+    records.mkdir(parents=True, exist_ok=True)
     runs.mkdir(parents=True, exist_ok=True)
     results, written = {}, []
-    for paper in sorted(set(args.papers)):
+    for paper in sorted(PAPERS):  # reproduce.json lists every paper's recorded rows; tables only for --papers
         done, missing = [], []
         for row in (r for r in rows() if r.paper == paper and (r.quick or not args.quick)):
             execute = row in chosen and not args.tables_only
-            record = RUNNERS[row.kind](row, args.seeds, args.quick, runs, args.fresh and execute, execute)
+            record = RUNNERS[row.kind](row, args.seeds, args.quick, runs, records, args.fresh and execute,
+                                       execute)
             if record is None:  # a row not chosen this time and not run before
                 missing.append(row)
                 continue
@@ -489,7 +504,8 @@ def main(argv: list[str] | None = None) -> dict:
             done.append((row, record))
             if execute:
                 print(f"[{row.id}] done in {minutes(record['seconds'])}", flush=True)
-        written.append(write_paper(paper, done, missing, args, runs, out))
+        if paper in args.papers:
+            written.append(write_paper(paper, done, missing, args, runs, out))
     summary = {"quick": args.quick, "seeds": args.seeds, "date": datetime.date.today().isoformat(), "rows": results}
     (out / "reproduce.json").write_text(json.dumps(summary, indent=1))
     for path in written:

@@ -104,15 +104,22 @@ def test_a_transfer_row_starts_from_its_parent_and_is_rerun_when_the_parent_is(t
     listed = capsys.readouterr().out.splitlines()
     assert len(listed) == 4 and all(f"--init-from RUNS/{line.split()[0].replace('transfer', 'empty')}" in line
                                    for line in listed)
+    out = ["--runs", str(tmp_path / "runs"), "--out", str(tmp_path)]
     with pytest.raises(SystemExit, match="starts from row 003-empty-ddpg-r1, which has not run"):
-        script.main(["--papers", "003", "--rows", "003-transfer-ddpg-r1", "--runs", str(tmp_path)])
+        script.main(["--papers", "003", "--rows", "003-transfer-ddpg-r1", *out])
     # A cached transfer record holds for the parent run it started from, and not once that is rerun.
     row = next(r for r in script.rows() if r.id == "003-transfer-ddpg-r1")
-    parent = tmp_path / "003-empty-ddpg-r1.json"
+    records, runs = tmp_path / "rows", tmp_path / "runs"
+    parent = records / "003-empty-ddpg-r1.json"
     parent.write_text(json.dumps({"seconds": 60.0}))
-    argv = [f"train/{row.algorithm}.py", *script.argv_of(script.train_flags(row, 3, False, tmp_path))]
+    argv = [f"train/{row.algorithm}.py", *script.argv_of(script.train_flags(row, 3, False, Path("RUNS")))]
     key = {"argv": argv, "per_target": 0, "parent_seconds": 60.0}
-    (tmp_path / f"{row.id}.json").write_text(json.dumps({"key": key, "seconds": 1.0}))
-    assert script.run_train(row, 3, False, tmp_path, fresh=False, execute=False)["seconds"] == 1.0
+    (records / f"{row.id}.json").write_text(json.dumps({"key": key, "seconds": 1.0}))
+    assert script.run_train(row, 3, False, runs, records, fresh=False, execute=False)["seconds"] == 1.0
+    # The record names no machine's paths, so it holds wherever the checkout is.
+    assert script.run_train(row, 3, False, tmp_path / "elsewhere", records, fresh=False, execute=False)
     parent.write_text(json.dumps({"seconds": 61.0}))
-    assert script.run_train(row, 3, False, tmp_path, fresh=False, execute=False) is None
+    assert script.run_train(row, 3, False, runs, records, fresh=False, execute=False) is None
+    # A parent recorded in a clone whose run directory (the checkpoint) is not here: refused, in one line.
+    with pytest.raises(SystemExit, match=r"003-empty-ddpg-r1's checkpoint, but .* is not on this machine"):
+        script.run_train(row, 3, False, runs, records, fresh=False)
