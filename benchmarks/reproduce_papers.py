@@ -12,12 +12,13 @@ interval of the mean (`navjax.training.summary.mean_interval`), and every row st
 time on this machine (compile and evaluation included; K seeds trained together).
 
 Each finished row is recorded in `OUT/rows/ROW.json` (its command, wall time and held-out
-evaluation), beside the tables and committed with them; run directories (checkpoints, metrics) go to
-`--runs`. A row whose record holds the same command is reused, so an interrupted run continues where
-it stopped, `--papers` can fill in one paper at a time, and a fresh clone rewrites every table
-(`--tables-only`) or adds rows without rerunning the others (`--fresh` retrains). The full run is hours on a 2-core CPU (`--list` prints every row's
-command); `--quick` runs one small row per table with tiny budgets, which checks the whole
-pipeline in a few minutes (its numbers measure nothing) and writes to `results/quick/`.
+evaluation), beside the tables and committed with them; run directories (checkpoints, metrics) go
+to `--runs`. A row whose record holds the same command is reused, so an interrupted run continues
+where it stopped, `--papers` can fill in one paper at a time, and a fresh clone rewrites every
+table (`--tables-only`) or adds rows without rerunning the others (`--fresh` retrains). The full
+run is hours on a 2-core CPU (`--list` prints every row's command); `--quick` runs one small row
+per table with tiny budgets, which checks the whole pipeline in a few minutes (its numbers measure
+nothing) and writes to `results/quick/`.
 
 The papers' own numbers come from their text (`../shared/seeds/`); where a paper reports no
 success rate the row says what it does report.

@@ -117,7 +117,8 @@ def test_a_transfer_row_starts_from_its_parent_and_is_rerun_when_the_parent_is(t
     (records / f"{row.id}.json").write_text(json.dumps({"key": key, "seconds": 1.0}))
     assert script.run_train(row, 3, False, runs, records, fresh=False, execute=False)["seconds"] == 1.0
     # The record names no machine's paths, so it holds wherever the checkout is.
-    assert script.run_train(row, 3, False, tmp_path / "elsewhere", records, fresh=False, execute=False)
+    assert script.run_train(row, 3, False, tmp_path / "elsewhere", records, fresh=False,
+                            execute=False)["seconds"] == 1.0
     parent.write_text(json.dumps({"seconds": 61.0}))
     assert script.run_train(row, 3, False, runs, records, fresh=False, execute=False) is None
     # A parent recorded in a clone whose run directory (the checkpoint) is not here: refused, in one line.
