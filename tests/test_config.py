@@ -64,6 +64,8 @@ def test_resume_restores_the_full_saved_env_config(tmp_path):
 
 
 def test_yaml_config_file_with_flags_beside_it(tmp_path):
+    """A hand-written file in config.json's first layout (seed and finetune at the top level) is
+    read through the migration; the run writes the current one."""
     yaml_file = tmp_path / "run.yaml"
     yaml_file.write_text(
         "algorithm: td3\n"
@@ -79,7 +81,8 @@ def test_yaml_config_file_with_flags_beside_it(tmp_path):
                      "--no-progress")
     assert result.returncode == 0, result.stderr[-2000:]
     config = saved(tmp_path / "run")
-    assert config["seed"] == 5  # the flag beside the file wins
+    assert config["version"] == 2 and config["run"]["seed"] == 5  # the flag beside the file wins
+    assert config["run"]["finetune_dynamics"] == ""  # the file's `finetune: null`, not td3's default stage
     assert config["learner"]["num_envs"] == 16 and config["learner"]["actor_hidden"] == [16, 16]
     assert config["env_config"]["time_limit"] == 2.0 and config["run"]["validation_episodes"] == 0
     assert config["env"]["overrides"]["goal_radius"] == 0.25

@@ -3,8 +3,7 @@
 The policy picks one of turtlebot3_drlnav's five (v, omega) actions (`navjax.robot.DISCRETE_ACTIONS`).
 """
 
-from navjax.agents import dqn
 from navjax.cli import main
 
 if __name__ == "__main__":
-    main("dqn", dqn.DQNConfig, dqn.make_agent)
+    main("dqn")

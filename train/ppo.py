@@ -1,7 +1,6 @@
 """Train PPO on a navjax scenario: `python train/ppo.py`. `--help` lists every flag."""
 
-from navjax.agents import ppo
 from navjax.cli import main
 
 if __name__ == "__main__":
-    main("ppo", ppo.PPOConfig, ppo.make_agent)
+    main("ppo")

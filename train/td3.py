@@ -5,8 +5,7 @@ networks, optimisers and replay on the MJCF robot's MJX `wheels` physics for --f
 and reports held-out success on both (`--finetune-dynamics ''` trains one stage only).
 """
 
-from navjax.agents import td3
 from navjax.cli import main
 
 if __name__ == "__main__":
-    main("td3", td3.TD3Config, td3.make_agent, run_defaults={"finetune_dynamics": "wheels", "finetune_steps": 1_024_000})
+    main("td3", run_defaults={"finetune_dynamics": "wheels", "finetune_steps": 1_024_000})

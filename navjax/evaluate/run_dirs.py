@@ -11,28 +11,19 @@ from navjax.evaluate.held_out import Evaluation, evaluate
 
 
 def env_for_run(meta: dict, scenario: str | None = None, dynamics: str | None = None) -> NavEnv:
-    """The env a checkpoint's policy was trained on last (its meta's full `env_config`, or for older
-    runs its `env` spec, and its `stage`), optionally on another scenario or dynamics."""
+    """The env a checkpoint's policy was trained on last: its run's spec (`RunSpec.from_meta`) on
+    the dynamics of the checkpoint's `stage`, optionally on another scenario or dynamics."""
     import dataclasses
 
-    from navjax.config import EnvConfig, config_from_json
-    from navjax.env import make_env
+    from navjax.training.spec import RunSpec
 
-    spec = dict(meta.get("env") or {})
-    dynamics = dynamics or meta.get("stage") or spec.get("dynamics")
-    if scenario is None and meta.get("env_config"):
-        config = config_from_json(EnvConfig, meta["env_config"], "env_config")
-        env = NavEnv(dataclasses.replace(config, dynamics=dynamics or config.dynamics))
-        name = spec.get("scenario", "the run's")
+    spec = RunSpec.from_meta(meta)
+    dynamics = dynamics or meta.get("stage") or spec.env.dynamics
+    if scenario is None:
+        config, name = spec.env_config, spec.env.scenario
     else:
-        name = scenario or spec.get("scenario")
-        if name is None:
-            raise ValueError("the checkpoint does not name its scenario; pass --scenario")
-        spec["dynamics"] = dynamics
-        overrides = {k: spec[k] for k in ("dynamics", "observation", "robot") if spec.get(k)}
-        if spec.get("randomize"):
-            overrides["randomization"] = spec["randomize"]
-        env = make_env(name, **overrides, **(spec.get("overrides") or {}))
+        config, name = dataclasses.replace(spec.env, scenario=scenario).config(), scenario
+    env = NavEnv(dataclasses.replace(config, dynamics=dynamics))
     if env.observation_size != meta["observation_size"]:
         raise ValueError(f"scenario {name!r} gives {env.observation_size} observations; "
                          f"the policy takes {meta['observation_size']}")

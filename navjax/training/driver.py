@@ -36,6 +36,7 @@ from navjax.env import NavEnv
 from navjax.training import rundir
 from navjax.training.logbook import MetricsLog, chunk_rows
 from navjax.training.program import Program, stack, unstack
+from navjax.training.spec import VERSION, RunSpec, build, make_agent
 from navjax.training.summary import combine_seeds, format_seeds
 
 
@@ -84,15 +85,13 @@ FINETUNE_STREAM = 1
 def learned_from_run(parent: Agent, parent_dir: str | Path) -> Any:
     """Seed 0's learned part (networks, optimisers, normaliser) of `parent_dir`'s latest checkpoint.
 
-    `parent` is the agent the parent run trained (built from its config.json); its replay buffer
-    is not read."""
-    parent_dir = Path(parent_dir)
-    saved = json.loads((parent_dir / "config.json").read_text())
-    program = Program.of(parent, int(saved.get("seeds", 1)))
+    `parent` is the agent the parent run trained (built from its spec); its replay buffer is not
+    read."""
+    program = Program.of(parent, RunSpec.load(parent_dir).run.seeds)
     state_like = program.abstract_state()
     if parent.replay is not None:
         state_like = parent.with_replay(state_like, None)
-    _, state, _ = ckpt.restore_training(ckpt.manager(parent_dir), state_like, None)
+    _, state, _ = ckpt.restore_training(ckpt.manager(Path(parent_dir)), state_like, None)
     learned = jax.tree.map(np.asarray, parent.learned(state))
     return jax.tree.map(lambda x: x[0], learned) if program.stacked else learned
 
@@ -233,6 +232,45 @@ def final_evaluation(run: Run, envs: dict[str, NavEnv], episodes: int, seed: int
     return {**first, "by_dynamics": results} if len(results) > 1 else first
 
 
+def run_header(agent: Agent, spec: RunSpec | None, seed: int, seeds: int, env_spec: dict | None,
+               run_options: dict | None, finetune: Agent | None) -> dict:
+    """What config.json holds besides the learner, and every checkpoint's meta with it: the spec's
+    (`RunSpec.to_json`), or for an agent trained without one the same layout from the options."""
+    if spec is not None:
+        return {k: v for k, v in spec.to_json().items() if k != "learner"}
+    env = navjax_env(agent)
+    stage2 = {}
+    if finetune is not None:
+        stage2 = {"finetune_dynamics": navjax_env(finetune).config.dynamics,
+                  "finetune_steps": finetune.total_chunks * finetune.steps_per_chunk}
+    return {"version": VERSION, "algorithm": agent.name, "env": env_spec or {},
+            "env_config": rundir.to_json(getattr(env, "config", None)),
+            "run": {"seed": seed, "seeds": seeds, **stage2, **rundir.to_json(run_options or {})}}
+
+
+def train_spec(spec: RunSpec, run_dir: str | Path, resume: bool = False, progress: bool = True) -> dict:
+    """Train the run `spec` describes in `run_dir` (`resume`: from its latest checkpoint there, whose
+    spec `spec` should be: `RunSpec.load(run_dir)`); return the held-out evaluation summary."""
+    built = build(spec)
+    run = spec.run
+    init_from = None
+    if run.init_from and not resume:
+        try:
+            parent = RunSpec.load(run.init_from)
+        except rundir.RunError as error:
+            raise rundir.RunError(f"--init-from: {error}") from None
+        if parent.algorithm != spec.algorithm:
+            raise rundir.RunError(f"run dir {run.init_from} holds a {parent.algorithm!r} run, not "
+                                  f"{spec.algorithm!r}; choose another --init-from directory")
+        init_from = learned_from_run(make_agent(parent.algorithm, NavEnv(parent.env_config), parent.learner),
+                                     run.init_from)
+    return train(built.agent, spec=spec, seed=run.seed, seeds=run.seeds, run_dir=run_dir, resume=resume,
+                 eval_episodes=run.eval_episodes, checkpoint_every=run.checkpoint_every,
+                 validation_episodes=run.validation_episodes, validate_every=run.validate_every,
+                 save_buffer=run.save_buffer, progress=progress, finetune=built.finetune, init_from=init_from,
+                 eval_dynamics=tuple(run.eval_dynamics))
+
+
 def train(agent: Agent, **options) -> dict:
     """Train `agent` to the end (or until Ctrl-C), checkpoint, evaluate; return the evaluation summary.
 
@@ -258,7 +296,7 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
            eval_episodes: int = 1000, checkpoint_every: int = 0, save_buffer: bool = True, progress: bool = True,
            validation_episodes: int = 0, validate_every: int = 0, env_spec: dict | None = None,
            finetune: Agent | None = None, init_from: Any = None, eval_dynamics: tuple[str, ...] = (),
-           run_options: dict | None = None) -> dict:
+           run_options: dict | None = None, spec: RunSpec | None = None) -> dict:
     from tqdm import tqdm
 
     env = navjax_env(agent)
@@ -266,18 +304,13 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
         print("evaluation skipped: held-out worlds need a navjax env")
         eval_episodes = validation_episodes = 0
     run_dir = Path(run_dir) if run_dir else None
-    header = {"algorithm": agent.name, "seed": seed, "seeds": seeds, "env": env_spec or {},
-              "env_config": rundir.to_json(getattr(env, "config", None)), "finetune": None}
-    if run_options:
-        header["run"] = rundir.to_json(run_options)
+    header = run_header(agent, spec, seed, seeds, env_spec, run_options, finetune)
     first_chunks = agent.total_chunks
     total_chunks = first_chunks + (finetune.total_chunks if finetune else 0)
     if finetune is not None:
         if finetune.steps_per_chunk != agent.steps_per_chunk or navjax_env(finetune) is None:
             raise rundir.RunError("finetune: the second stage needs a navjax env and the same env steps per chunk")
         check_learned_fits(finetune, agent.learned(agent.state_shape), "finetune")
-        header["finetune"] = {"dynamics": navjax_env(finetune).config.dynamics,
-                              "env_steps": finetune.total_chunks * finetune.steps_per_chunk}
     saved = start_run_dir(run_dir, agent, resume, header, cleanup)
     program = Program.of(agent, seeds)
     run = Run(program=program, state=program.init(seed), chunk=0, selections=[Selection() for _ in range(seeds)],
