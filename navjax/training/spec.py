@@ -145,7 +145,7 @@ BOUNDS: dict[str, Bound] = {
     "alpha_lr": POSITIVE, "init_alpha": POSITIVE, "target_entropy": ANY_FINITE, "target_update_every": AT_LEAST_1,
     # DQN
     "epsilon_start": UNIT, "epsilon_final": UNIT, "exploration_fraction": UNIT, "initial_q": ANY_FINITE,
-    "cells": AT_LEAST_1,
+    "cells": NON_NEGATIVE,
     # PPO
     "learning_rate": POSITIVE, "clip_epsilon": POSITIVE, "entropy_coef": NON_NEGATIVE, "gae_lambda": UNIT,
     "log_std_min": ANY_FINITE, "log_std_max": ANY_FINITE, "num_minibatches": AT_LEAST_1,
