@@ -97,3 +97,34 @@ def test_sample_draws_only_filled_rows_and_all_of_them(shards):
             counts = np.unique(drawn, return_counts=True)[1]
             mean = len(drawn) / len(present)
             assert counts.min() > 0.5 * mean and counts.max() < 1.5 * mean
+
+
+@pytest.mark.parametrize("prioritized", [False, True])
+def test_invalid_rows_are_dropped_not_duplicated(prioritized):
+    """Rows 2 and 4 of 6 are invalid: rows 1, 3, 5, 6 enter in order at the ring position, the ring
+    advances by 4, and the next batch overwrites the two slots the invalid rows left."""
+    buffer = replay.init(jax.tree.map(lambda x: x[0], transitions([1])), 8, 1, prioritized=prioritized)
+    add = jax.jit(replay.add)
+    buffer = add(buffer, transitions([1, 2, 3, 4, 5, 6]), jnp.array([True, False, True, False, True, True]))
+    np.testing.assert_array_equal(np.asarray(buffer.data.reward[0]), [1, 3, 5, 6, 0, 0, 0, 0])
+    assert int(buffer.size) == 4 and int(buffer.position) == 4
+    if prioritized:  # only the entered rows get the top priority; the others stay unsampleable
+        from navjax.agents import sumtree
+
+        np.testing.assert_array_equal(np.asarray(sumtree.priorities(buffer.priorities[0], 8)), [1, 1, 1, 1, 0, 0, 0, 0])
+    buffer = add(buffer, transitions([7, 8]), jnp.array([True, True]))
+    np.testing.assert_array_equal(np.asarray(buffer.data.reward[0]), [1, 3, 5, 6, 7, 8, 0, 0])
+    buffer = add(buffer, transitions([9, 10]), jnp.array([False, False]))  # nothing valid: nothing changes
+    assert int(buffer.size) == 6 and int(buffer.position) == 6
+    sampled = replay.sample(buffer, jax.random.PRNGKey(0), 64).reward
+    assert set(np.asarray(sampled).tolist()) <= {1, 3, 5, 6, 7, 8}
+
+
+def test_invalid_rows_with_two_shards_advance_by_the_smaller_count():
+    """Shard 0 gets rows 1-3 with row 2 invalid, shard 1 rows 4-6 all valid: both advance by 2, so
+    shard 1 drops its last valid row (6) rather than shard 0 duplicating one."""
+    buffer = empty(8, 2)
+    buffer = jax.jit(replay.add)(buffer, transitions([1, 2, 3, 4, 5, 6]),
+                                 jnp.array([True, False, True, True, True, True]))
+    np.testing.assert_array_equal(np.asarray(buffer.data.reward), [[1, 3, 0, 0], [4, 5, 0, 0]])
+    assert int(buffer.size) == 2 and int(buffer.position) == 2

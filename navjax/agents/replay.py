@@ -58,31 +58,38 @@ def init(example: Transition, capacity: int, shards: int = 1, prioritized: bool 
 def add(buffer: ReplayBuffer, batch: Transition, valid: jax.Array | None = None) -> ReplayBuffer:
     """Insert a batch (leading axis N, N divisible by shards) at the ring position of every shard.
 
-    With `valid` (N,) bool, rows that are not valid (a world that went non-finite) never enter:
-    each takes the place of a copy of the first valid row, so shapes stay static, and a batch
-    with no valid row leaves the buffer as it was: its N slots are written back with what they
-    held and the ring does not advance. (Not a `lax.cond` over the buffer: under `vmap` over seeds
-    a cond becomes a select, which copied every seed's whole buffer at every step.)"""
+    With `valid` (N,) bool, rows that are not valid (a world that went non-finite, an n-step window
+    not yet full) never enter: each shard's valid rows move to the front, in order, and the ring
+    advances by the number of them, so slots past it keep what they held and are overwritten next.
+    Shards share one ring position, so with several shards it advances by the smallest count among
+    them and a shard with more valid rows drops its last few: a row is dropped, never duplicated.
+    Shapes stay static, and a batch with no valid row leaves the buffer as it was. (Not a `lax.cond`
+    over the buffer: under `vmap` over seeds a cond becomes a select, which copied every seed's
+    whole buffer at every step.)"""
     shards, per_shard = buffer.data.reward.shape[:2]
     n = batch.reward.shape[0] // shards
     index = (buffer.position + jnp.arange(n)) % per_shard
-    keep = jnp.ones((), bool)
-    if valid is not None:
-        first = jnp.argmax(valid)
-        batch = jax.tree.map(lambda x: jnp.where(valid.reshape((-1,) + (1,) * (x.ndim - 1)), x, x[first]), batch)
-        keep = jnp.any(valid)
+    rows = jax.tree.map(lambda x: x.reshape((shards, n) + x.shape[1:]), batch)
+    if valid is None:
+        advance = jnp.asarray(n, buffer.position.dtype)
+    else:
+        valid = valid.reshape(shards, n)
+        order = jnp.argsort(~valid, axis=1, stable=True)  # each shard's valid rows first, in order
+        rows = jax.tree.map(lambda x: jnp.take_along_axis(x, order.reshape(order.shape + (1,) * (x.ndim - 2)), axis=1),
+                            rows)
+        advance = jnp.min(jnp.sum(valid, axis=1)).astype(buffer.position.dtype)
+    new = jnp.arange(n) < advance
 
     def write(store, x):
-        rows = x.reshape((shards, n) + x.shape[1:])
-        return store.at[:, index].set(jnp.where(keep, rows, store[:, index]))
+        held = store[:, index]
+        return store.at[:, index].set(jnp.where(new.reshape((1, n) + (1,) * (x.ndim - 2)), x, held))
 
-    advance = jnp.where(keep, n, 0)
-    buffer = buffer.replace(data=jax.tree.map(write, buffer.data, batch), position=(buffer.position + advance) % per_shard,
+    buffer = buffer.replace(data=jax.tree.map(write, buffer.data, rows), position=(buffer.position + advance) % per_shard,
                             size=jnp.minimum(buffer.size + advance, per_shard))
     if buffer.priorities is not None:
         def set_new(tree):
             held = sumtree.priorities(tree, per_shard)[index]
-            return sumtree.set_priorities(tree, index, jnp.where(keep, buffer.max_priority, held))
+            return sumtree.set_priorities(tree, index, jnp.where(new, buffer.max_priority, held))
 
         buffer = buffer.replace(priorities=jax.vmap(set_new)(buffer.priorities))
     return buffer
