@@ -66,11 +66,8 @@ def test_metric_aggregation_matches_hand_computed_episodes():
     assert s["mean_min_obstacle_distance"] == pytest.approx(np.mean(gap[np.isfinite(gap)]))
     # SPL over the 7 episodes with an optimum: 1 (optimal), 2.5/3, and five zeros.
     assert s["spl"] == pytest.approx((1.0 + 2.5 / 3.0) / 7) and s["spl_episodes"] == 7
-    # Wilson interval for 3/8 by hand.
-    z, n, p = 1.959964, 8, 3 / 8
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    assert s["success_ci95"] == pytest.approx([centre - half, centre + half])
+    # The Wilson score interval of 3 successes in 8, worked out by hand to four places.
+    assert s["success_ci95"] == pytest.approx([0.1368, 0.6943], abs=1e-4)
     assert "success   0.375" in format_summary(s)
 
 
@@ -82,7 +79,7 @@ def test_spl_terms_and_edge_cases():
     assert spl_terms([True], [3.0], [2.8])[0] == 1.0
     assert wilson_interval(0, 0)[0] != wilson_interval(0, 0)[0]  # NaN without episodes
     lo, hi = wilson_interval(10, 10)
-    assert hi == pytest.approx(1.0) and 0.69 < lo < 0.73
+    assert hi == pytest.approx(1.0) and lo == pytest.approx(10 / (10 + 1.959964**2), abs=1e-6)  # n / (n + z^2)
     empty = summarize(np.array([T, T]), np.zeros(2), np.zeros(2), np.zeros(2), np.ones(2))
     assert math.isnan(empty["path_length_success"]) and empty["success_rate"] == 0.0
 

@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 import re
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -45,9 +47,13 @@ def test_quick_writes_every_paper_table_from_its_rows(quick):
         if row.kind == "grid":
             continue
         success = entry["success"]
-        assert len(success["values"]) == 3  # three seeds (learners) or evaluation seeds (planners)
-        assert all(0.0 <= v <= 1.0 for v in success["values"])
-        assert success["low"] <= success["mean"] <= success["high"]
+        values = success["values"]
+        assert len(values) == 3  # three seeds (learners) or evaluation seeds (planners)
+        # the mean and the Student-t 95 % interval over 3 seeds (t_0.975 with 2 dof = 4.302653), clipped to [0, 1]
+        half = 4.302653 * np.std(values, ddof=1) / math.sqrt(3)
+        assert success["mean"] == pytest.approx(np.mean(values))
+        assert success["low"] == pytest.approx(max(0.0, np.mean(values) - half), abs=1e-6)
+        assert success["high"] == pytest.approx(min(1.0, np.mean(values) + half), abs=1e-6)
     # A* on the true map of a static world reaches every goal.
     assert summary["rows"]["000-env1-astar"]["success"]["values"] == [1.0, 1.0, 1.0]
     assert json.loads((results / "reproduce.json").read_text())["rows"].keys() == summary["rows"].keys()
