@@ -109,6 +109,7 @@ def main(argv: list[str] | None = None) -> dict:
     from navjax.controllers import go_to_goal, scripted_policy
     from navjax.env import NavEnv, make_env
     from navjax.evaluate import env_for_run, evaluate
+    from navjax.spec import RunSpec
     from navjax.evaluate.baselines import PlannerController, ReplanningRRTStar
 
     wanted = set(METHODS if args.methods is None else args.methods.split(","))
@@ -128,7 +129,7 @@ def main(argv: list[str] | None = None) -> dict:
     except (ValueError, CheckpointError) as error:
         print(f"error: {str(error).splitlines()[0]}", file=sys.stderr)
         raise SystemExit(2)
-    scenario = args.scenario or policy.meta.get("env", {}).get("scenario")
+    scenario = args.scenario or RunSpec.from_meta(policy.meta).env.scenario
     world = env.config.world
     moving = any(world.moving)
     rrt = dict(rrt_iterations=args.rrt_iterations, rrt_step=args.rrt_step, seed=args.seed)

@@ -54,7 +54,9 @@ KINEMATIC_ONLY_SKIPS = ("mass",)  # no effect without a mass: not evaluated on `
 
 
 def label(run_dir: str, meta: dict) -> str:
-    randomize = (meta.get("env") or {}).get("randomize")
+    from navjax.spec import RunSpec
+
+    randomize = RunSpec.from_meta(meta).env.randomize
     return f"{Path(run_dir).name} ({'randomized: ' + randomize if randomize else 'no randomization'})"
 
 

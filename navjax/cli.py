@@ -13,7 +13,7 @@ from typing import Annotated
 import tyro
 
 from navjax.training.rundir import RunError
-from navjax.training.spec import EnvSpec, RunOptions, RunSpec, learner_class
+from navjax.spec import EnvSpec, RunOptions, RunSpec, learner_class
 
 
 @dataclasses.dataclass

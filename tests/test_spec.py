@@ -7,7 +7,7 @@ import math
 import pytest
 
 from learner_checks import error_lines, run_cli
-from navjax.training.spec import LEARNERS, RunOptions, RunSpec, learner_class, migrate
+from navjax.spec import LEARNERS, RunOptions, RunSpec, learner_class, migrate
 
 BAD = {
     # run options

@@ -15,7 +15,7 @@ def env_for_run(meta: dict, scenario: str | None = None, dynamics: str | None = 
     the dynamics of the checkpoint's `stage`, optionally on another scenario or dynamics."""
     import dataclasses
 
-    from navjax.training.spec import RunSpec
+    from navjax.spec import RunSpec
 
     spec = RunSpec.from_meta(meta)
     dynamics = dynamics or meta.get("stage") or spec.env.dynamics
@@ -38,13 +38,14 @@ def evaluate_run(run_dir: str | Path, scenario: str | None = None, episodes: int
     """Evaluate a run directory's (or checkpoint folder's) latest policy (`policy_seed`: which of a
     `--seeds K` run's); optionally write the summary as JSON and a trajectory plot as PNG."""
     from navjax.inference import load_policy
+    from navjax.spec import RunSpec
 
     policy = load_policy(run_dir, seed=policy_seed)
     env = env_for_run(policy.meta, scenario, dynamics)
     result = evaluate(env, policy, episodes, seed, targets=targets, per_target=per_target, spl=spl,
                       record=plot_path is not None, name=policy.algorithm)
     result.summary = {"run_dir": str(run_dir), "checkpoint_step": policy.step, "scenario": scenario or
-                      policy.meta.get("env", {}).get("scenario"), "dynamics": env.config.dynamics, "seed": seed,
+                      RunSpec.from_meta(policy.meta).env.scenario, "dynamics": env.config.dynamics, "seed": seed,
                       **result.summary}
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)

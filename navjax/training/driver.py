@@ -36,7 +36,7 @@ from navjax.env import NavEnv
 from navjax.training import rundir
 from navjax.training.logbook import MetricsLog, chunk_rows
 from navjax.training.program import Program, stack, unstack
-from navjax.training.spec import VERSION, RunSpec, build, make_agent
+from navjax.spec import VERSION, RunSpec, build, make_agent
 from navjax.training.summary import combine_seeds, format_seeds
 
 

@@ -177,7 +177,7 @@ def check_fields(config: Any) -> None:
         if not numbers:
             continue
         if field.name not in BOUNDS:
-            raise TypeError(f"{type(config).__name__}.{field.name} has no bound in navjax.training.spec.BOUNDS")
+            raise TypeError(f"{type(config).__name__}.{field.name} has no bound in navjax.spec.BOUNDS")
         check, allowed = BOUNDS[field.name]
         for v in numbers:
             if not math.isfinite(v) or not check(v):
