@@ -12,6 +12,8 @@ import typing
 from typing import Literal
 
 Dynamics = Literal["kinematic", "wheels"]
+DYNAMICS: tuple[str, ...] = typing.get_args(Dynamics)
+"""Every robot dynamics, by name (the one place they are spelled)."""
 ObstacleKind = Literal["box", "capsule"]
 ObservationKind = Literal["lidar", "grid40"]
 
@@ -363,7 +365,7 @@ class EnvConfig:
         """Raise a one-line ValueError for an inconsistent config; return self otherwise."""
         w, lid, r = self.world, self.lidar, self.robot
         checks = [
-            (self.dynamics in ("kinematic", "wheels"), f"dynamics={self.dynamics!r}; allowed: 'kinematic', 'wheels'"),
+            (self.dynamics in DYNAMICS, f"dynamics={self.dynamics!r}; allowed: {', '.join(map(repr, DYNAMICS))}"),
             (lid.num_rays >= 1, f"num_rays={lid.num_rays}; must be >= 1"),
             (0 < lid.fov <= 2 * math.pi + 1e-9, f"fov={lid.fov}; must be in (0, 2*pi]"),
             (0 <= lid.range_min < lid.range_max, f"lidar range ({lid.range_min}, {lid.range_max}); need 0 <= min < max"),

@@ -17,19 +17,16 @@ import dataclasses
 import importlib
 import json
 import math
-import typing
 from pathlib import Path
 from typing import Annotated, Any, Callable
 
 import tyro
 
-from navjax.config import Dynamics, EnvConfig, config_from_json
+from navjax.config import DYNAMICS, EnvConfig, config_from_json
 from navjax.scenarios import DEFAULT_SCENARIO
 
 VERSION = 2
 """config.json's format. 1 (no "version" key): seed, seeds and finetune at the top level."""
-
-DYNAMICS: tuple[str, ...] = typing.get_args(Dynamics)
 
 LEARNERS = {"td3": "TD3Config", "ddpg": "DDPGConfig", "sac": "SACConfig", "ppo": "PPOConfig", "dqn": "DQNConfig"}
 """Algorithm name -> its config class in `navjax.agents.<name>`."""
@@ -96,7 +93,7 @@ class RunOptions:
     on this dynamics (e.g. wheels) for --finetune-steps; empty: one stage."""
     finetune_steps: int = 0
     """Env steps of the second stage."""
-    eval_dynamics: tuple[str, ...] = ("kinematic", "wheels")
+    eval_dynamics: tuple[str, ...] = DYNAMICS
     """Dynamics the kept policy is evaluated on at the end (eval.json's by_dynamics); the dynamics
     trained on last always is, and comes first."""
     init_from: str = ""

@@ -21,6 +21,8 @@ import os
 import re
 import sys
 
+from navjax.config import DYNAMICS
+
 
 def _target(text: str) -> list[tuple[float, float]]:
     from navjax.scenarios import TARGET_SETS
@@ -39,7 +41,7 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m navjax.evaluate", description=__doc__.splitlines()[0])
     p.add_argument("run_dir", help="run directory (or its checkpoints/ folder)")
     p.add_argument("--scenario", default=None, help="scenario to evaluate on (default: the one trained on)")
-    p.add_argument("--dynamics", default=None, choices=("kinematic", "wheels"),
+    p.add_argument("--dynamics", default=None, choices=DYNAMICS,
                    help="robot dynamics to evaluate on (default: the one the policy trained on last)")
     p.add_argument("--episodes", type=int, default=1000, help="held-out episodes (without --targets)")
     p.add_argument("--seed", type=int, default=0, help="evaluation stream seed")
