@@ -49,7 +49,8 @@ class RobotConfig:
 
 @dataclasses.dataclass(frozen=True)
 class LidarConfig:
-    """A planar LDS-01-like lidar built from MuJoCo rangefinders."""
+    """A planar LDS-01-like lidar: rays cast in JAX (`navjax.sensors.lidar`), equal to MuJoCo's
+    rangefinders on the same beams to 1e-4 m (tests/test_lidar.py)."""
 
     num_rays: int = 40
     """Number of beams, spread evenly over `fov`."""
