@@ -153,12 +153,14 @@ class NavEnv(Env):
         distance = jnp.linalg.norm(layout.goal - layout.start[:2])
         rnd = self.config.randomization
         drift = jax.random.uniform(jax.random.fold_in(world_key, _GOAL_STREAM), (), minval=-jnp.pi, maxval=jnp.pi)
-        nav = NavState(
-            robot=self.dynamics.init(axle), obstacles=layout.obstacles, goal=layout.goal, key=world_key,
+        perturbation = randomization.draw(jax.random.fold_in(world_key, _PERTURBATION_STREAM), rnd)
+        nav = NavState(  # a perturbed wheel radius changes the spawn height
+            robot=self.dynamics.init(axle, perturbation if rnd.robot else None), obstacles=layout.obstacles,
+            goal=layout.goal, key=world_key,
             steps=jnp.zeros((), jnp.int32), command=jnp.zeros(2), goal_distance=distance,
             initial_goal_distance=distance, path_length=jnp.zeros(()), min_clearance=jnp.full((), jnp.inf),
             episode_return=jnp.zeros(()), executed=jnp.zeros(2),
-            perturbation=randomization.draw(jax.random.fold_in(world_key, _PERTURBATION_STREAM), rnd),
+            perturbation=perturbation,
             scan_history=jnp.zeros((int(rnd.latency[1]), self.config.lidar.num_rays)),
             goal_velocity=self.config.world.goal_speed * jnp.stack([jnp.cos(drift), jnp.sin(drift)]),
             route=layout.route, waypoint=layout.goal,

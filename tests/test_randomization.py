@@ -8,7 +8,6 @@ edits.
 
 from __future__ import annotations
 
-import copy
 import functools
 import math
 
@@ -133,37 +132,55 @@ def test_wheel_radius_scales_the_kinematic_speed_and_jitter_the_period():
     assert ratio.min() > 0.79 and ratio.max() < 1.21 and ratio.std() > 0.08
 
 
+# (wheel radius scale, mass scale): smaller and larger wheels, and larger wheels on a heavier robot.
+ROBOT_CASES = ((0.95, 1.0), (1.05, 1.0), (1.08, 1.5))
+
+
 def test_mjx_wheel_radius_and_mass_match_native_mujoco():
-    env = make_env("arena", dynamics="wheels", randomization=RandomizationConfig(
-        wheel_radius_scale=(1.08, 1.08), mass_scale=(1.5, 1.5)))
-    dyn = env.dynamics
-    p = Perturbation(noise_std=0.0, dropout=0.0, latency=0, lag=0.0, wheel_radius_scale=jnp.float32(1.08),
-                     mass_scale=jnp.float32(1.5))
-    wheels = jnp.array([4.0, 6.0])  # rad/s, left and right
-    start = jax.jit(dyn.init)(jnp.zeros(3))
-    run = jax.jit(lambda d: jax.lax.fori_loop(0, 10, lambda _, d: dyn.step(d, wheels, p), d))
-    data = run(start)
+    """The perturbed MJX robot against native MuJoCo on the model the static `wheel_radius`
+    override builds (the same edits: wheels, caster, spawn height), with masses and inertias
+    scaled: 1 s held still (spawned at rest, level), then 4 s of random wheel speeds."""
+    from navjax.robot import reference
+    from navjax.world.builder import build_model
 
-    model = copy.deepcopy(dyn.mj_model)
-    native = mujoco.MjData(model)
-    model.geom_size[dyn.wheel_geoms, 0] *= 1.08
-    model.geom_rbound[dyn.wheel_geoms] *= 1.08
-    model.body_mass[1:] *= 1.5
-    model.body_inertia[1:] *= 1.5
-    native.qpos[:] = np.asarray(start.qpos)
-    native.ctrl[:] = np.asarray(wheels)
-    for _ in range(10 * env.config.substeps):
-        mujoco.mj_step(model, native)
-    np.testing.assert_allclose(np.asarray(data.qpos[:3]), native.qpos[:3], atol=2e-3)
-    # driven at the nominal radius's wheel speeds, the bigger wheels go 8 % faster
-    v_nominal = dyn.config.robot.geometry.wheel_radius * float(wheels.mean())
+    env = make_env("empty", dynamics="wheels")
+    dyn, cfg = env.dynamics, env.config
+    radius = cfg.robot.geometry.wheel_radius
+    rng = np.random.default_rng(4)
+    still, moving = 5, 20  # control steps
+    wheels = np.concatenate([np.zeros((still, 2)), rng.uniform(-1, 1, (moving, 2)) * cfg.max_wheel_speed])
+    scales = np.array(ROBOT_CASES, np.float32)
+    p = Perturbation(noise_std=jnp.zeros(len(scales)), dropout=jnp.zeros(len(scales)),
+                     latency=jnp.zeros(len(scales), jnp.int32), lag=jnp.zeros(len(scales)),
+                     wheel_radius_scale=jnp.asarray(scales[:, 0]), mass_scale=jnp.asarray(scales[:, 1]))
+
+    def run(p):
+        def step(data, ctrl):
+            data = dyn.step(data, ctrl, p)
+            return data, (dyn.pose(data), dyn.velocity(data), data.qpos[2], dyn.tilt(data))
+
+        start = dyn.init(jnp.zeros(3), p)
+        return start.qpos[2], jax.lax.scan(step, start, jnp.asarray(wheels, jnp.float32))[1]
+
+    spawn, (pose, velocity, height, tilt) = jax.tree.map(np.asarray, jax.jit(jax.vmap(run))(p))
+    for case, (scale, mass) in enumerate(ROBOT_CASES):
+        override = make_env("empty", dynamics="wheels", wheel_radius=radius * scale).config
+        model = build_model(override, lidar=False, scene=False)
+        model.body_mass[1:] *= mass
+        model.body_inertia[1:] *= mass
+        native = reference.rollout(model, override, wheels[None], model_wheel_radius=radius * scale)
+        # Spawned at the perturbed robot's resting height: still, it neither drops nor tips.
+        assert abs(spawn[case] - reference.resting_height(model, radius * scale)) < 2e-5, case
+        np.testing.assert_allclose(height[case, :still], spawn[case], atol=2e-5)
+        assert tilt[case, :still].max() < 0.01, case
+        np.testing.assert_allclose(pose[case, :, :2], native.pose[0, :, :2], atol=1e-3)
+        np.testing.assert_allclose(np.angle(np.exp(1j * (pose[case, :, 2] - native.pose[0, :, 2]))), 0, atol=2e-3)
+    # Driven at the nominal radius's wheel speeds, the bigger wheels go 8 % faster.
+    constant = jnp.asarray([4.0, 6.0])
+    p8 = jax.tree.map(lambda x: x[2], p)
+    data = jax.jit(lambda d: jax.lax.fori_loop(0, 10, lambda _, d: dyn.step(d, constant, p8), d))(dyn.init(jnp.zeros(3), p8))
+    v_nominal = radius * float(constant.mean())
     assert abs(float(dyn.velocity(data)[0]) / v_nominal - 1.08) < 0.03
-
-
-@pytest.mark.parametrize("field, value", [
-    ("dropout", (0.3, 0.1)), ("dropout", (0.0, 1.5)), ("latency", (0, 1.5)), ("mass_scale", (0.0, 1.0)),
-    ("control_jitter", 1.0), ("linear_accel", -1.0),
-])
 def test_bad_randomization_is_refused(field, value):
     with pytest.raises(ValueError, match=field):
         make_env("arena", **{field: value})

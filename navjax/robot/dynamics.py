@@ -48,7 +48,7 @@ class KinematicDynamics:
     def __init__(self, config: EnvConfig):
         self.config = config
 
-    def init(self, pose: jax.Array) -> PlanarState:
+    def init(self, pose: jax.Array, perturbation=None) -> PlanarState:
         return PlanarState(pose=pose, velocity=jnp.zeros(2))
 
     def step(self, state: PlanarState, wheel_speeds: jax.Array, perturbation=None, period=None) -> PlanarState:
@@ -87,19 +87,31 @@ class WheelDynamics:
         self.config = config
         # Robot and floor only: the lidar is cast once per control step by navjax.sensors, and walls
         # and obstacles have no contacts (collisions are geometric), so MJX need not carry them
-        # through every substep (1.3x faster, benchmarks/mjx_levers.py).
+        # through every substep (how much time that saves has not been measured on its own).
         self.mj_model = build_model(config, lidar=False, scene=False)
         self.model = mjx.put_model(self.mj_model)
         self.template = mjx.make_data(self.mj_model)
         self.base = self.mj_model.body("base").id
         wheel_bodies = [self.mj_model.jnt_bodyid[self.mj_model.joint(name).id] for name in WHEELS]
         self.wheel_geoms = np.flatnonzero(np.isin(self.mj_model.geom_bodyid, wheel_bodies))
+        self.wheel_bodies = np.asarray(wheel_bodies)
+        self.caster_geoms = np.array([g for g in range(self.mj_model.ngeom)
+                                      if self.mj_model.geom_bodyid[g] == self.base
+                                      and self.mj_model.geom(g).name.startswith("caster")], dtype=int)
         self.spawn_height = resting_height(config)
 
-    def init(self, pose: jax.Array) -> mjx.Data:
+    def init(self, pose: jax.Array, perturbation=None) -> mjx.Data:
+        """The robot at rest at `pose` (axle x, y, heading); with a `perturbation`, at the resting
+        height of its wheel radius and mass: the axle one true radius up, less the tyre sink, which
+        grows in proportion to the mass scale (the contact solver's regularisation is fixed when
+        the model compiles, so a heavier robot presses the tyres in further)."""
         x, y, yaw = pose
+        height = self.spawn_height
+        if perturbation is not None:
+            radius = self.config.robot.geometry.wheel_radius
+            height = radius * perturbation.wheel_radius_scale - (radius - height) * perturbation.mass_scale
         quat = jnp.stack([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
-        qpos = self.template.qpos.at[:3].set(jnp.stack([x, y, jnp.full_like(x, self.spawn_height)])).at[3:7].set(quat)
+        qpos = self.template.qpos.at[:3].set(jnp.stack([x, y, jnp.full_like(x, height)])).at[3:7].set(quat)
         # Kinematics only, not a full forward pass: until the first step only the base's frame
         # (xpos, xmat) is read, and `mjx.step` recomputes everything else from qpos, qvel and ctrl,
         # so the trajectories are bit-identical. A reset without the contact solver compiles about
@@ -114,14 +126,23 @@ class WheelDynamics:
         return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(model, d), data)
 
     def perturbed_model(self, p) -> mjx.Model:
-        """The MJX model with this world's wheel radius (wheel spheres) and robot mass and inertia scales."""
-        m, wheels = self.model, self.wheel_geoms
+        """The MJX model with this world's wheel radius and robot mass and inertia scales.
+
+        A wheel radius r' edits the model as the static `wheel_radius` override does
+        (`navjax.robot.model`): the wheel spheres grow to r', the casters move down by r' - r so
+        that they keep touching the floor while the axle rides r' up (`init` spawns it there), and
+        each wheel's inertia, MuJoCo's from the sphere at a fixed mass, scales by (r'/r)^2."""
+        m, wheels, casters = self.model, self.wheel_geoms, self.caster_geoms
+        scale = p.wheel_radius_scale
+        rise = (scale - 1.0) * self.config.robot.geometry.wheel_radius
         robot = jnp.arange(m.body_mass.shape[0]) > 0  # every body but the world
         mass = jnp.where(robot, p.mass_scale, 1.0)
+        wheel_inertia = jnp.ones(m.body_mass.shape[0]).at[self.wheel_bodies].set(scale**2)
         return m.replace(
-            geom_size=m.geom_size.at[wheels, 0].multiply(p.wheel_radius_scale),
-            geom_rbound=m.geom_rbound.at[wheels].multiply(p.wheel_radius_scale),
-            body_mass=m.body_mass * mass, body_inertia=m.body_inertia * mass[:, None])
+            geom_size=m.geom_size.at[wheels, 0].multiply(scale),
+            geom_rbound=m.geom_rbound.at[wheels].multiply(scale),
+            geom_pos=m.geom_pos.at[casters, 2].add(-rise),
+            body_mass=m.body_mass * mass, body_inertia=m.body_inertia * (mass * wheel_inertia)[:, None])
 
     def _rotation(self, data: mjx.Data) -> jax.Array:
         return data.xmat[self.base]
