@@ -143,6 +143,67 @@ def accuracy(config) -> dict:
     return {"tracking_error": tracking, "native_gap_m": gap, "budget": scores, "meets_budget": reference.meets(scores)}
 
 
+PI_INTEGRAL_GAIN = 0.05
+"""N m/rad: the PI servo's integral gain, kv / 0.5 s (an integral time of 0.5 s). A stiffer 0.25
+(0.1 s) tracks no better and, without anti-windup, overshoots after every saturated spin-up: 10.6
+cm and 18.9 degrees off its reference after 10 s at 0.04 s, 2.9 cm and 3.6 degrees at 0.02 s."""
+
+
+def pi_servo_model(config, timestep: float, integrator: str = "euler", tolerance: float = 1e-3):
+    """The `wheels` model with a PI velocity servo on each wheel, as the XL430's velocity mode has:
+    the MJCF's velocity actuator (the P part, kv) plus an integrator actuator on the same joint and
+    command (the I part: force PI_INTEGRAL_GAIN x (integral of the command - joint angle)), their sum
+    clamped to the MJCF's forcerange by the joint's actuatorfrcrange (no anti-windup)."""
+    import mujoco
+
+    from navjax.robot.model import WHEELS
+    from navjax.world.builder import build_spec
+
+    spec = build_spec(config, lidar=False, scene=False)
+    spec.option.timestep = timestep
+    spec.option.integrator = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
+                              "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}[integrator]
+    spec.option.tolerance = tolerance
+    if tolerance < 1e-3:
+        spec.option.iterations, spec.option.ls_iterations = 100, 50
+    for name in WHEELS:
+        p_part = spec.actuator(name)
+        limit = float(max(abs(p_part.forcerange[0]), abs(p_part.forcerange[1])))
+        p_part.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        joint = spec.joint(name)
+        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.actfrcrange = [-limit, limit]
+        i_part = spec.add_actuator(name=f"{name}_integral", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        i_part.dyntype = mujoco.mjtDyn.mjDYN_INTEGRATOR
+        i_part.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        i_part.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        i_part.gainprm[0] = PI_INTEGRAL_GAIN
+        i_part.biasprm[:3] = [0.0, -PI_INTEGRAL_GAIN, 0.0]
+    return spec.compile()
+
+
+def native_alternatives() -> list[dict]:
+    """Alternatives that need a changed MJCF, in native MuJoCo only (MJX equals native MuJoCo on a
+    converged Newton solve): the PI servo at the production step, scored against the PI model's own
+    converged reference (1 ms, implicitfast), and its settled speeds against the command."""
+    import numpy as np
+
+    from navjax.robot import reference
+
+    config = configure("base")
+    ref, ref_settled = _native_scores_input(pi_servo_model(config, reference.REFERENCE_DT, "implicitfast", 1e-10), config)
+    rows = []
+    for name, timestep in (("PI servo, Euler 0.04 s", config.physics_dt), ("PI servo, Euler 0.02 s", 0.02)):
+        run, settled = _native_scores_input(pi_servo_model(config, timestep), config)
+        scores = reference.budget(run, ref, settled, ref_settled)
+        commanded = np.stack([[v, omega] for v, omega in reference.CONSTANT])
+        rows.append({"variant": name, "timestep": timestep, "integral_gain": PI_INTEGRAL_GAIN, "budget": scores,
+                     "meets_budget": reference.meets(scores),
+                     "tracking_error": float(np.max(reference.settled_error(settled, commanded))),
+                     "reference_tracking_error": float(np.max(reference.settled_error(ref_settled, commanded)))})
+    return rows
+
+
 def _speed_error(scores: dict) -> float:
     return max(scores[k]["max"] for k in ("speed", "yaw_rate", "path_length", "turned"))
 
@@ -198,6 +259,14 @@ def main(argv=None) -> dict:
     convergence = reference_convergence()
     for row in convergence:
         print(f"{row['variant']:>30} {_budget_cells(row['budget'])}", flush=True)
+    alternatives = native_alternatives()
+    print(f"{'native alternative':>30} {'pos cm':>5} {'(max)':>5} {'deg':>5} {'(max)':>5} {'speed%':>6} {'sinkmm':>6}  "
+          f"tracking (its reference's)  budget")
+    for row in alternatives:
+        met = "yes" if all(row["meets_budget"].values()) else \
+            "no: " + ", ".join(k for k, ok in row["meets_budget"].items() if not ok)
+        print(f"{row['variant']:>30} {_budget_cells(row['budget'])}  {row['tracking_error']:.3f} "
+              f"({row['reference_tracking_error']:.3f})  {met}", flush=True)
     print(HEADER, flush=True)
     rows = []
     for devices in args.devices:  # each device count needs its own process (XLA_FLAGS)
@@ -219,6 +288,7 @@ def main(argv=None) -> dict:
               "reference": {"timestep": reference.REFERENCE_DT, "integrator": "implicitfast", "tolerance": 1e-10,
                             "sequences": reference.SEQUENCES, "seconds": reference.SECONDS,
                             "budget": reference.BUDGET, "convergence": convergence},
+              "native_alternatives": alternatives,
               "rows": rows}
     if args.json:
         with open(args.json, "w") as f:

@@ -315,8 +315,11 @@ class EnvConfig:
     (5 substeps) the explicitly integrated wheel servo does not overshoot: timestep * kv / inertia
     is 0.99 for a wheel off the floor and about half that for a rolling one, which drives the
     robot's mass too (see assets/turtlebot3_burger.xml); speeds track within 5 % and MJX equals
-    native MuJoCo (tests/test_physics.py). 0.02 s takes 1.7x the MJX time at no gain in tracking
-    (benchmarks/mjx_levers.py)."""
+    native MuJoCo on this model (tests/test_physics.py). Against a converged reference (native
+    MuJoCo at 1 ms, navjax/robot/reference.py) it is 0.9 cm / 1.3 degrees off after 10 s of random
+    commands in the median but 4.2 cm / 3.6 degrees on the worst of 8 sequences, missing the 2 cm /
+    2 degree budget; 0.025 s (8 substeps) and 0.02 s meet it (tests/test_converged.py,
+    benchmarks/mjx_levers.py)."""
     time_limit: float = 50.0
     """Episode timeout (s), as in turtlebot3_drlnav. A timeout is a truncation."""
     goal_radius: float = 0.2

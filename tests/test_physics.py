@@ -9,7 +9,9 @@
 - The compiled model has the TurtleBot3 Burger's mass and the configured wheel geometry, and the
   `wheels` robot spawns at rest, level on both wheels and the caster.
 
-All MJX work is one jitted batch (`wheels_run`), so the module compiles MJX once.
+All MJX work is one jitted batch (`wheels_run`), so the module compiles MJX once. These tests
+compare MJX with native MuJoCo on the same 0.04 s model; `tests/test_converged.py` compares that
+model with a converged reference (1 ms).
 """
 
 import jax

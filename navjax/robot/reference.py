@@ -140,7 +140,7 @@ def rollout(model: mujoco.MjModel, config: EnvConfig, speeds: np.ndarray, model_
         data.qpos[2] = spawn
         mujoco.mj_forward(model, data)
         for ctrl in sequence:
-            data.ctrl[:] = ctrl
+            data.ctrl[:] = np.resize(ctrl, model.nu)  # more actuators (a PI servo's P and I): repeated
             mujoco.mj_step(model, data, nstep=substeps)
             rot = data.xmat[base].reshape(3, 3)
             poses.append([data.qpos[0], data.qpos[1], np.arctan2(rot[1, 0], rot[0, 0])])
