@@ -181,6 +181,12 @@ def test_mjx_wheel_radius_and_mass_match_native_mujoco():
     data = jax.jit(lambda d: jax.lax.fori_loop(0, 10, lambda _, d: dyn.step(d, constant, p8), d))(dyn.init(jnp.zeros(3), p8))
     v_nominal = radius * float(constant.mean())
     assert abs(float(dyn.velocity(data)[0]) / v_nominal - 1.08) < 0.03
+
+
+@pytest.mark.parametrize("field, value", [
+    ("dropout", (0.3, 0.1)), ("dropout", (0.0, 1.5)), ("latency", (0, 1.5)), ("mass_scale", (0.0, 1.0)),
+    ("control_jitter", 1.0), ("linear_accel", -1.0),
+])
 def test_bad_randomization_is_refused(field, value):
     with pytest.raises(ValueError, match=field):
         make_env("arena", **{field: value})
