@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> dict:
     rrt = dict(rrt_iterations=args.rrt_iterations, rrt_step=args.rrt_step, seed=args.seed)
     methods = []  # (key, name, controller, env)
     if policy is not None:
-        methods.append(("policy", f"{policy.algorithm.upper()} (policy)", policy, env))
+        methods.append(("policy", f"{policy.algorithm.upper()} (policy)", policy.bundle, env))
     methods += [
         ("astar", "A* (*)", PlannerController(env.config, "astar", seed=args.seed), env),
         ("rrt_star", "RRT* (*)", PlannerController(env.config, "rrt_star", **rrt), env),

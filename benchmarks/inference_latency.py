@@ -66,7 +66,7 @@ def fresh_policy(hidden: list[int], obs_size: int = 44, action_size: int = 2, se
 
     from navjax.agents.normalizer import Normalizer
     from navjax.agents.policy import NetworkSpec, build_module, template
-    from navjax.inference import Policy
+    from navjax.inference import LoadedPolicy
 
     spec = NetworkSpec(kind="deterministic_tanh_mlp", hidden=tuple(hidden), observation_size=obs_size,
                        action_size=action_size, normalize_obs=True)
@@ -74,7 +74,7 @@ def fresh_policy(hidden: list[int], obs_size: int = 44, action_size: int = 2, se
     rng = np.random.default_rng(seed)
     norm = Normalizer(mean=jnp.asarray(rng.uniform(0, 1, obs_size), jnp.float32),
                       var=jnp.asarray(rng.uniform(0.05, 0.5, obs_size), jnp.float32), count=jnp.array(1e6))
-    return Policy(template(spec).replace(params=params, normalizer=norm), {"algorithm": "td3"}, source="fresh init")
+    return LoadedPolicy(template(spec).replace(params=params, normalizer=norm), {"algorithm": "td3"}, source="fresh init")
 
 
 def torch_model(policy):

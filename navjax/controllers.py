@@ -3,12 +3,14 @@
 `go_to_goal(obs, config)` turns toward the goal and drives at it, ignoring obstacles: the
 baseline a learned policy has to beat. `rollout_success` plays it on held-out worlds with
 `navjax.evaluate.episodes.run_episodes` and returns success / collision / timeout rates;
-`scripted_policy(controller, config)` makes any `controller(obs, config)` a batched policy for
-the evaluators (`navjax.evaluate.evaluate`).
+`scripted_policy(controller, config)` makes any `controller(obs, config)` a plain batched
+`act(obs (N, D)) -> actions (N, 2)`, a `navjax.policies.Policy` for the evaluators
+(`navjax.evaluate.evaluate`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable
 
@@ -17,7 +19,8 @@ import jax.numpy as jnp
 
 from navjax.config import EnvConfig
 from navjax.env import make_env
-from navjax.evaluate.episodes import Policy, outcome_rates, run_episodes  # noqa: F401  (re-exported)
+from navjax.evaluate.episodes import outcome_rates, run_episodes  # noqa: F401  (run_episodes re-exported)
+from navjax.policies import Act
 from navjax.world.layout import eval_keys
 
 ALIGNED = 0.25
@@ -46,28 +49,17 @@ def rollout_success(env_name: str, num_episodes: int = 1000, seed: int = 0,
     scenario `env_name` and return the outcome rates (`success_rate`, `collision_rate`, ...: see
     `outcome_rates`)."""
     env = make_env(env_name, **overrides)
-    policy = _ConfigPolicy(controller, env.config)
-    return outcome_rates(run_episodes(env, policy, eval_keys(num_episodes, seed), seed))
+    return outcome_rates(run_episodes(env, scripted_policy(controller, env.config), eval_keys(num_episodes, seed)))
 
 
-def scripted_policy(controller: Callable[[jax.Array, EnvConfig], jax.Array], config: EnvConfig):
-    """A batched deterministic `act(obs (N, D)) -> actions (N, 2)` from `controller(obs, config)`,
-    hashable (a jit static), named after the controller."""
-    return _ConfigPolicy(controller, config)
+@functools.lru_cache(maxsize=64)
+def scripted_policy(controller: Callable[[jax.Array, EnvConfig], jax.Array], config: EnvConfig) -> Act:
+    """A plain batched `act(obs (N, D)) -> actions (N, 2)` from a per-observation
+    `controller(obs, config)`, named after it (`act.algorithm`). Equal arguments give the same
+    function object, so evaluating it again reuses the compiled rollout."""
 
+    def act(obs: jax.Array) -> jax.Array:
+        return jax.vmap(lambda o: controller(o, config))(obs)
 
-class _ConfigPolicy:
-    """Hashable batched policy from a per-observation `controller(obs, config)` (a jit static)."""
-
-    def __init__(self, controller, config: EnvConfig):
-        self.controller, self.config = controller, config
-        self.algorithm = getattr(controller, "__name__", "controller")
-
-    def __call__(self, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
-        return jax.vmap(lambda o: self.controller(o, self.config))(obs)
-
-    def __hash__(self):
-        return hash((self.controller, self.config))
-
-    def __eq__(self, other):
-        return isinstance(other, _ConfigPolicy) and (self.controller, self.config) == (other.controller, other.config)
+    act.algorithm = getattr(controller, "__name__", "controller")
+    return act

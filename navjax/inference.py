@@ -7,9 +7,11 @@
 
 `load_policy` reads the checkpoint's `meta` item (algorithm, the policy's `NetworkSpec`,
 observation and action layouts, env config), restores its `policy` item into a
-`navjax.agents.policy.PolicyBundle` and returns a `Policy`: a callable that runs `bundle.act`
+`navjax.agents.policy.PolicyBundle` and returns a `LoadedPolicy`: a callable that runs `bundle.act`
 (normalise when the run did, apply the registered network kind, return the deterministic action
-in [-1, 1]^A). A run trained with `--seeds K` holds K policies: `load_policy(run, seed=i)` picks
+in [-1, 1]^A), with the checkpoint's meta, step and source beside it. Loaded and exported policies
+are plain `obs -> action` callables, so every consumer of a `navjax.policies.Policy` takes them;
+pass `policy.bundle` to the evaluator to share one compilation among policies of one network. A run trained with `--seeds K` holds K policies: `load_policy(run, seed=i)` picks
 one. A wrong-shaped observation raises `ObservationError` with one line naming the expected
 shapes; a missing or corrupt checkpoint raises `navjax.checkpoint.CheckpointError`. For the
 lowest single-observation latency on the CPU call `low_latency_cpu()` first (see there).
@@ -29,6 +31,7 @@ import numpy as np
 from navjax import checkpoint as ckpt
 from navjax.agents import policy as policy_lib
 from navjax.agents.policy import NetworkSpec, PolicyBundle
+from navjax.policies import Policy, act_of
 
 
 class ObservationError(ValueError):
@@ -82,7 +85,7 @@ def read_bundle_template(path: str | Path, step: int | None = None) -> tuple[int
     return step, meta, bundle
 
 
-class Policy:
+class LoadedPolicy:
     """A deterministic policy restored from a checkpoint: `policy(obs) -> action`.
 
     Takes one observation (O,) or a batch (N, O) (numpy or jax, cast to float32) and returns the
@@ -108,17 +111,13 @@ class Policy:
     def __call__(self, obs: Any) -> jax.Array:
         return self._jitted(check_observation(obs, self.observation_size))
 
-    def batched(self, obs: jax.Array) -> jax.Array:
-        """`self(obs)` without the shape check, for use inside other jitted code."""
-        return self.bundle.act(obs)
-
     def __repr__(self) -> str:
         encoder = " after a cnn encoder" if self.network.option("encoder") == "cnn" else ""
-        return (f"Policy({self.algorithm}, {self.network.kind} {list(self.network.hidden)}{encoder}, "
+        return (f"LoadedPolicy({self.algorithm}, {self.network.kind} {list(self.network.hidden)}{encoder}, "
                 f"obs {self.observation_size} -> action {self.action_size}, step {self.step}, {self.source})")
 
 
-def load_policy(run_dir_or_checkpoint: str | Path, step: int | None = None, seed: int = 0) -> Policy:
+def load_policy(run_dir_or_checkpoint: str | Path, step: int | None = None, seed: int = 0) -> LoadedPolicy:
     """The deterministic policy of a run dir (or its `checkpoints/` folder), latest step by default;
     `seed` picks one of a `--seeds K` run's policies (0 .. K-1)."""
     path = Path(run_dir_or_checkpoint)
@@ -131,7 +130,7 @@ def load_policy(run_dir_or_checkpoint: str | Path, step: int | None = None, seed
     bundle = jax.device_get(ckpt.restore_policy(path, template, step))
     if seeds > 1:
         bundle = jax.tree.map(lambda x: x[seed], bundle)
-    return Policy(bundle, meta, step, str(path), seed)
+    return LoadedPolicy(bundle, meta, step, str(path), seed)
 
 
 def low_latency_cpu() -> None:
@@ -148,14 +147,19 @@ def low_latency_cpu() -> None:
 EXPORT_PLATFORMS = ("cpu", "cuda")
 
 
-def export(run_dir: str | Path | Policy, path: str | Path, platforms: Sequence[str] = EXPORT_PLATFORMS) -> Path:
-    """Write the policy as a serialized `jax.export` artifact: obs (b, O) -> action (b, A) float32,
-    with a symbolic batch size b and the parameters baked in as constants. It runs on `platforms`
-    (CPU and CUDA by default) with plain JAX, without navjax. Returns the artifact's path."""
-    policy = run_dir if isinstance(run_dir, Policy) else load_policy(run_dir)
-    fn = jax.jit(policy.batched)
+def export(policy: str | Path | Policy, path: str | Path, platforms: Sequence[str] = EXPORT_PLATFORMS,
+           observation_size: int | None = None) -> Path:
+    """Write a run dir's policy, or any `navjax.policies.Policy`, as a serialized `jax.export`
+    artifact: obs (b, O) -> action (b, A) float32, with a symbolic batch size b and the parameters
+    baked in as constants. It runs on `platforms` (CPU and CUDA by default) with plain JAX, without
+    navjax. A plain callable without an `observation_size` attribute needs `observation_size`.
+    Returns the artifact's path."""
+    if isinstance(policy, (str, Path)):
+        policy = load_policy(policy).bundle
+    size = observation_size or _observation_size(policy)
+    fn = jax.jit(act_of(policy))
     (batch,) = jax.export.symbolic_shape("b")
-    arg = jax.ShapeDtypeStruct((batch, policy.observation_size), jnp.float32)
+    arg = jax.ShapeDtypeStruct((batch, size), jnp.float32)
     try:
         exported = jax.export.export(fn, platforms=tuple(platforms))(arg)
     except Exception:  # a platform whose lowering is unavailable here: fall back to this backend
@@ -166,8 +170,17 @@ def export(run_dir: str | Path | Policy, path: str | Path, platforms: Sequence[s
     return path
 
 
+def _observation_size(policy: Policy) -> int:
+    if isinstance(policy, PolicyBundle):
+        return policy.network.observation_size
+    size = getattr(policy, "observation_size", None)
+    if size is None:
+        raise ValueError(f"export of {policy!r}: a plain callable needs observation_size=")
+    return int(size)
+
+
 class ExportedPolicy:
-    """A deserialized `export` artifact: `policy(obs)` for obs (O,) or (N, O), like `Policy`."""
+    """A deserialized `export` artifact: `policy(obs)` for obs (O,) or (N, O), like `LoadedPolicy`."""
 
     def __init__(self, exported: jax.export.Exported, source: str = ""):
         self.exported, self.source = exported, source

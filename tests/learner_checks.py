@@ -76,13 +76,16 @@ def check_resume_is_exact(train, config, directory: Path) -> list[dict]:
     return metrics_rows(part)
 
 
+def random_actions(obs: jax.Array) -> jax.Array:
+    """Uniform random actions in [-1, 1]^2, each drawn with a key hashed from its observation: a
+    plain `obs -> action` policy, and a fresh draw every step (no two steps see the same obs)."""
+    seeds = jax.lax.bitcast_convert_type(obs, jnp.uint32).sum(axis=-1, dtype=jnp.uint32)
+    return jax.vmap(lambda s: jax.random.uniform(jax.random.PRNGKey(s), (2,), minval=-1, maxval=1))(seeds)
+
+
 def random_success(env, episodes: int = 200) -> float:
     """Held-out success rate of uniform random actions."""
-
-    def policy(obs, key):
-        return jax.random.uniform(key, (obs.shape[0], 2), minval=-1, maxval=1)
-
-    final = run_episodes(env, policy, eval_keys(episodes, 0))
+    final = run_episodes(env, random_actions, eval_keys(episodes, 0))
     return float(jnp.mean(final.info["outcome"] == navjax.Outcome.SUCCESS))
 
 

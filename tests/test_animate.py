@@ -13,7 +13,7 @@ pytestmark = pytest.mark.usefixtures("fast_compiles")
 ROBOT_RGB = np.array([31, 119, 180])  # matplotlib's tab:blue, the footprint's fill
 
 
-def forward(obs, key):
+def forward(obs):
     """Full speed ahead: the robot drives straight until it hits something or the time is up."""
     return np.tile(np.array([1.0, 0.0], np.float32), (obs.shape[0], 1))
 

@@ -92,7 +92,7 @@ def test_a_scan_that_misses_trained_bearings_is_refused():
 def test_controller_drives_then_stops_at_the_goal_and_on_a_stale_scan(trajectory):
     env, states = trajectory
     nav = states[0].pipeline_state
-    bridge = Bridge(policy=lambda obs: jnp.array([1.0, 0.5]), config=env.config)
+    bridge = Bridge(policy=lambda obs: jnp.tile(jnp.array([1.0, 0.5]), (obs.shape[0], 1)), config=env.config)
     controller = Controller(bridge, stale_after=0.5)
     pose, goal = tuple(np.asarray(env.dynamics.pose(nav.robot))), np.asarray(nav.goal)
     assert controller.tick(0.0) == (0.0, 0.0, WAITING)

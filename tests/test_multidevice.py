@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from learner_checks import error_lines
+from learner_checks import error_lines, random_actions
 
 ROOT = Path(__file__).resolve().parents[1]
 DEVICES = 2
@@ -234,9 +234,8 @@ def child_training(algo: str) -> dict:
     @jax.jit
     def success(bundle, random, keys):
         # held-out worlds; one compile serves the learned and the uniformly random policy
-        def policy(obs, key):
-            learned = bundle.act(obs)
-            return jnp.where(random, jax.random.uniform(key, learned.shape, minval=-1, maxval=1), learned)
+        def policy(obs):
+            return jnp.where(random, random_actions(obs), bundle.act(obs))
 
         return jnp.mean(run_episodes(env, policy, keys).info["outcome"] == navjax.Outcome.SUCCESS)
 

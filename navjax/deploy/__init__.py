@@ -34,11 +34,13 @@ import dataclasses
 import math
 from typing import Literal, Sequence
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from navjax.config import EnvConfig
 from navjax.env import goal_geometry, observation_vector
+from navjax.policies import Policy, act_of
 from navjax.robot.actions import to_velocity
 
 ResampleRule = Literal["nearest", "sector_min"]
@@ -119,10 +121,15 @@ class ScanResampler:
 class Bridge:
     """A trained policy on robot data: `observation(scan, pose, goal)`, `step(...) -> (v, omega)`.
 
-    Keeps the last command, which the observation carries, as in training (`reset()` zeroes it)."""
+    `policy` is a `navjax.policies.Policy` (a `PolicyBundle` or a batched `obs -> action`
+    callable such as `load_policy(run)`), jitted here, or None for a bridge that only builds
+    observations. Keeps the last command, which the observation carries, as in training
+    (`reset()` zeroes it)."""
 
-    def __init__(self, policy, config: EnvConfig, rule: ResampleRule = "nearest", mount_yaw: float = 0.0):
+    def __init__(self, policy: Policy | None, config: EnvConfig, rule: ResampleRule = "nearest",
+                 mount_yaw: float = 0.0):
         self.policy, self.config = policy, config
+        self._act = None if policy is None else jax.jit(act_of(policy))
         self.resample = ScanResampler(config, rule, mount_yaw)
         self.footprint_offset = config.robot.geometry.footprint_offset
         self.distance_scale = config.distance_scale
@@ -161,7 +168,7 @@ class Bridge:
 
     def step(self, scan: Scan, pose: Sequence[float], goal: Sequence[float]) -> tuple[float, float]:
         """Observation, policy, command; the command is remembered for the next observation."""
-        v, omega = self.command(self.policy(self.observation(scan, pose, goal)))
+        v, omega = self.command(self._act(self.observation(scan, pose, goal)[None])[0])
         self.last_command = np.array([v, omega], np.float32)
         return v, omega
 

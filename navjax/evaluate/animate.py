@@ -21,7 +21,8 @@ from flax import struct
 
 from navjax.config import EnvConfig
 from navjax.env import NavEnv, Outcome
-from navjax.evaluate.episodes import _advance, _obstacle_gap, _pose, _reset, _split_policy
+from navjax.evaluate.episodes import _advance, _obstacle_gap, _pose, _reset, playable
+from navjax.policies import Policy, jit_parts, play
 from navjax.sensors import lidar
 
 FORMATS = (".gif", ".mp4")
@@ -63,25 +64,23 @@ def _snapshot(env: NavEnv, state) -> dict:
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _record(env: NavEnv, act, act_arg, keys: jax.Array, policy_key: jax.Array):
+def _record(env: NavEnv, act, bundle, keys: jax.Array):
     def body(carry, _):
-        state, gap, key = carry
-        key, sub = jax.random.split(key)
-        state, gap = _advance(env, state, act(act_arg, state.obs, sub), gap)
-        return (state, gap, key), _snapshot(env, state)
+        state, gap = carry
+        state, gap = _advance(env, state, play(act, bundle, state.obs), gap)
+        return (state, gap), _snapshot(env, state)
 
     state = _reset(env, keys)
     first = _snapshot(env, state)
-    (final, _, _), steps = jax.lax.scan(body, (state, _obstacle_gap(env, state), policy_key), None,
-                                        length=env.config.max_steps)
+    (final, _), steps = jax.lax.scan(body, (state, _obstacle_gap(env, state)), None, length=env.config.max_steps)
     frames = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, steps)
     return frames, final.pipeline_state.steps
 
 
-def record(env: NavEnv, policy, keys: jax.Array, seed: int = 0) -> Frames:
-    """Play one episode per key with `policy` (a `PolicyBundle` or `policy(obs, key)`) and keep
+def record(env: NavEnv, policy: Policy, keys: jax.Array) -> Frames:
+    """Play one episode per key with `policy` (a `PolicyBundle` or a plain `act(obs)`) and keep
     every step (a world stays frozen after its episode ends)."""
-    frames, steps = _record(env, *_split_policy(policy), keys, jax.random.PRNGKey(seed))
+    frames, steps = _record(env, *jit_parts(playable(env, policy)), keys)
     return Frames(**{k: np.asarray(v) for k, v in frames.items()}, steps=np.asarray(steps))
 
 

@@ -3,8 +3,8 @@
 Two runners play the same worlds (`eval_keys`), with the same freezing rule (a world stops at the
 step its episode ends, so the final state holds every episode's terminal step):
 
-* `run_episodes(env, policy, keys)` / `rollout(...)`: a JAX policy `policy(obs (N, O), key) ->
-  actions (N, 2)`, the whole episode in one jitted `lax.scan`;
+* `run_episodes(env, policy, keys)` / `rollout(...)`: a `navjax.policies.Policy` (a `PolicyBundle`
+  or a plain `act(obs (N, O)) -> actions (N, 2)`), the whole episode in one jitted `lax.scan`;
 * `rollout_host(env, controller, keys)`: a host-side controller (the A* / RRT* planners with a
   path follower, in NumPy) that reads poses and observations every step while the jitted, vmapped
   env steps all worlds.
@@ -20,49 +20,16 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import State
 
-from navjax.agents.policy import PolicyBundle
 from navjax.env import NavEnv, Outcome
+from navjax.policies import Policy, check_policy, jit_parts, play
 from navjax.world.layout import clearance, goal_fits_arena, sample_layout_with_goal, shape_arrays
-
-Policy = Callable[[jax.Array, jax.Array], jax.Array]
-"""policy(obs (N, D), key) -> actions (N, 2) in [-1, 1]^2, or a `PolicyBundle` (deterministic)."""
-
-
-def _bundle_policy(bundle: PolicyBundle, obs: jax.Array, key: jax.Array) -> jax.Array:
-    return bundle.act(obs)
-
-
-class _CallablePolicy:
-    """`policy(obs, key)` in the `(argument, obs, key)` form; hashed and compared by the policy."""
-
-    def __init__(self, policy: Policy):
-        self.policy = policy
-
-    def __call__(self, _, obs: jax.Array, key: jax.Array) -> jax.Array:
-        return self.policy(obs, key)
-
-    def __hash__(self):
-        return hash(self.policy)
-
-    def __eq__(self, other):
-        return isinstance(other, _CallablePolicy) and self.policy == other.policy
-
-
-def _split_policy(policy) -> tuple[Callable, Any]:
-    """(static function, traced argument) of a policy: a bundle's arrays are an argument of the
-    compiled rollout, so every policy of one network spec reuses one compilation; a callable is
-    a jit static (compiled once per callable)."""
-    if isinstance(policy, PolicyBundle):
-        return _bundle_policy, policy
-    return _CallablePolicy(policy), None
-
 
 # -- resets ---------------------------------------------------------------------------------------
 
@@ -129,27 +96,32 @@ def _advance(env: NavEnv, state: State, action: jax.Array, gap: jax.Array) -> tu
     return state, jnp.minimum(gap, _obstacle_gap(env, state))
 
 
-def run_episodes(env: NavEnv, policy: Policy, keys: jax.Array, seed: int = 0) -> State:
+def playable(env: NavEnv, policy: Policy) -> Policy:
+    """`policy`, or a one-line ValueError if it does not map this env's observations to actions."""
+    check_policy(policy, env.observation_size, env.action_size)
+    return policy
+
+
+def run_episodes(env: NavEnv, policy: Policy, keys: jax.Array) -> State:
     """Play one episode per reset key (num_episodes, 2) for `env.config.max_steps` steps.
 
     Every world is frozen at the step its episode ends, so the returned batched State holds the
     terminal step of each episode: `info['outcome']`, `pipeline_state.steps`, `.episode_return`,
-    `.path_length`, `.min_clearance`. Jitted; `seed` drives the policy's key.
+    `.path_length`, `.min_clearance`. Jitted (also callable inside other jitted code).
     """
-    return _scan(env, *_split_policy(policy), _reset(env, keys), jax.random.PRNGKey(seed), False)[0]
+    return _scan(env, *jit_parts(playable(env, policy)), _reset(env, keys), False)[0]
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 5))
-def _scan(env: NavEnv, act: Callable, act_arg: Any, state: State, policy_key: jax.Array, record: bool):
+@functools.partial(jax.jit, static_argnums=(0, 1, 4))
+def _scan(env: NavEnv, act, bundle, state: State, record: bool):
     def body(carry, _):
-        state, gap, key = carry
-        key, sub = jax.random.split(key)
-        state, gap = _advance(env, state, act(act_arg, state.obs, sub), gap)
-        return (state, gap, key), (_pose(env, state)[0] if record else None)
+        state, gap = carry
+        state, gap = _advance(env, state, play(act, bundle, state.obs), gap)
+        return (state, gap), (_pose(env, state)[0] if record else None)
 
     gap = _obstacle_gap(env, state)
     start = _pose(env, state)[0]
-    (state, gap, _), path = jax.lax.scan(body, (state, gap, policy_key), None, length=env.config.max_steps)
+    (state, gap), path = jax.lax.scan(body, (state, gap), None, length=env.config.max_steps)
     trajectory = jnp.concatenate([start[None], path], axis=0).swapaxes(0, 1) if record else None
     return state, gap, trajectory
 
@@ -253,12 +225,12 @@ def _records(env: NavEnv, first: State, final: State, gap, trajectory) -> Episod
         trajectory=None if trajectory is None else np.asarray(trajectory))
 
 
-def rollout(env: NavEnv, policy: Policy, keys: jax.Array, seed: int = 0, goals: Any = None,
-            record: bool = True) -> Episodes:
+def rollout(env: NavEnv, policy: Policy, keys: jax.Array, goals: Any = None, record: bool = True) -> Episodes:
     """Run a JAX policy on the worlds of `keys` (optionally to fixed `goals`); per-episode records."""
+    parts = jit_parts(playable(env, policy))
     first = reset_worlds(env, keys, goals)
     tick = time.perf_counter()
-    final, gap, trajectory = _scan(env, *_split_policy(policy), first, jax.random.PRNGKey(seed), record)
+    final, gap, trajectory = _scan(env, *parts, first, record)
     jax.block_until_ready(final)
     episodes = _records(env, first, final, gap, trajectory)
     episodes.timing["rollout_seconds"] = time.perf_counter() - tick

@@ -4,25 +4,24 @@
 (disjoint from training's) in parallel and returns an `Evaluation`: `summary` (the metrics of
 `navjax.evaluate.metrics.summarize`, with the time per action of `navjax.evaluate.timing`), the
 per-episode `Episodes` records and, with fixed `targets`, a per-target table (paper 001, Table 3).
-The controller is a `PolicyBundle` (what every learner's `policy(state)` returns), a
-`navjax.inference.Policy` (`load_policy(run_dir)`), any deterministic JAX policy
-`act(obs (N, O)) -> actions (N, 2)`, or a host controller (`navjax.evaluate.baselines`: A* /
-RRT* with a path follower). The metrics are listed in `navjax.evaluate`'s docstring.
+The controller is a `navjax.policies.Policy` (a `PolicyBundle`, what every learner's
+`policy(state)` returns and `load_policy(run_dir).bundle` restores, or a plain deterministic
+`act(obs (N, O)) -> actions (N, 2)`) or a host controller (`navjax.evaluate.baselines`: A* / RRT*
+with a path follower). The metrics are listed in `navjax.evaluate`'s docstring.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
-import jax
 import numpy as np
 
-from navjax.agents.policy import PolicyBundle
 from navjax.env import NavEnv
-from navjax.evaluate.episodes import Episodes, rollout, rollout_host
+from navjax.evaluate.episodes import Episodes, HostController, reset_worlds, rollout, rollout_host
 from navjax.evaluate.metrics import optimal_lengths, per_target_table, summarize
 from navjax.evaluate.timing import time_policy
+from navjax.policies import Policy
 from navjax.world.layout import eval_keys, validation_keys
 
 
@@ -46,35 +45,7 @@ def _is_host(controller) -> bool:
     return hasattr(controller, "reset") and hasattr(controller, "act") and not callable(controller)
 
 
-class _Deterministic:
-    """A batched deterministic `act(obs)` as the runner's `policy(obs, key)` (jit static: by identity)."""
-
-    def __init__(self, act):
-        from navjax.inference import Policy
-
-        self.act = act.batched if isinstance(act, Policy) else act
-
-    def __call__(self, obs, key):
-        return self.act(obs)
-
-    def __hash__(self):  # the same policy evaluated again reuses the compiled rollout
-        return hash(self.act)
-
-    def __eq__(self, other):
-        return isinstance(other, _Deterministic) and self.act == other.act
-
-
-def _rollout_policy(controller):
-    """What `episodes.rollout` runs: a bundle as a traced argument (one compile per network spec,
-    however many policies are evaluated), any other callable as a jit static."""
-    from navjax.inference import Policy
-
-    if isinstance(controller, Policy):
-        return controller.bundle
-    return controller if isinstance(controller, PolicyBundle) else _Deterministic(controller)
-
-
-def evaluate(env: NavEnv, controller, episodes: int = 1000, seed: int = 0, *, targets: Sequence | None = None,
+def evaluate(env: NavEnv, controller: Policy | HostController, episodes: int = 1000, seed: int = 0, *, targets: Sequence | None = None,
              per_target: int = 25, spl: bool = True, timing: bool = True, record: bool = True,
              name: str | None = None, validation: bool = False) -> Evaluation:
     """Run `controller` on held-out worlds and aggregate; see the module docstring.
@@ -93,7 +64,7 @@ def evaluate(env: NavEnv, controller, episodes: int = 1000, seed: int = 0, *, ta
         records = rollout_host(env, controller, keys, goals, record=record)
         name = name or getattr(controller, "name", "controller")
     else:
-        records = rollout(env, _rollout_policy(controller), keys, seed, goals, record=record)
+        records = rollout(env, controller, keys, goals, record=record)
         name = name or getattr(controller, "algorithm", "policy")
     summary = summarize(records.outcome, records.episode_return, records.path_length, records.travel_time,
                         records.min_clearance, min_obstacle_distance=records.min_obstacle_distance,
@@ -104,8 +75,6 @@ def evaluate(env: NavEnv, controller, episodes: int = 1000, seed: int = 0, *, ta
         summary["plan_ms_per_episode"] = 1e3 * t["plan_seconds"] / episodes
         summary.update({k: v for k, v in records.info.items() if k == "plan_failures"})
     elif timing:
-        from navjax.evaluate.episodes import reset_worlds
-
         obs = np.asarray(reset_worlds(env, keys[: min(episodes, 4096)], None if goals is None else goals[:4096]).obs)
         summary.update(time_policy(controller, obs))
         summary["ats_ms"] = summary["policy_latency_ms"]
@@ -115,7 +84,6 @@ def evaluate(env: NavEnv, controller, episodes: int = 1000, seed: int = 0, *, ta
                       per_target=per_target_table(records, targets) if targets is not None else None)
 
 
-def evaluate_policy(env: NavEnv, act: PolicyBundle | Callable[[jax.Array], jax.Array], episodes: int = 1000,
-                    seed: int = 0, **options) -> dict[str, Any]:
-    """The summary of `evaluate` for a bundle or a deterministic batched `act(obs (N, O)) -> actions (N, A)`."""
-    return evaluate(env, act, episodes, seed, record=False, **options).summary
+def evaluate_policy(env: NavEnv, policy: Policy, episodes: int = 1000, seed: int = 0, **options) -> dict[str, Any]:
+    """The summary of `evaluate` for a `Policy` (a bundle or a plain `act(obs (N, O)) -> actions (N, A)`)."""
+    return evaluate(env, policy, episodes, seed, record=False, **options).summary

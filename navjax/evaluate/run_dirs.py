@@ -50,7 +50,7 @@ def evaluate_run(run_dir: str | Path, scenario: str | None = None, episodes: int
 
     policy = load_policy(run_dir, seed=policy_seed)
     env = env_for_run(policy.meta, scenario, dynamics)
-    result = evaluate(env, policy, episodes, seed, targets=targets, per_target=per_target, spl=spl,
+    result = evaluate(env, policy.bundle, episodes, seed, targets=targets, per_target=per_target, spl=spl,
                       record=plot_path is not None, name=policy.algorithm)
     result.summary = {"run_dir": str(run_dir), "checkpoint_step": policy.step, "scenario": scenario or
                       policy.meta.get("env", {}).get("scenario"), "dynamics": env.config.dynamics, "seed": seed,
@@ -79,5 +79,5 @@ def animate_run(run_dir: str | Path, path: str | Path, scenario: str | None = No
         raise ValueError(f"--animate-episodes={episodes}; allowed: 1 to 8")
     policy = load_policy(run_dir)
     env = env_for_run(policy.meta, scenario, dynamics)
-    frames = record(env, policy.bundle, eval_keys(episodes, seed), seed)
+    frames = record(env, policy.bundle, eval_keys(episodes, seed))
     return animate(frames, env.config, path, stride=stride)
