@@ -54,6 +54,7 @@ import numpy as np
 
 import navjax
 from navjax.config import EnvConfig
+from navjax.robot.model import geometry
 from navjax.sensors import lidar
 from navjax.world.builder import build_model, set_obstacles, set_pose
 from navjax.world.layout import shape_arrays
@@ -76,8 +77,8 @@ def wheel_speeds(actions: np.ndarray, config: EnvConfig) -> np.ndarray:
     """Actions in [-1, 1]^2 (..., 2) to (left, right) wheel speeds, as navjax.robot.actions."""
     r = config.robot
     v = r.v_min + (actions[..., 0] + 1) / 2 * (r.v_max - r.v_min)
-    half = actions[..., 1] * r.omega_max * r.geometry.wheel_separation / 2
-    return np.stack([v - half, v + half], axis=-1) / r.geometry.wheel_radius
+    half = actions[..., 1] * r.omega_max * geometry(r).wheel_separation / 2
+    return np.stack([v - half, v + half], axis=-1) / geometry(r).wheel_radius
 
 
 def planar_velocity(actions: np.ndarray, yaw: np.ndarray, config: EnvConfig) -> np.ndarray:
@@ -283,7 +284,7 @@ class GymStyleEnv:
         obs = np.concatenate([ranges / cfg.lidar.range_max,
                               [min(distance / self.scale, 1.0), heading / math.pi,
                                self.command[0] / cfg.robot.v_max, self.command[1] / cfg.robot.omega_max]])
-        return obs, distance, min(wall, obstacle) - cfg.robot.geometry.radius
+        return obs, distance, min(wall, obstacle) - geometry(cfg.robot).radius
 
 
 def python_loop_rate(config: EnvConfig, layouts: dict, steps: int, repeats: int, seed: int) -> dict:

@@ -114,7 +114,8 @@ def main(argv: list[str] | None = None) -> dict:
                 config = dataclasses.replace(base, randomization=CONDITIONS[condition])
                 env = envs.setdefault(config, NavEnv(config))
                 t0 = time.perf_counter()
-                summary = evaluate(env, policy.bundle, args.episodes, args.seed, record=False, spl=False, timing=False).summary
+                summary = evaluate(env, policy.bundle, args.episodes, args.seed, record=False, spl=False,
+                                   timing=False).summary
                 results.append({"run": name, "dynamics": dynamics, "condition": condition,
                                 "seconds": round(time.perf_counter() - t0, 1),
                                 **{k: summary[k] for k in ("episodes", "success_rate", "success_ci95", "collision_rate",

@@ -37,14 +37,8 @@ class RobotConfig:
     """Highest commanded linear speed (m/s); paper 004 used 0.7."""
     omega_max: float = 2.0
     """Highest commanded |yaw rate| (rad/s); the Burger's limit is 2.84, paper 004 used 1.5."""
-
-    @property
-    def geometry(self):
-        """Wheel radius and separation, footprint, lidar pose, mass and actuator limits, read from the
-        MJCF (`navjax.robot.model.RobotGeometry`, cached)."""
-        from navjax.robot.model import geometry
-
-        return geometry(self)
+    # Wheel radius and separation, footprint, lidar pose, mass and actuator limits are read from
+    # the MJCF by `navjax.robot.model.geometry(robot)`, which reads this config (not vice versa).
 
 
 @dataclasses.dataclass(frozen=True)
@@ -342,12 +336,6 @@ class EnvConfig:
         return int(round(self.control_dt / self.physics_dt))
 
     @property
-    def max_wheel_speed(self) -> float:
-        """Largest |wheel speed| (rad/s) the command limits can ask for."""
-        g, r = self.robot.geometry, self.robot
-        return (max(abs(r.v_min), abs(r.v_max)) + r.omega_max * g.wheel_separation / 2) / g.wheel_radius
-
-    @property
     def observation_size(self) -> int:
         if self.observation_kind == "grid40":
             return 3 * self.occupancy.cells**2 + 4
@@ -360,7 +348,8 @@ class EnvConfig:
         return self.goal_distance_scale or 2 * 2**0.5 * self.world.half_extent
 
     def validate(self) -> "EnvConfig":
-        """Raise a one-line ValueError for an inconsistent config; return self otherwise."""
+        """Raise a one-line ValueError for an inconsistent config; return self otherwise. Whether
+        the robot's MJCF can do what the config asks is `navjax.robot.model.check_fits`'s."""
         w, lid, r = self.world, self.lidar, self.robot
         checks = [
             (self.dynamics in ("kinematic", "wheels"), f"dynamics={self.dynamics!r}; allowed: 'kinematic', 'wheels'"),
@@ -373,9 +362,6 @@ class EnvConfig:
              f"grid={w.grid} holds {w.grid**2} obstacles, world has {w.num_obstacles}"),
             (r.v_min <= r.v_max, f"v range ({r.v_min}, {r.v_max}); need v_min <= v_max"),
             (r.omega_max > 0, f"omega_max={r.omega_max}; must be > 0"),
-            (self.max_wheel_speed <= r.geometry.wheel_speed_limit,
-             f"v_max={r.v_max}, omega_max={r.omega_max} need wheel speed {self.max_wheel_speed:.2f} rad/s; "
-             f"the robot's actuators allow {r.geometry.wheel_speed_limit:.2f}"),
             (self.control_dt > 0, f"control_dt={self.control_dt}; must be > 0"),
             (self.physics.integrator in ("euler", "implicitfast"),
              f"integrator={self.physics.integrator!r}; allowed: 'euler', 'implicitfast'"),
@@ -401,7 +387,6 @@ class EnvConfig:
         ]
         if w.maze_cells:
             lo, hi = w.maze_path_cells
-            corridor = w.maze_cell - w.maze_wall_thickness
             checks += [
                 (w.maze_cells >= 2, f"maze_cells={w.maze_cells}; must be 0 (no maze) or >= 2"),
                 (0 < w.maze_wall_thickness < w.maze_cell / 2,
@@ -411,9 +396,6 @@ class EnvConfig:
                 (1 <= lo <= hi, f"maze_path_cells={w.maze_path_cells}; need 1 <= min <= max"),
                 (len(w.obstacles) <= w.maze_cells**2 - 2,
                  f"{len(w.obstacles)} obstacles need as many free maze cells; the maze has {w.maze_cells**2 - 2}"),
-                (2 * r.geometry.radius + 2 * w.start_clearance < corridor,
-                 f"maze corridors of {corridor:.3f} m do not fit the robot (radius {r.geometry.radius:.3f} m, "
-                 f"start_clearance {w.start_clearance} m)"),
             ]
         cell = (w.maze_cell - w.maze_wall_thickness) if w.maze_cells else (2 * w.half_extent - w.passage) / w.grid
         for i, o in enumerate(w.obstacles):

@@ -27,6 +27,7 @@ from navjax.config import EnvConfig
 from navjax.rewards import RewardInput, make_reward
 from navjax.robot.actions import DISCRETE_ACTIONS, discrete_to_continuous, to_velocity, to_wheel_speeds
 from navjax.robot.dynamics import make_dynamics
+from navjax.robot.model import check_fits, geometry
 from navjax.scenarios import DEFAULT_SCENARIO, configure
 from navjax.sensors import lidar, occupancy
 from navjax.world import maze, motion
@@ -107,7 +108,7 @@ class NavEnv(Env):
     """One navigation world with brax's `Env` API; vmap it or use `make_vec_env`."""
 
     def __init__(self, config: EnvConfig):
-        self.config = config.validate()
+        self.config = check_fits(config.validate())
         self.dynamics = make_dynamics(self.config)
         self.reward_fn = make_reward(self.config.reward, **dict(self.config.reward_overrides))
         self.beams = lidar.beam_directions(self.config.lidar)
@@ -148,7 +149,7 @@ class NavEnv(Env):
     def reset_from_layout(self, layout: Layout, noise_key: jax.Array, world_key: jax.Array) -> State:
         """The first state of an episode in a given world (`reset` draws the world from its key)."""
         fx, fy, heading = layout.start
-        offset = self.config.robot.geometry.footprint_offset
+        offset = geometry(self.config.robot).footprint_offset
         axle = jnp.stack([fx - offset * jnp.cos(heading), fy - offset * jnp.sin(heading), heading])
         distance = jnp.linalg.norm(layout.goal - layout.start[:2])
         rnd = self.config.randomization
@@ -189,7 +190,7 @@ class NavEnv(Env):
         robot = self.dynamics.step(nav.robot, to_wheel_speeds(executed[0], executed[1], cfg.robot),
                                    nav.perturbation if rnd.robot else None, period)
         obstacles = motion.move_obstacles(nav.obstacles, dt, cfg.world, key=jax.random.fold_in(noise_key, 3),
-                                          robot=(before, cfg.robot.geometry.radius))
+                                          robot=(before, geometry(cfg.robot).radius))
         goal, goal_velocity = nav.goal, nav.goal_velocity
         if cfg.world.goal_speed > 0:
             goal, goal_velocity = motion.drift_goal(goal, goal_velocity, dt, obstacles, cfg.world)
@@ -243,7 +244,7 @@ class NavEnv(Env):
     def footprint(self, nav: NavState) -> jax.Array:
         """xy of the footprint centre (the lidar's axis) in the world."""
         x, y, yaw = self.dynamics.pose(nav.robot)
-        offset = self.config.robot.geometry.footprint_offset
+        offset = geometry(self.config.robot).footprint_offset
         return jnp.stack([x + offset * jnp.cos(yaw), y + offset * jnp.sin(yaw)])
 
     def scan(self, nav: NavState, key: jax.Array | None = None) -> jax.Array:
@@ -264,7 +265,7 @@ class NavEnv(Env):
         cfg = self.config
         centre = self.footprint(nav)
         wall, obstacle = clearance(centre, nav.obstacles, cfg.world)
-        wall, obstacle = wall - cfg.robot.geometry.radius, obstacle - cfg.robot.geometry.radius
+        wall, obstacle = wall - geometry(cfg.robot).radius, obstacle - geometry(cfg.robot).radius
         ranges = self.scan(nav, key)
         heading = self.dynamics.pose(nav.robot)[2]
         distance, heading_error = goal_geometry(centre, heading, nav.goal)

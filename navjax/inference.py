@@ -10,11 +10,12 @@ observation and action layouts, env config), restores its `policy` item into a
 `navjax.agents.policy.PolicyBundle` and returns a `LoadedPolicy`: a callable that runs `bundle.act`
 (normalise when the run did, apply the registered network kind, return the deterministic action
 in [-1, 1]^A), with the checkpoint's meta, step and source beside it. Loaded and exported policies
-are plain `obs -> action` callables, so every consumer of a `navjax.policies.Policy` takes them;
-pass `policy.bundle` to the evaluator to share one compilation among policies of one network. A run trained with `--seeds K` holds K policies: `load_policy(run, seed=i)` picks
-one. A wrong-shaped observation raises `ObservationError` with one line naming the expected
-shapes; a missing or corrupt checkpoint raises `navjax.checkpoint.CheckpointError`. For the
-lowest single-observation latency on the CPU call `low_latency_cpu()` first (see there).
+are plain `obs -> action` callables, so every consumer of a `navjax.policies.Policy` takes them
+(jitted rollouts play a loaded one through its bundle). A run trained with `--seeds K` holds K
+policies: `load_policy(run, seed=i)` picks one. A wrong-shaped observation raises
+`ObservationError` with one line naming the expected shapes; a missing or corrupt checkpoint
+raises `navjax.checkpoint.CheckpointError`. For the lowest single-observation latency on the CPU
+call `low_latency_cpu()` first (see there).
 
 New network kinds are registered in one place, `navjax.agents.policy.register_policy_kind`.
 """

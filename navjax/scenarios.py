@@ -14,6 +14,7 @@ import typing
 from pathlib import Path
 
 from navjax.config import ROBOT_OVERRIDES, EnvConfig, LidarConfig, ObstacleConfig, WorldConfig, field_value
+from navjax.robot.model import check_fits
 
 
 def _box(hx: float, hy: float, speed: float = 0.0) -> ObstacleConfig:
@@ -160,4 +161,4 @@ def configure(name: str = DEFAULT_SCENARIO, **overrides) -> EnvConfig:
         if path is None:
             raise ValueError(f"unknown env option {key!r}; allowed: a dotted field path or {', '.join(sorted(fields))}")
         config = _replace_path(config, path, value, key)
-    return config.validate()
+    return check_fits(config.validate())

@@ -15,6 +15,7 @@ import pytest
 from navjax.deploy import Bridge, Scan, ScanResampler
 from navjax.deploy.ros2 import DRIVING, REACHED, STALE, WAITING, Controller
 from navjax.env import make_env
+from navjax.robot.model import geometry
 from navjax.sensors import lidar
 
 
@@ -105,7 +106,7 @@ def test_controller_drives_then_stops_at_the_goal_and_on_a_stale_scan(trajectory
     np.testing.assert_allclose(bridge.last_command, [v, omega])
     assert controller.tick(0.8) == (0.0, 0.0, STALE)
     controller.on_scan(synthetic_scan(env, nav), 0.9)
-    offset = env.config.robot.geometry.footprint_offset
+    offset = geometry(env.config.robot).footprint_offset
     at_goal = (goal[0] - offset * math.cos(pose[2]), goal[1] - offset * math.sin(pose[2]), pose[2])
     controller.on_odom(at_goal)  # footprint centre on the goal
     assert controller.tick(1.0) == (0.0, 0.0, REACHED)

@@ -14,6 +14,7 @@ from navjax.config import ObstacleConfig, RobotConfig
 from navjax.controllers import go_to_goal
 from navjax.env import NavEnv, Outcome, make_env
 from navjax.robot.actions import DISCRETE_ACTIONS, discrete_to_continuous, to_velocity
+from navjax.robot.model import geometry
 from navjax.scenarios import SCENARIOS, configure
 from navjax.world.layout import clearance, eval_keys, validation_keys
 from navjax.wrappers import VecEnv, make_vec_env
@@ -59,7 +60,7 @@ def keys(n: int, seed: int = 0) -> jax.Array:
 def footprint(env, nav) -> np.ndarray:
     """Footprint centre (..., 2) computed from the axle pose, independently of env.footprint."""
     pose = np.asarray(nav.robot.pose)
-    off = env.config.robot.geometry.footprint_offset
+    off = geometry(env.config.robot).footprint_offset
     return pose[..., :2] + off * np.stack([np.cos(pose[..., 2]), np.sin(pose[..., 2])], -1)
 
 
@@ -68,7 +69,7 @@ def placed(env, state, xy, yaw, goal, obstacle_pos=None, obstacle_yaw=None):
     (and the obstacles, if given) moved there."""
     nav = state.pipeline_state
     batch = nav.goal.shape[:-1]
-    off = env.config.robot.geometry.footprint_offset
+    off = geometry(env.config.robot).footprint_offset
     axle = jnp.array([xy[0] - off * math.cos(yaw), xy[1] - off * math.sin(yaw), yaw], jnp.float32)
     goal = jnp.asarray(goal, jnp.float32)
     distance = jnp.linalg.norm(goal - jnp.asarray(xy, jnp.float32))
@@ -112,7 +113,7 @@ def test_start_goal_clearance_and_distance(scenario):
     nav = jitted(env, "vreset")(keys(N, 1)).pipeline_state
     start, goal = footprint(env, nav), np.asarray(nav.goal)
     wall, obstacle = map(np.asarray, clearance(jnp.asarray(start), nav.obstacles, world))
-    assert np.min(np.minimum(wall, obstacle)) >= cfg.robot.geometry.radius + world.start_clearance - 1e-5
+    assert np.min(np.minimum(wall, obstacle)) >= geometry(cfg.robot).radius + world.start_clearance - 1e-5
     wall, obstacle = map(np.asarray, clearance(jnp.asarray(goal), nav.obstacles, world))
     assert np.min(np.minimum(wall, obstacle)) >= world.goal_clearance - 1e-5
     distance = np.linalg.norm(goal - start, axis=-1)
@@ -263,7 +264,7 @@ def test_drive_into_obstacle_is_obstacle_collision(target, yaw, face):
     env = env_of("arena")
     pos, yaws = far_obstacles(env), np.zeros(env.config.world.num_obstacles)
     pos[target], yaws[target] = (0.5, 0.0), yaw
-    x = 0.5 - face - env.config.robot.geometry.radius - 0.1
+    x = 0.5 - face - geometry(env.config.robot).radius - 0.1
     env, state = hand_made((x, 0.0), 0.0, (-1.5, -1.5), pos, yaws)
     state, outcomes = drive_until_done(env, state, DRIVE)
     assert outcomes == [Outcome.RUNNING, Outcome.RUNNING, Outcome.COLLISION_OBSTACLE]
@@ -302,7 +303,7 @@ def test_env_applies_command():
     np.testing.assert_allclose(np.asarray(state.pipeline_state.command), [0.11, 1.0], atol=1e-6)
     np.testing.assert_allclose(np.asarray(state.obs[-2:]), [0.5, 0.5], atol=1e-6)
     # The exact arc: radius v / omega = 0.11 m, turned by omega * dt = 0.2 rad, from the axle at x = 0.032.
-    axle0 = -env.config.robot.geometry.footprint_offset
+    axle0 = -geometry(env.config.robot).footprint_offset
     np.testing.assert_allclose(np.asarray(state.pipeline_state.robot.pose),
                                [axle0 + 0.11 * math.sin(0.2), 0.11 * (1 - math.cos(0.2)), 0.2], atol=1e-6)
 
@@ -329,7 +330,7 @@ def test_vec_env_auto_reset_last_obs_and_episode_stats():
     vstep, ref_step = jax.jit(vec.step), jitted(env, "vstep")
     dt, v_max = cfg.control_dt, cfg.robot.v_max
     # The footprint sits behind the axle, so turning moves it too.
-    max_speed = math.hypot(v_max, cfg.robot.omega_max * cfg.robot.geometry.footprint_offset)
+    max_speed = math.hypot(v_max, cfg.robot.omega_max * geometry(cfg.robot).footprint_offset)
 
     ref_return, ref_path = np.zeros(N), np.zeros(N)
     ref_done = np.zeros(N, bool)

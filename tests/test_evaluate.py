@@ -22,6 +22,7 @@ from navjax.evaluate.baselines import PlannerController
 from navjax.evaluate.episodes import Episodes, World, reset_worlds, worlds_of
 from navjax.planners import OccupancyGrid, astar, occupancy_grid, polyline_length
 from navjax.robot.actions import from_velocity
+from navjax.robot.model import geometry
 from navjax.world.layout import eval_keys
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -284,7 +285,7 @@ def test_fixed_targets_replace_the_goal_and_keep_the_start_rules():
 
     for w in worlds_of(env, ep):
         assert clearance(w.goal, **w.map) >= world.goal_clearance - 1e-5
-        assert clearance(w.start, **w.map) >= env.config.robot.geometry.radius + world.start_clearance - 1e-5
+        assert clearance(w.start, **w.map) >= geometry(env.config.robot).radius + world.start_clearance - 1e-5
     assert [r["episodes"] for r in result.per_target] == [N // 2, N // 2]
     assert sum(r["success"] + r["collision_obstacle"] + r["collision_wall"] + r["timeout"]
                for r in result.per_target) == N

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from navjax.env import make_env
+from navjax.robot.model import geometry
 from navjax.sensors import lidar
 from navjax.world.layout import clearance
 from navjax.world.builder import build_model, set_obstacles, set_pose
@@ -40,7 +41,7 @@ def test_rangefinders_match_mujoco(scenario):
         x, y = rng.uniform(-cfg.world.half_extent, cfg.world.half_extent, 2)
         yaw = rng.uniform(-np.pi, np.pi)
         nav = nav.replace(robot=nav.robot.replace(pose=jnp.array([x, y, yaw], jnp.float32)))
-        if min(clearance(env.footprint(nav), nav.obstacles, cfg.world)) < cfg.robot.geometry.radius:
+        if min(clearance(env.footprint(nav), nav.obstacles, cfg.world)) < geometry(cfg.robot).radius:
             continue
         poses += 1
         ours = np.asarray(scan(nav))

@@ -10,6 +10,7 @@ import pytest
 import navjax
 from navjax.controllers import rollout_success
 from navjax.env import make_env
+from navjax.robot.model import geometry
 from navjax.world import maze
 from navjax.world.layout import clearance, sample_layout
 
@@ -105,7 +106,7 @@ def test_start_and_goal_are_clear_and_the_configured_path_length_apart(mazes):
         obstacles = jax.tree.map(lambda x: x[i], layouts.obstacles)
         wall, obs = clearance(jnp.asarray(np.stack([start, goal])), obstacles, world)
         gaps = np.minimum(np.asarray(wall), np.asarray(obs))
-        assert gaps[0] >= robot.geometry.radius + world.start_clearance - 1e-5
+        assert gaps[0] >= geometry(robot).radius + world.start_clearance - 1e-5
         assert gaps[1] >= world.goal_clearance - 1e-5
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from navjax.env import make_env
+from navjax.robot.model import geometry
 from navjax.world import motion
 from navjax.world.layout import sample_layout
 
@@ -90,7 +91,7 @@ def test_bouncing_mover_in_a_corridor_goes_back_and_forth_on_a_line():
 
 def test_pedestrians_keep_off_the_robot_and_walk_at_their_speeds():
     env = make_env("crowd")
-    radius = env.config.robot.geometry.radius
+    radius = geometry(env.config.robot).radius
     _, layout, pos, _ = _simulate("crowd", steps=3000, robot_radius=radius)
     world = env.config.world
     moving = np.flatnonzero(world.moving)

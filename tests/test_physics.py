@@ -20,6 +20,7 @@ import pytest
 
 from navjax.env import make_env
 from navjax.robot.actions import to_velocity, to_wheel_speeds
+from navjax.robot.model import geometry
 from navjax.world.builder import build_model, set_pose
 
 # The MJX batch compiles without most of XLA's optimisations (conftest): it runs 25 steps, and its
@@ -37,15 +38,15 @@ TRACKING = 0.05  # relative speed tolerance of `wheels`
 
 def _wheel_speeds(v, omega, robot) -> np.ndarray:
     """(left, right) wheel speeds (rad/s) for (v, omega): the inverse of the formula below."""
-    half = omega * robot.geometry.wheel_separation / 2
-    return np.array([v - half, v + half]) / robot.geometry.wheel_radius
+    half = omega * geometry(robot).wheel_separation / 2
+    return np.array([v - half, v + half]) / geometry(robot).wheel_radius
 
 
 def _expected(wheels, robot) -> tuple[float, float]:
     """Differential-drive forward kinematics: v = r (wr + wl) / 2, omega = r (wr - wl) / L."""
     left, right = wheels
-    r = robot.geometry.wheel_radius
-    return r * (right + left) / 2, r * (right - left) / robot.geometry.wheel_separation
+    r = geometry(robot).wheel_radius
+    return r * (right + left) / 2, r * (right - left) / geometry(robot).wheel_separation
 
 
 def _random_wheel_speeds(rng, steps, config, max_hold=3) -> np.ndarray:
@@ -174,7 +175,7 @@ def test_wheels_random_commands_native_10k_steps():
     assert np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
     assert tilt.max() < cfg.tumble_angle / 5, tilt.max()
     # The robot stays on its wheels: the axle rests at about one wheel radius (tyre compression < 2 mm).
-    assert np.all(np.abs(height - cfg.robot.geometry.wheel_radius) < 2e-3), (height.min(), height.max())
+    assert np.all(np.abs(height - geometry(cfg.robot).wheel_radius) < 2e-3), (height.min(), height.max())
 
 
 def test_wheels_random_commands_mjx(wheels_env, wheels_run):
@@ -188,7 +189,7 @@ def test_wheels_spawn_at_rest(wheels_env, wheels_run):
     """`init` puts the robot at its resting height: with the wheels held still it neither drops
     nor bounces (a spawn exactly at wheel radius fell ~2 mm in float32)."""
     dyn = wheels_env.dynamics
-    assert dyn.spawn_height < wheels_env.config.robot.geometry.wheel_radius
+    assert dyn.spawn_height < geometry(wheels_env.config.robot).wheel_radius
     np.testing.assert_allclose(wheels_run["height"][STILL], dyn.spawn_height, atol=2e-5)
 
 
@@ -247,20 +248,20 @@ def test_model_mass_and_wheel_geometry(dynamics):
     assert model.body_subtreemass[base] == pytest.approx(1.0, abs=0.05)
     left, right = (model.body(n).id for n in ("wheel_left", "wheel_right"))
     for name in ("wheel_left", "wheel_right"):
-        assert model.geom_size[model.geom(name).id][0] == pytest.approx(robot.geometry.wheel_radius, abs=1e-9)
+        assert model.geom_size[model.geom(name).id][0] == pytest.approx(geometry(robot).wheel_radius, abs=1e-9)
         np.testing.assert_allclose(model.jnt_axis[model.joint(name).id], [0, 1, 0])  # rolls forward
     # Wheels on the axle, L apart, symmetric about the body frame (the axle midpoint).
-    np.testing.assert_allclose(data.xpos[left] - data.xpos[right], [0, robot.geometry.wheel_separation, 0], atol=1e-9)
+    np.testing.assert_allclose(data.xpos[left] - data.xpos[right], [0, geometry(robot).wheel_separation, 0], atol=1e-9)
     np.testing.assert_allclose((data.xpos[left] + data.xpos[right]) / 2, data.xpos[base], atol=1e-9)
     # The caster's bottom level with the tyres' bottoms, one wheel radius below the axle: the robot
     # stands level on all three. The lidar's scan plane where the config says, above the tyres' bottoms.
     caster = model.geom("caster").id
-    tyre_bottom = data.xpos[base][2] - robot.geometry.wheel_radius
+    tyre_bottom = data.xpos[base][2] - geometry(robot).wheel_radius
     assert data.geom_xpos[caster][2] - model.geom_size[caster][0] == pytest.approx(tyre_bottom, abs=1e-6)
     np.testing.assert_allclose(data.site_xpos[model.site("beam_0").id],
-                               [robot.geometry.footprint_offset, 0, tyre_bottom + robot.geometry.lidar_height], atol=1e-6)
+                               [geometry(robot).footprint_offset, 0, tyre_bottom + geometry(robot).lidar_height], atol=1e-6)
     if dynamics == "kinematic":  # no vertical freedom: the model itself holds the axle one radius up
-        assert data.xpos[base][2] == pytest.approx(robot.geometry.wheel_radius, abs=1e-9)
+        assert data.xpos[base][2] == pytest.approx(geometry(robot).wheel_radius, abs=1e-9)
         return
     # `wheels`: gravity and contacts decide the height. Spawned at rest: with the wheels held
     # still, 2 s of native MuJoCo neither drop nor lift the base (< 10 um); in its first step it
@@ -277,7 +278,7 @@ def test_model_mass_and_wheel_geometry(dynamics):
     np.testing.assert_allclose(poses[:, 2], spawn[2], atol=1e-5)
     assert np.abs(poses[:, :2] - spawn[:2]).max() < 2e-4
     assert np.abs(poses[3:] - poses[-1]).max() < 1e-6  # at rest after the first 0.6 s
-    assert 0.0 < robot.geometry.wheel_radius - data.qpos[2] < 2e-3
+    assert 0.0 < geometry(robot).wheel_radius - data.qpos[2] < 2e-3
     assert _tilt(data, base) < 0.01
     floor = model.geom("floor").id
     touching = {model.geom(int(g)).name for c in data.contact[:data.ncon] for g in (c.geom1, c.geom2)

@@ -20,6 +20,7 @@ from navjax.planners import (
     optimal_path_length,
     rrt_star,
 )
+from navjax.robot import model as robot_model
 from navjax.world import geometry
 
 # Compiled without most of XLA's optimisations (conftest): compiling dominates these short runs.
@@ -402,7 +403,7 @@ def _open_world(config, movers):
     pos[moving] = movers
     return World(half_extent=config.world.half_extent, kind=np.where(is_box, 0, 1), pos=pos,
                  yaw=np.zeros(len(is_box)), size=size.astype(np.float64), start=np.array([-1.5, 0.0]), heading=0.0,
-                 goal=np.array([1.5, 0.0]), robot_radius=config.robot.geometry.radius), moving
+                 goal=np.array([1.5, 0.0]), robot_radius=robot_model.geometry(config.robot).radius), moving
 
 
 def test_replanning_rrt_star_detours_around_a_mover_that_steps_onto_its_path():
@@ -439,7 +440,7 @@ def test_replanning_rrt_star_replans_in_dynamic_worlds():
     planner = ReplanningRRTStar(env.config, replan_every=4, rrt_iterations=600, replan_iterations=200, record=True)
     result = evaluate(env, planner, 3, seed=0, spl=False, timing=False, record=False)
     assert (planner.plan_counts > 1).all() and result.episodes.info["plans"] == planner.plan_counts.sum()
-    radius = env.config.robot.geometry.radius
+    radius = robot_model.geometry(env.config.robot).radius
     for i, (history, steps) in enumerate(zip(planner.history, result.episodes.steps)):
         scheduled = list(range(0, int(steps), 4))  # a plan at the start, then one every 4 steps
         assert set(h[0] for h in history) <= set(scheduled)

@@ -77,14 +77,16 @@ def test_run_episodes_and_record_take_both_forms_alike():
     np.testing.assert_array_equal(by_bundle.pipeline_state.episode_return, by_callable.pipeline_state.episode_return)
     np.testing.assert_array_equal(record(env(), b, keys[:2]).xy, record(env(), loaded, keys[:2]).xy)
     closure = run_episodes(env(), lambda obs: b.act(obs), keys)
-    np.testing.assert_allclose(closure.pipeline_state.episode_return, by_bundle.pipeline_state.episode_return, atol=1e-4)
+    np.testing.assert_allclose(closure.pipeline_state.episode_return, by_bundle.pipeline_state.episode_return,
+                               atol=1e-4)
 
 
 def test_export_and_the_bridge_take_both_forms_alike(tmp_path):
     b = bundle()
     obs = np.asarray(jax.random.uniform(jax.random.PRNGKey(0), (5, 44)), np.float32)
     from_bundle = load_exported(export(b, tmp_path / "bundle.jaxexport", platforms=("cpu",)))(obs)
-    from_callable = load_exported(export(b.act, tmp_path / "act.jaxexport", platforms=("cpu",), observation_size=44))(obs)
+    exported = export(b.act, tmp_path / "act.jaxexport", platforms=("cpu",), observation_size=44)
+    from_callable = load_exported(exported)(obs)
     np.testing.assert_array_equal(np.asarray(from_bundle), np.asarray(from_callable))
     np.testing.assert_array_equal(np.asarray(from_bundle), np.asarray(LoadedPolicy(b)(obs)))
     with pytest.raises(ValueError, match="a plain callable needs observation_size="):

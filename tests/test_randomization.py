@@ -21,6 +21,7 @@ import pytest
 from navjax.config import RandomizationConfig
 from navjax.env import make_env
 from navjax.randomization import Perturbation
+from navjax.robot.model import geometry
 from navjax.world.layout import sample_layout
 
 WORLDS = 64
@@ -156,7 +157,7 @@ def test_mjx_wheel_radius_and_mass_match_native_mujoco():
         mujoco.mj_step(model, native)
     np.testing.assert_allclose(np.asarray(data.qpos[:3]), native.qpos[:3], atol=2e-3)
     # driven at the nominal radius's wheel speeds, the bigger wheels go 8 % faster
-    v_nominal = dyn.config.robot.geometry.wheel_radius * float(wheels.mean())
+    v_nominal = geometry(dyn.config.robot).wheel_radius * float(wheels.mean())
     assert abs(float(dyn.velocity(data)[0]) / v_nominal - 1.08) < 0.03
 
 

@@ -20,7 +20,7 @@ import pytest
 
 from navjax.config import RobotConfig
 from navjax.env import make_env
-from navjax.robot.model import RobotModelError, default_mjcf, geometry
+from navjax.robot.model import RobotModelError, default_mjcf, geometry, max_wheel_speed
 
 RADIUS, SEPARATION = 0.05, 0.30
 
@@ -66,20 +66,20 @@ def test_geometry_is_read_from_the_file(big_wheels_xml):
     assert g.footprint_half == pytest.approx((0.089, 0.069))
     assert g.footprint_offset == pytest.approx(-0.032)
     assert g.lidar_height == pytest.approx(RADIUS + 0.138)  # the base rose with the axle
-    default = RobotConfig().geometry
+    default = geometry(RobotConfig())
     assert default.lidar_height == pytest.approx(0.171)  # LDS-01 scan plane of the Burger
     assert default.mass == pytest.approx(1.0, abs=0.05)
 
 
 def test_override_regenerates_the_same_robot(big_wheels_xml):
-    edited = make_env("empty", wheel_radius=RADIUS, wheel_separation=SEPARATION).config.robot.geometry
+    edited = geometry(make_env("empty", wheel_radius=RADIUS, wheel_separation=SEPARATION).config.robot)
     assert edited == geometry(RobotConfig(mjcf=big_wheels_xml))
 
 
 @pytest.mark.parametrize("dynamics", ["kinematic", "wheels"])
 def test_other_robot_drives_at_the_differential_drive_speeds(big_wheels_xml, dynamics):
     env = make_env("empty", robot=big_wheels_xml, dynamics=dynamics)
-    assert env.config.robot.geometry.wheel_radius == pytest.approx(RADIUS)
+    assert geometry(env.config.robot).wheel_radius == pytest.approx(RADIUS)
     # Constant wheel speeds (left, right), rad/s: straight and a left curve.
     cases = np.array([[4.0, 4.0], [2.0, 4.0]])
     dyn = env.dynamics
@@ -143,7 +143,7 @@ def test_bad_robot_input_is_refused(tmp_path):
     assert geometry(RobotConfig(mjcf=slow)).wheel_speed_limit == pytest.approx(5.0)
     with pytest.raises(ValueError, match="need wheel speed .* the robot's actuators allow 5.00"):
         make_env("arena", robot=slow)
-    assert make_env("arena", robot=slow, v_max=0.1, omega_max=0.5).config.max_wheel_speed < 5.0
+    assert max_wheel_speed(make_env("arena", robot=slow, v_max=0.1, omega_max=0.5).config) < 5.0
 
 
 def test_installed_wheel_ships_the_robot(tmp_path):

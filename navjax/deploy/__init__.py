@@ -42,6 +42,7 @@ from navjax.config import EnvConfig
 from navjax.env import goal_geometry, observation_vector
 from navjax.policies import Policy, act_of
 from navjax.robot.actions import to_velocity
+from navjax.robot.model import geometry
 
 ResampleRule = Literal["nearest", "sector_min"]
 
@@ -131,7 +132,7 @@ class Bridge:
         self.policy, self.config = policy, config
         self._act = None if policy is None else jax.jit(act_of(policy))
         self.resample = ScanResampler(config, rule, mount_yaw)
-        self.footprint_offset = config.robot.geometry.footprint_offset
+        self.footprint_offset = geometry(config.robot).footprint_offset
         self.distance_scale = config.distance_scale
         self.last_command = np.zeros(2, np.float32)
 

@@ -4,8 +4,9 @@
 (disjoint from training's) in parallel and returns an `Evaluation`: `summary` (see `summarize`),
 the per-episode `Episodes` records and, with fixed `targets`, a per-target table (paper 001,
 Table 3). The controller is either a `navjax.policies.Policy` (a `PolicyBundle` or a plain
-deterministic `act(obs (N, O)) -> actions (N, 2)`, e.g. `navjax.inference.load_policy(run_dir)`) or
-a host controller (`navjax.evaluate.baselines`: A* / RRT* with a path follower). `evaluate_policy(...)` returns just the summary; `evaluate_run`
+deterministic `act(obs (N, O)) -> actions (N, 2)`, e.g. `navjax.inference.load_policy(run_dir)`)
+or a host controller (`navjax.evaluate.baselines`: A* / RRT* with a path follower).
+`evaluate_policy(...)` returns just the summary; `evaluate_run`
 (and `python -m navjax.evaluate RUN_DIR`) evaluates a run directory's checkpoint.
 
 Metrics (paper 000's SR, APL, ATS, ACR, MOD and paper 001's outcome split):

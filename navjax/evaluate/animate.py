@@ -23,6 +23,7 @@ from navjax.config import EnvConfig
 from navjax.env import NavEnv, Outcome
 from navjax.evaluate.episodes import _advance, _obstacle_gap, _pose, _reset, playable
 from navjax.policies import Policy, jit_parts, play
+from navjax.robot.model import geometry
 from navjax.sensors import lidar
 
 FORMATS = (".gif", ".mp4")
@@ -116,7 +117,7 @@ def draw_frame(ax, config: EnvConfig, xy, heading, ranges, obstacle_pos, obstacl
     ax.add_patch(patches.Circle(goal, config.goal_radius, fc="gold", ec="darkgoldenrod", alpha=0.7))
     if trail is not None and len(trail) > 1:
         ax.plot(trail[:, 0], trail[:, 1], color="tab:cyan", lw=1.0)
-    radius = config.robot.geometry.radius
+    radius = geometry(config.robot).radius
     ax.add_patch(patches.Circle((x, y), radius, fc="tab:blue", ec="tab:blue", zorder=5))
     ax.plot([x, x + 1.6 * radius * math.cos(heading)], [y, y + 1.6 * radius * math.sin(heading)], color="navy",
             lw=1.5, zorder=6)

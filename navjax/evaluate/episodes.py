@@ -29,6 +29,7 @@ from brax.envs.base import State
 
 from navjax.env import NavEnv, Outcome
 from navjax.policies import Policy, check_policy, jit_parts, play
+from navjax.robot.model import geometry
 from navjax.world.layout import clearance, goal_fits_arena, sample_layout_with_goal, shape_arrays
 
 # -- resets ---------------------------------------------------------------------------------------
@@ -84,7 +85,7 @@ def _obstacle_gap(env: NavEnv, state: State) -> jax.Array:
     """Gap (N,) between the robot's collision disc and the nearest obstacle (walls excluded)."""
     xy, _ = _pose(env, state)
     _, obstacle = jax.vmap(lambda p, o: clearance(p, o, env.config.world))(xy, state.pipeline_state.obstacles)
-    return obstacle - env.config.robot.geometry.radius
+    return obstacle - geometry(env.config.robot).radius
 
 
 def _advance(env: NavEnv, state: State, action: jax.Array, gap: jax.Array) -> tuple[State, jax.Array]:
@@ -209,7 +210,7 @@ def worlds_of(env: NavEnv, episodes: Episodes) -> list[World]:
     kind = np.where(is_box, 0, 1).astype(np.int64)
     return [World(half_extent=env.config.world.half_extent, kind=kind, pos=episodes.obstacle_pos[i],
                   yaw=episodes.obstacle_yaw[i], size=size, start=episodes.start[i], heading=float(episodes.heading[i]),
-                  goal=episodes.goal[i], robot_radius=env.config.robot.geometry.radius) for i in range(len(episodes))]
+                  goal=episodes.goal[i], robot_radius=geometry(env.config.robot).radius) for i in range(len(episodes))]
 
 
 def _records(env: NavEnv, first: State, final: State, gap, trajectory) -> Episodes:

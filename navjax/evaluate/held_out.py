@@ -45,8 +45,8 @@ def _is_host(controller) -> bool:
     return hasattr(controller, "reset") and hasattr(controller, "act") and not callable(controller)
 
 
-def evaluate(env: NavEnv, controller: Policy | HostController, episodes: int = 1000, seed: int = 0, *, targets: Sequence | None = None,
-             per_target: int = 25, spl: bool = True, timing: bool = True, record: bool = True,
+def evaluate(env: NavEnv, controller: Policy | HostController, episodes: int = 1000, seed: int = 0, *,
+             targets: Sequence | None = None, per_target: int = 25, spl: bool = True, timing: bool = True, record: bool = True,
              name: str | None = None, validation: bool = False) -> Evaluation:
     """Run `controller` on held-out worlds and aggregate; see the module docstring.
 

@@ -23,6 +23,7 @@ from matplotlib import patches  # noqa: E402
 from navjax.config import EnvConfig  # noqa: E402
 from navjax.env import Outcome  # noqa: E402
 from navjax.evaluate.episodes import Episodes  # noqa: E402
+from navjax.robot.model import geometry  # noqa: E402
 from navjax.world.layout import shape_arrays  # noqa: E402
 
 OUTCOME_NAMES = {Outcome.RUNNING: "running", Outcome.SUCCESS: "success", Outcome.COLLISION_WALL: "wall",
@@ -68,7 +69,7 @@ def plot_trajectories(runs: Mapping[str, Episodes] | Episodes, config: EnvConfig
     fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, panel_height * rows + 0.5), squeeze=False)
     for ax in axes.ravel()[len(index):]:
         ax.axis("off")
-    radius = config.robot.geometry.radius
+    radius = geometry(config.robot).radius
     for ax, i in zip(axes.ravel(), index):
         draw_world(ax, config, first.obstacle_pos[i], first.obstacle_yaw[i])
         start, goal = first.start[i], first.goal[i]

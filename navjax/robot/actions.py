@@ -8,6 +8,7 @@ import numpy as np
 
 from navjax.arrays import array_namespace
 from navjax.config import RobotConfig
+from navjax.robot.model import geometry
 
 DISCRETE_ACTIONS = np.array([[0.3, -1.0], [0.3, -0.5], [1.0, 0.0], [0.3, 0.5], [0.3, 1.0]], np.float32)
 """turtlebot3_drlnav's five DQN actions as (fraction of v_max, fraction of omega_max)."""
@@ -39,7 +40,7 @@ def discrete_to_continuous(index: jax.Array, robot: RobotConfig) -> jax.Array:
 
 def to_wheel_speeds(v: jax.Array, omega: jax.Array, robot: RobotConfig) -> jax.Array:
     """Differential-drive inverse kinematics: (left, right) wheel angular speeds (rad/s)."""
-    g = robot.geometry
+    g = geometry(robot)
     half = omega * g.wheel_separation / 2
     return jnp.stack([v - half, v + half], axis=-1) / g.wheel_radius
 
@@ -47,6 +48,6 @@ def to_wheel_speeds(v: jax.Array, omega: jax.Array, robot: RobotConfig) -> jax.A
 def from_wheel_speeds(wheels: jax.Array, robot: RobotConfig) -> tuple[jax.Array, jax.Array]:
     """Forward kinematics: v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / L."""
     left, right = wheels[..., 0], wheels[..., 1]
-    g = robot.geometry
+    g = geometry(robot)
     r = g.wheel_radius
     return r * (right + left) / 2, r * (right - left) / g.wheel_separation

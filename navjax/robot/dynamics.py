@@ -20,8 +20,8 @@ from mujoco import mjx
 
 from navjax.config import EnvConfig
 from navjax.robot.actions import from_wheel_speeds
-from navjax.robot.model import WHEELS
-from navjax.world.builder import build_model, resting_height
+from navjax.robot.floor import resting_height, robot_on_floor
+from navjax.robot.model import WHEELS, geometry
 
 
 def _rot_z(yaw: jax.Array) -> jax.Array:
@@ -32,7 +32,7 @@ def _rot_z(yaw: jax.Array) -> jax.Array:
 
 def _lidar_offset(config: EnvConfig) -> jax.Array:
     """The `lidar` site relative to the axle midpoint, read from the MJCF."""
-    return jnp.array(config.robot.geometry.lidar_offset)
+    return jnp.array(geometry(config.robot).lidar_offset)
 
 
 @struct.dataclass
@@ -73,7 +73,7 @@ class KinematicDynamics:
 
     def lidar_frame(self, state: PlanarState) -> tuple[jax.Array, jax.Array]:
         rot = _rot_z(state.pose[2])
-        base = jnp.array([0.0, 0.0, self.config.robot.geometry.wheel_radius]) + jnp.append(state.pose[:2], 0.0)
+        base = jnp.array([0.0, 0.0, geometry(self.config.robot).wheel_radius]) + jnp.append(state.pose[:2], 0.0)
         return base + rot @ _lidar_offset(self.config), rot
 
     def tilt(self, state: PlanarState) -> jax.Array:
@@ -88,7 +88,7 @@ class WheelDynamics:
         # Robot and floor only: the lidar is cast once per control step by navjax.sensors, and walls
         # and obstacles have no contacts (collisions are geometric), so MJX need not carry them
         # through every substep (1.3x faster, benchmarks/mjx_levers.py).
-        self.mj_model = build_model(config, lidar=False, scene=False)
+        self.mj_model = robot_on_floor(config, lidar=False).compile()
         self.model = mjx.put_model(self.mj_model)
         self.template = mjx.make_data(self.mj_model)
         self.base = self.mj_model.body("base").id

@@ -15,6 +15,8 @@ Geoms whose names start with `caster` touch the floor too in the `wheels` dynami
 `robot_spec(robot)` loads the file as an editable `MjSpec`, with the geometry overrides a
 `RobotConfig` may carry applied by editing the model itself (so both dynamics see the same
 robot), and `geometry(robot)` reads every number the environment needs from it.
+`check_fits(config)` refuses, with one line, a config that asks more of the robot than its MJCF
+can do (wheel speeds beyond its actuators', a maze whose corridors it does not fit through).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from navjax.config import ROBOT_OVERRIDES, RobotConfig
+from navjax.config import ROBOT_OVERRIDES, EnvConfig, RobotConfig
 
 WHEELS = ("wheel_left", "wheel_right")
 WHEEL_GEOMS = (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_ELLIPSOID)
@@ -208,3 +210,23 @@ def geometry(robot: RobotConfig) -> RobotGeometry:
         wheel_speed_limit=min(ctrl),
         wheel_force_limit=min(force),
     )
+
+
+def max_wheel_speed(config: EnvConfig) -> float:
+    """Largest |wheel speed| (rad/s) the command limits of `config` can ask for."""
+    g, r = geometry(config.robot), config.robot
+    return (max(abs(r.v_min), abs(r.v_max)) + r.omega_max * g.wheel_separation / 2) / g.wheel_radius
+
+
+def check_fits(config: EnvConfig) -> EnvConfig:
+    """`config`, or a one-line ValueError when its robot's MJCF cannot do what it asks."""
+    g, r, w = geometry(config.robot), config.robot, config.world
+    speed = max_wheel_speed(config)
+    if speed > g.wheel_speed_limit:
+        raise ValueError(f"v_max={r.v_max}, omega_max={r.omega_max} need wheel speed {speed:.2f} rad/s; "
+                         f"the robot's actuators allow {g.wheel_speed_limit:.2f}")
+    corridor = w.maze_cell - w.maze_wall_thickness
+    if w.maze_cells and 2 * g.radius + 2 * w.start_clearance >= corridor:
+        raise ValueError(f"maze corridors of {corridor:.3f} m do not fit the robot (radius {g.radius:.3f} m, "
+                         f"start_clearance {w.start_clearance} m)")
+    return config

@@ -16,6 +16,7 @@ from flax import struct
 
 from navjax.arrays import first_accepted
 from navjax.config import EnvConfig, WorldConfig
+from navjax.robot import model as robot_model
 from navjax.world import geometry, maze
 
 CANDIDATES = 32
@@ -97,7 +98,7 @@ def _attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
         return _maze_attempt(key, config)
     obstacle_key, start_key, goal_key, heading_key = jax.random.split(key, 4)
     obstacles = _place_obstacles(obstacle_key, world)
-    margin = config.robot.geometry.radius + world.start_clearance
+    margin = robot_model.geometry(config.robot).radius + world.start_clearance
     lo, hi = -world.half_extent, world.half_extent
     starts = jax.random.uniform(start_key, (CANDIDATES, 2), minval=lo, maxval=hi)
     wall, obs = clearance(starts, obstacles, world)
@@ -135,7 +136,7 @@ def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]
         room = max(cell / 2 - half_wall - margin, 0.0)
         return maze.cell_centre(c, world) + jax.random.uniform(k, (2,), minval=-room, maxval=room)
 
-    start = jittered(keys[3], start_cell, config.robot.geometry.radius + world.start_clearance)
+    start = jittered(keys[3], start_cell, robot_model.geometry(config.robot).radius + world.start_clearance)
     goal = jittered(keys[4], goal_cell, world.goal_clearance)
 
     wall_pos, wall_yaw = maze.wall_poses(opened, world)
@@ -190,13 +191,13 @@ def sample_layout_with_goal(key: jax.Array, config: EnvConfig, goal: jax.Array) 
     """A random world whose goal is the fixed point `goal` (2,): (layout, ok).
 
     Obstacles and start are drawn as in `sample_layout`, under the same rules: the start keeps
-    `robot.geometry.radius + start_clearance` (the footprint disc of the MJCF) from obstacles and walls and lies `start_goal_distance` from the
+    `geometry(config.robot).radius + start_clearance` (the footprint disc of the MJCF) from obstacles and walls and lies `start_goal_distance` from the
     goal; the obstacles are redrawn until the goal keeps `goal_clearance` from them. `ok` is False
     when no such world came up in `GOAL_ATTEMPTS` draws (e.g. a goal outside the arena).
     """
     world = config.world
     goal = jnp.asarray(goal, jnp.float32)
-    margin = config.robot.geometry.radius + world.start_clearance
+    margin = robot_model.geometry(config.robot).radius + world.start_clearance
     lo, hi = -world.half_extent, world.half_extent
     dmin, dmax = world.start_goal_distance
 
