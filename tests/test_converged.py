@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from navjax.env import make_env
+from navjax.robot.model import max_wheel_speed
 from navjax.robot import reference
 from navjax.world.builder import build_model
 
@@ -56,7 +57,7 @@ def test_command_sequences_cover_turns_spins_and_stops(config, sequences):
     for sequence in random:
         for v, omega in reference._named_commands(config).values():
             assert np.any(np.all(np.isclose(sequence, reference.wheel_speeds(v, omega, config)), axis=1)), (v, omega)
-    assert np.max(np.abs(random)) == pytest.approx(config.max_wheel_speed)
+    assert np.max(np.abs(random)) == pytest.approx(max_wheel_speed(config))
 
 
 def test_reference_is_converged(config, sequences, ref):

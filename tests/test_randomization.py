@@ -20,6 +20,7 @@ import pytest
 from navjax.config import RandomizationConfig
 from navjax.env import make_env
 from navjax.randomization import Perturbation
+from navjax.robot.model import geometry, max_wheel_speed
 from navjax.world.layout import sample_layout
 
 WORLDS = 64
@@ -145,10 +146,10 @@ def test_mjx_wheel_radius_and_mass_match_native_mujoco():
 
     env = make_env("empty", dynamics="wheels")
     dyn, cfg = env.dynamics, env.config
-    radius = cfg.robot.geometry.wheel_radius
+    radius = geometry(cfg.robot).wheel_radius
     rng = np.random.default_rng(4)
     still, moving = 5, 20  # control steps
-    wheels = np.concatenate([np.zeros((still, 2)), rng.uniform(-1, 1, (moving, 2)) * cfg.max_wheel_speed])
+    wheels = np.concatenate([np.zeros((still, 2)), rng.uniform(-1, 1, (moving, 2)) * max_wheel_speed(cfg)])
     scales = np.array(ROBOT_CASES, np.float32)
     p = Perturbation(noise_std=jnp.zeros(len(scales)), dropout=jnp.zeros(len(scales)),
                      latency=jnp.zeros(len(scales), jnp.int32), lag=jnp.zeros(len(scales)),

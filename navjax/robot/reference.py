@@ -29,6 +29,8 @@ import mujoco
 import numpy as np
 
 from navjax.config import EnvConfig
+from navjax.robot.floor import robot_on_floor
+from navjax.robot.model import geometry
 
 REFERENCE_DT = 1e-3
 """Timestep of the reference (s); halving it moves the poses by well under a millimetre."""
@@ -53,7 +55,7 @@ def _named_commands(config: EnvConfig) -> dict[str, tuple[float, float]]:
 
 def wheel_speeds(v, omega, config: EnvConfig) -> np.ndarray:
     """(left, right) wheel speeds (rad/s) for (v, omega), as `navjax.robot.actions.to_wheel_speeds`."""
-    g = config.robot.geometry
+    g = geometry(config.robot)
     half = np.asarray(omega, np.float64) * g.wheel_separation / 2
     return np.stack([v - half, v + half], axis=-1) / g.wheel_radius
 
@@ -95,9 +97,7 @@ def constant_sequences(config: EnvConfig, seconds: float = 4.0) -> np.ndarray:
 def reference_model(config: EnvConfig, timestep: float = REFERENCE_DT, integrator: str = "implicitfast",
                     tolerance: float = 1e-10) -> mujoco.MjModel:
     """The `wheels` model (robot and floor, the same MJCF) at `timestep`, solved to `tolerance`."""
-    from navjax.world.builder import build_spec
-
-    spec = build_spec(config, lidar=False, scene=False)
+    spec = robot_on_floor(config, lidar=False)
     spec.option.timestep = timestep
     spec.option.integrator = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
                               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}[integrator]
@@ -130,7 +130,7 @@ def rollout(model: mujoco.MjModel, config: EnvConfig, speeds: np.ndarray, model_
     `model_wheel_radius` is the model's true wheel radius when a perturbation changed it (the spawn
     and the sink are measured against it); `spawn` the axle height to start at (default: `model`'s
     own resting height)."""
-    radius = model_wheel_radius or config.robot.geometry.wheel_radius
+    radius = model_wheel_radius or geometry(config.robot).wheel_radius
     spawn = resting_height(model, radius) if spawn is None else spawn
     substeps = int(round(config.control_dt / model.opt.timestep))
     base = model.body("base").id
@@ -215,7 +215,7 @@ def mjx_rollout(dynamics, speeds: np.ndarray) -> Trajectory:
     import jax
     import jax.numpy as jnp
 
-    radius = dynamics.config.robot.geometry.wheel_radius
+    radius = geometry(dynamics.config.robot).wheel_radius
 
     def run(sequence):
         def step(data, ctrl):
