@@ -34,6 +34,7 @@ import dataclasses
 import math
 from typing import Literal, Sequence
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -127,6 +128,10 @@ class Bridge:
         self.footprint_offset = config.robot.geometry.footprint_offset
         self.distance_scale = config.distance_scale
         self.last_command = np.zeros(2, np.float32)
+        # one compiled call each, not dozens of eager JAX operations (~10 ms on a busy CPU)
+        self._geometry = jax.jit(self._geometry_fn)
+        self._observation = jax.jit(self._observation_fn)
+        self._command = jax.jit(lambda action: to_velocity(action, config.robot))
 
     @classmethod
     def from_run(cls, run_dir: str, rule: ResampleRule = "nearest", mount_yaw: float = 0.0, seed: int = 0) -> "Bridge":
@@ -141,22 +146,28 @@ class Bridge:
     def reset(self) -> None:
         self.last_command = np.zeros(2, np.float32)
 
+    def _geometry_fn(self, pose, goal):
+        x, y, yaw = pose[0], pose[1], pose[2]
+        centre = jnp.stack([x + self.footprint_offset * jnp.cos(yaw), y + self.footprint_offset * jnp.sin(yaw)])
+        return goal_geometry(centre, yaw, goal)
+
+    def _observation_fn(self, readings, pose, goal, command):
+        distance, error = self._geometry_fn(pose, goal)
+        return observation_vector(readings, distance, error, command, self.config, self.distance_scale)
+
     def goal_geometry(self, pose: Sequence[float], goal: Sequence[float]) -> tuple[float, float]:
         """(distance, heading error) from the footprint centre to the goal, as the env measures them."""
-        x, y, yaw = (float(c) for c in pose)
-        centre = np.array([x + self.footprint_offset * math.cos(yaw), y + self.footprint_offset * math.sin(yaw)])
-        distance, error = goal_geometry(jnp.asarray(centre), jnp.asarray(yaw), jnp.asarray(goal, jnp.float32))
+        distance, error = self._geometry(np.asarray(pose, np.float32), np.asarray(goal, np.float32))
         return float(distance), float(error)
 
     def observation(self, scan: Scan, pose: Sequence[float], goal: Sequence[float]) -> np.ndarray:
-        distance, error = self.goal_geometry(pose, goal)
-        obs = observation_vector(jnp.asarray(self.resample(scan), jnp.float32), distance, error,
-                                 jnp.asarray(self.last_command), self.config, self.distance_scale)
+        obs = self._observation(np.asarray(self.resample(scan), np.float32), np.asarray(pose, np.float32),
+                                np.asarray(goal, np.float32), np.asarray(self.last_command, np.float32))
         return np.asarray(obs, np.float32)
 
     def command(self, action) -> tuple[float, float]:
         """A policy action in [-1, 1]^2 as (v, omega) within the training limits."""
-        v, omega = to_velocity(jnp.asarray(action), self.config.robot)
+        v, omega = self._command(np.asarray(action, np.float32))
         return float(v), float(omega)
 
     def step(self, scan: Scan, pose: Sequence[float], goal: Sequence[float]) -> tuple[float, float]:
