@@ -318,7 +318,7 @@ def play(sim: SimNode, keys, lockstep: bool, rate: float, reply_timeout: float, 
             sim.robot.step(*sim.command)
         outcomes.append(sim.robot.outcome)
         sim.log(f"episode {i}: {sim.robot.outcome.name.lower()} after {sim.robot.steps} steps")
-        sim.publish()  # the final pose, so the policy node sees the goal reached
+        sim.cycle(reply_timeout)  # the final pose, so that the policy node sees the goal reached
     return outcomes
 
 
