@@ -167,6 +167,7 @@ class SimNode:
         self.odom_pub = self.node.create_publisher(Odometry, odom_topic, 10)
         self.goal_pub = self.node.create_publisher(PoseStamped, goal_topic, 10)
         self._PoseStamped = PoseStamped
+        self.cmd_topic = cmd_topic
         self.node.create_subscription(TwistStamped if stamped else Twist, cmd_topic, self._on_cmd, 10)
         self.node.create_subscription(PoseStamped, goal_topic, self._on_goal, 10)
         self.stamped = stamped
@@ -337,6 +338,9 @@ def main(argv=None) -> int:
     sim = SimNode(robot, stamped=args.stamped)
     keys = eval_keys(args.world + args.episodes)[args.world:]
     try:
+        sim.log("waiting for a node that subscribes to the scan and publishes commands")
+        sim.spin_until(lambda: sim.node.count_subscribers(sim.scan_pub.topic_name) > 0
+                       and sim.node.count_publishers(sim.cmd_topic) > 0, math.inf)
         outcomes = play(sim, keys, args.lockstep, args.rate, args.reply_timeout, args.send_goal)
         wins = sum(o == Outcome.SUCCESS for o in outcomes)
         sim.log(f"{wins} of {len(outcomes)} episodes reached the goal")
