@@ -206,7 +206,8 @@ def test_scans_that_stop_stop_the_robot_then_it_drives_on(loop, evaluated):
         sim.spin_until(lambda: time.perf_counter() >= deadline, period + 1)
         sim.robot.step(*sim.command)
     stops = [t - last_scan for t, v, omega in sim.received if t > last_scan and v == 0 and omega == 0]
-    assert stops and STALE_AFTER <= stops[0] <= STALE_AFTER + period + 0.5, stops[:3]
+    # the node times staleness from its receipt of the last scan, a round trip before `last_scan`
+    assert stops and STALE_AFTER - 0.1 <= stops[0] <= STALE_AFTER + period + 0.5, stops[:3]
     assert sim.command == (0.0, 0.0) and sim.robot.velocity == (0.0, 0.0)
     assert policy.count("navjax policy: stale (last scan") == stale_lines + 1
     deadline = time.perf_counter() + period  # scans again: one real-time period takes every stop in flight
@@ -220,17 +221,17 @@ def test_nan_and_inf_readings_drive_on_and_a_mostly_nan_scan_stops(loop, evaluat
     sim, policy = loop
     rng = np.random.default_rng(0)
     start_episode(sim, spare_world(evaluated, 1))
-    assert np.isposinf(sim.robot.ranges).any()  # the empty arena's far beams: REP 117's no return
     finish(sim, limit=5)
     line = "bad scan (scan with 70 % NaN readings; at most 50 % allowed): stopped"
     ranges, before = sim.robot.ranges.copy(), policy.count(line)
     ranges[rng.choice(len(ranges), 252, replace=False)] = np.nan  # 70 % NaN
     assert sim.cycle(REPLY_TIMEOUT, ranges=ranges) and sim.command == (0.0, 0.0)
     assert policy.count(line) == before + 1
-    while sim.robot.outcome == Outcome.RUNNING:  # 10 % NaN in every scan from here on
+    while sim.robot.outcome == Outcome.RUNNING:  # from here on 10 % NaN and 10 % +inf in every scan
         ranges = sim.robot.ranges.copy()
-        ranges[rng.choice(len(ranges), 36, replace=False)] = np.nan
-        assert sim.cycle(REPLY_TIMEOUT, ranges=ranges)
+        beams = rng.choice(len(ranges), 72, replace=False)
+        ranges[beams[:36]], ranges[beams[36:]] = np.nan, np.inf
+        assert sim.cycle(REPLY_TIMEOUT, ranges=ranges) and sim.command != (0.0, 0.0)
     assert sim.robot.outcome == Outcome.SUCCESS
 
 
