@@ -42,7 +42,7 @@ def fast_compiles():
 # under 30 s each and follow in file order). pytest-xdist hands whole files to whichever worker is
 # free in this order (`--no-loadscope-reorder`: by default it orders files by their number of tests,
 # which put the few long ones last), so the run ends on short files and neither worker waits long.
-SLOWEST_FIRST = ("test_reproduce.py", "test_finetune.py", "test_offpolicy.py", "test_sac.py", "test_ppo.py",
+SLOWEST_FIRST = ("test_reproduce.py", "test_ros2.py", "test_finetune.py", "test_offpolicy.py", "test_sac.py", "test_ppo.py",
                  "test_dqn.py", "test_td3.py", "test_grid.py", "test_multiprocess.py", "test_config.py",
                  "test_multidevice.py", "test_motion.py", "test_maze.py", "test_brax_compat.py", "test_env.py",
                  "test_randomization.py", "test_evaluate.py", "test_seeds.py", "test_nan_safety.py",
