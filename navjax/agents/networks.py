@@ -47,6 +47,59 @@ class CNNEncoder:
     """Width of the dense layer (ReLU) after the flattened convolutions."""
 
 
+CONV_IMPLEMENTATION = "auto"
+"""How `StridedConv` computes its convolution: `patches` (the 3 x 3 neighbourhoods gathered by
+strided slices, then one matrix product), `lax` (`jax.lax.conv_general_dilated`), or `auto`:
+`patches` on the CPU, `lax` elsewhere (cuDNN and TPU convolutions are fast). Both compute the same
+function of the same parameters; this is read when a network is traced (benchmarks and tests
+set it to compare the two)."""
+
+
+def same_padding(size: int, stride: int = 2, kernel: int = 3) -> tuple[int, int]:
+    """(low, high) padding of one spatial axis for a `SAME` convolution (XLA's and flax's rule)."""
+    out = -(-size // stride)
+    total = max((out - 1) * stride + kernel - size, 0)
+    return total // 2, total - total // 2
+
+
+def patches(x: jax.Array, stride: int = 2, kernel: int = 3) -> jax.Array:
+    """(N, H, W, C) -> (N, H', W', kernel * kernel * C): every output cell's `SAME`-padded
+    kernel x kernel neighbourhood (row, then column, then channel: the order of a flax / HWIO
+    kernel reshaped to (kernel * kernel * C, features)), H' = ceil(H / stride)."""
+    _, height, width, _ = x.shape
+    out_h, out_w = -(-height // stride), -(-width // stride)
+    x = jnp.pad(x, ((0, 0), same_padding(height, stride, kernel), same_padding(width, stride, kernel), (0, 0)))
+    taps = [x[:, i:i + stride * (out_h - 1) + 1:stride, j:j + stride * (out_w - 1) + 1:stride, :]
+            for i in range(kernel) for j in range(kernel)]
+    return jnp.concatenate(taps, axis=-1)
+
+
+class StridedConv(nn.Module):
+    """A 3 x 3, stride-2, `SAME` convolution with bias: `nn.Conv(features, (3, 3), strides=(2, 2),
+    padding="SAME")`'s parameters (`kernel` (3, 3, C, features), `bias`) and initialisers.
+
+    XLA's CPU convolutions are slow for these small images and channel counts, and slower still
+    for their gradients and under `vmap` over parameters (the twin critics), so on the CPU the
+    convolution is one matrix product of `patches(x)` (N H' W', 9 C) with the reshaped kernel,
+    whose gradients are matrix products and strided pads (`CONV_IMPLEMENTATION`)."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        channels = x.shape[-1]
+        kernel = self.param("kernel", nn.initializers.lecun_normal(), (3, 3, channels, self.features))
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,))
+        implementation = CONV_IMPLEMENTATION
+        if implementation == "auto":
+            implementation = "patches" if jax.default_backend() == "cpu" else "lax"
+        if implementation == "lax":
+            y = jax.lax.conv_general_dilated(x, kernel, (2, 2), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        else:
+            y = patches(x) @ kernel.reshape(9 * channels, self.features)
+        return y + bias
+
+
 class GridEncoder(nn.Module):
     """Flat observation (..., O) -> (..., features + O - H*W*C): the image slice through the conv
     net and a dense layer, then the observation's entries before and after the image."""
@@ -59,8 +112,8 @@ class GridEncoder(nn.Module):
         stop = start + height * width * channels
         lead = obs.shape[:-1]
         x = obs[..., start:stop].reshape((-1, height, width, channels))
-        for width_out in self.config.channels:
-            x = nn.relu(nn.Conv(width_out, (3, 3), strides=(2, 2), padding="SAME")(x))
+        for i, width_out in enumerate(self.config.channels):  # named as nn.Conv was: older checkpoints load
+            x = nn.relu(StridedConv(width_out, name=f"Conv_{i}")(x))
         x = nn.relu(nn.Dense(self.config.features)(x.reshape((x.shape[0], -1))))
         return jnp.concatenate([x.reshape(lead + (self.config.features,)), obs[..., :start], obs[..., stop:]], axis=-1)
 
