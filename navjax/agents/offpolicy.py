@@ -35,6 +35,7 @@ from navjax.agents.base import (Agent, check_divisible, check_positive, episode_
 from navjax.agents.losses import make_optimizer
 from navjax.agents.policy import EncoderConfig, NetworkSpec, ObservationLayout, PolicyBundle, encoder_options, layouts_of
 from navjax.agents.replay import Transition
+from navjax.sensors import occupancy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -236,7 +237,8 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig,
             zeros = lambda *shape: jnp.zeros((cfg.num_envs, cfg.n_step, *shape))  # noqa: E731
             window = Step(obs=zeros(obs_size), action=jnp.zeros((cfg.num_envs, cfg.n_step, *stored.shape), stored.dtype),
                           reward=zeros(), terminated=zeros(), ended=zeros(), next_obs=zeros(obs_size), dropped=zeros())
-        buffer = replay.init(example, cfg.buffer_capacity, shards, prioritized=cfg.prioritized)
+        buffer = replay.init(example, cfg.buffer_capacity, shards, prioritized=cfg.prioritized,
+                             codec=occupancy.replay_codec(vec))  # None but for grid observations
         return TrainState(learner=learner.init(learner_key), buffer=buffer,
                           env_state=env_state, normalizer=norm_lib.init(obs_size),
                           exploration=learner.init_exploration(cfg.num_envs), key=key,

@@ -9,9 +9,16 @@ sum-tree (`navjax.agents.sumtree`) of priorities p_i = (|td_i| + eps)^alpha: new
 enter at the largest priority seen so far, `sample_prioritized` draws i with probability
 p_i / sum p and returns the importance weights (N P(i))^-beta / max_batch, and
 `set_priorities` writes the learner's new TD errors back.
+
+With a `codec` (`navjax.sensors.occupancy.GridCodec`, for `grid40` observations) obs and next_obs
+are stored compactly (uint8 occupancy levels and the few other entries; the fixed grid channels
+are rebuilt when sampled): 3 248 bytes per transition instead of 38 448. `add` takes and `sample`
+returns plain float observations either way, and the round trip is exact.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -42,8 +49,12 @@ class ReplayBuffer:
         return self.data.reward.shape[0] * self.data.reward.shape[1]
 
 
-def init(example: Transition, capacity: int, shards: int = 1, prioritized: bool = False) -> ReplayBuffer:
-    """An empty buffer for transitions shaped like `example` (one transition, no batch axis)."""
+def init(example: Transition, capacity: int, shards: int = 1, prioritized: bool = False,
+         codec: Any = None) -> ReplayBuffer:
+    """An empty buffer for transitions shaped like `example` (one transition, no batch axis);
+    with `codec` (a `GridCodec`) observations are stored in its compact form."""
+    if codec is not None:
+        example = example.replace(obs=codec.pack(example.obs), next_obs=codec.pack(example.next_obs))
     if capacity % shards:
         raise ValueError(f"buffer capacity {capacity} must divide by the {shards} device shards")
     per_shard = capacity // shards
@@ -65,6 +76,7 @@ def add(buffer: ReplayBuffer, batch: Transition, valid: jax.Array | None = None)
     a cond becomes a select, which copied every seed's whole buffer at every step.)"""
     shards, per_shard = buffer.data.reward.shape[:2]
     n = batch.reward.shape[0] // shards
+    batch = _pack_like(buffer.data, batch)
     index = (buffer.position + jnp.arange(n)) % per_shard
     keep = jnp.ones((), bool)
     if valid is not None:
@@ -99,7 +111,28 @@ def sample(buffer: ReplayBuffer, key: jax.Array, batch_size: int) -> Transition:
 def _gather(buffer: ReplayBuffer, index: jax.Array) -> Transition:
     """Transitions at `index` (shards, per) of each shard, flattened to one leading axis."""
     picked = jax.tree.map(lambda store: jax.vmap(lambda s, i: s[i])(store, index), buffer.data)
-    return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), picked)
+    return _unpacked(jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), picked))
+
+
+def _pack_like(data: Transition, batch: Transition) -> Transition:
+    """`batch` in the storage form of `data`: packed by the codec its observations carry, if any."""
+    codec = getattr(data.obs, "codec", None)
+    if codec is None:
+        return batch
+    return batch.replace(obs=codec.pack(batch.obs), next_obs=codec.pack(batch.next_obs))
+
+
+def _unpacked(batch: Transition) -> Transition:
+    if getattr(batch.obs, "codec", None) is None:
+        return batch
+    return batch.replace(obs=batch.obs.unpack(), next_obs=batch.next_obs.unpack())
+
+
+def bytes_per_transition(buffer: ReplayBuffer) -> int:
+    """Bytes one stored transition takes (all leaves; sum-tree priorities not counted)."""
+    leaves = jax.tree.leaves(buffer.data)
+    per = buffer.data.reward.shape[0] * buffer.data.reward.shape[1]
+    return sum(int(x.size) * x.dtype.itemsize for x in leaves) // per
 
 
 def sample_prioritized(buffer: ReplayBuffer, key: jax.Array, batch_size: int, beta: jax.Array | float

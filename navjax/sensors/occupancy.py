@@ -36,11 +36,13 @@ All functions are pure JAX on one world with static shapes (the env vmaps them).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from flax import struct
 
 from navjax.config import OccupancyConfig
 
@@ -70,7 +72,7 @@ def push(points: jax.Array, scan: jax.Array) -> jax.Array:
 
 
 def counts(points: jax.Array, origin: jax.Array, yaw: jax.Array, config: OccupancyConfig) -> jax.Array:
-    """(cells, cells) lidar returns per cell: the hits of `points` (M, R, 3) moved into the frame of
+    """(cells, cells) int32 lidar returns per cell: the hits of `points` (M, R, 3) moved into the frame of
     a lidar at `origin` (xy) facing `yaw` and scatter-added; points outside the grid are dropped."""
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     rel = points[..., :2].reshape(-1, 2) - origin[:2]
@@ -80,7 +82,16 @@ def counts(points: jax.Array, origin: jax.Array, yaw: jax.Array, config: Occupan
     j = jnp.floor((y + half) / config.resolution).astype(jnp.int32)
     inside = (i >= 0) & (i < n) & (j >= 0) & (j < n) & (points[..., 2].reshape(-1) > 0)
     index = jnp.where(inside, i * n + j, n * n)  # n * n: out of bounds, dropped
-    return jnp.zeros(n * n).at[index].add(1.0, mode="drop").reshape(n, n)
+    return jnp.zeros(n * n, jnp.int32).at[index].add(1, mode="drop").reshape(n, n)
+
+
+@functools.lru_cache(maxsize=None)
+def levels(hit_probability: float, returns: int) -> np.ndarray:
+    """(returns + 1,) float32 occupancy probability of a cell with n = 0 .. `returns` lidar returns,
+    1 - (1 - hit_probability)^n: what `grid` looks its channel 0 up in (a table lookup, not a power
+    per cell), and what `GridCodec` decodes the replay's compact grids with."""
+    n = np.arange(returns + 1, dtype=np.float64)
+    return (1.0 - (1.0 - hit_probability) ** n).astype(np.float32)
 
 
 @functools.lru_cache(maxsize=None)
@@ -95,7 +106,8 @@ def polar(config: OccupancyConfig) -> np.ndarray:
 def grid(points: jax.Array, origin: jax.Array, yaw: jax.Array, config: OccupancyConfig) -> jax.Array:
     """(cells, cells, 3) occupancy grid (module docstring) of the hit points `points` (M, R, 3)
     seen from a lidar at `origin` (xy) facing `yaw`."""
-    occupancy = 1.0 - (1.0 - config.hit_probability) ** counts(points, origin, yaw, config)
+    returns = points.shape[0] * points.shape[1]
+    occupancy = jnp.asarray(levels(config.hit_probability, returns))[counts(points, origin, yaw, config)]
     fixed = jnp.asarray(polar(config))
     if config.polar_channels == "masked":
         fixed = fixed * occupancy[..., None]
@@ -109,3 +121,92 @@ def observe(points: jax.Array, origin: jax.Array, rot: jax.Array, beams: np.ndar
     points = push(points, hit_points(origin, rot, beams, ranges, range_max))
     yaw = jnp.arctan2(rot[1, 0], rot[0, 0])
     return points, grid(points, origin, yaw, config)
+
+
+# -- compact replay storage -----------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class GridCodec:
+    """Lossless compact storage of `grid40` observations for replay buffers.
+
+    Of a grid observation's 3 cells^2 + 4 float32 entries only the occupancy channel varies, and
+    it takes one of the few values `levels` lists (1 - (1 - hit_probability)^n: 26 distinct
+    float32 values for hit_probability 0.5, where n >= 25 rounds to 1). `pack` stores each cell's
+    level index (uint8; uint16 if there are more than 256 levels) and the entries outside the grid
+    as float32; `unpack` rebuilds the observation bit for bit: the level's value, and the distance
+    and angle channels from `polar` (times the occupancy for `polar_channels="masked"`), as `grid`
+    computes them. A value that is no level (an observation `grid` did not build) would be
+    rounded up to the next level."""
+
+    config: OccupancyConfig
+    returns: int
+    """Lidar returns the grid counts at most (scans x rays): the length of the level table - 1."""
+    start: int
+    """Where the grid starts in the observation vector."""
+    size: int
+    """Length of the observation vector."""
+
+    @property
+    def values(self) -> np.ndarray:
+        """The distinct occupancy values, increasing (the table up to its first saturated entry)."""
+        table = levels(self.config.hit_probability, self.returns)
+        return table[:int(np.argmax(table == table[-1])) + 1]
+
+    @property
+    def dtype(self):
+        return jnp.uint8 if len(self.values) <= 256 else jnp.uint16
+
+    @property
+    def stop(self) -> int:
+        return self.start + 3 * self.config.cells ** 2
+
+    def bytes_per_observation(self) -> int:
+        return self.config.cells ** 2 * np.dtype(self.dtype).itemsize + 4 * (self.size - self.stop + self.start)
+
+    def pack(self, obs: jax.Array) -> "PackedGrid":
+        """(..., size) float observations -> their compact form."""
+        cells = self.config.cells
+        occupancy = obs[..., self.start:self.stop].reshape(obs.shape[:-1] + (cells * cells, 3))[..., 0]
+        level = jnp.searchsorted(jnp.asarray(self.values), occupancy).astype(self.dtype)
+        rest = jnp.concatenate([obs[..., :self.start], obs[..., self.stop:]], axis=-1)
+        return PackedGrid(level=level, rest=rest, codec=self)
+
+    def unpack(self, packed: "PackedGrid") -> jax.Array:
+        """The float observations (..., size) `pack` was given."""
+        cells = self.config.cells
+        occupancy = jnp.asarray(self.values)[packed.level.astype(jnp.int32)]  # (..., cells^2)
+        fixed = jnp.asarray(polar(self.config)).reshape(cells * cells, 2)
+        if self.config.polar_channels == "masked":
+            fixed = fixed * occupancy[..., None]
+        fixed = jnp.broadcast_to(fixed, occupancy.shape + (2,))
+        image = jnp.concatenate([occupancy[..., None], fixed], axis=-1).reshape(occupancy.shape[:-1] + (-1,))
+        rest = packed.rest
+        return jnp.concatenate([rest[..., :self.start], image, rest[..., self.start:]], axis=-1)
+
+
+@struct.dataclass
+class PackedGrid:
+    """`GridCodec.pack`'s output: a pytree of the level indices (..., cells^2) and the other
+    entries (..., size - 3 cells^2); the codec that unpacks it rides along as static data."""
+
+    level: jax.Array
+    rest: jax.Array
+    codec: GridCodec = struct.field(pytree_node=False)
+
+    def unpack(self) -> jax.Array:
+        return self.codec.unpack(self)
+
+
+def replay_codec(env) -> GridCodec | None:
+    """The `GridCodec` of an env whose observation is the `grid40` occupancy grid (a NavEnv or a
+    batched env around one), else None (replay stores observations as they are)."""
+    inner = getattr(env, "env", env)
+    config = getattr(inner, "config", None)
+    if getattr(config, "observation_kind", "lidar") != "grid40":
+        return None
+    size = int(env.observation_size)
+    if getattr(config, "observation_size", None) != size:
+        return None
+    return GridCodec(config=config.occupancy, returns=config.occupancy.scans * config.lidar.num_rays, start=0,
+                     size=size)
