@@ -33,6 +33,20 @@ the median of `--repeats` timed chunks of `--iterations` iterations (PPO: iterat
 `unroll_length` steps) after one warm-up chunk; compile is excluded and reported.
 
     python benchmarks/train_throughput.py --seeds 1 4 8 [--learners td3 ddpg sac ppo] [--json PATH]
+
+`--cnn` measures one gradient update of each off-policy learner (`--cnn-algos`, TD3 DDPG SAC DQN)
+with `--encoder cnn` on the `grid40` observation (4804 entries), batch `--batch-size`, its own
+default config otherwise: `learner.update` compiled twice in one process, with the encoder's
+convolutions as XLA convolutions (`networks.CONV_IMPLEMENTATION="lax"`, what navjax ran before)
+and as patches @ kernel (`"patches"`, the CPU default now), timed alternately (`--repeats` calls
+of two updates each, so TD3's delayed actor step is averaged; the median per update), with the
+256 x 256 matmul reference timed between them to show the machine's speed during the run. With
+`--torch PYTHON` (an interpreter with torch, e.g. /work/venv-bench/bin/python) the same TD3
+update in PyTorch runs right after (`benchmarks/torch_cnn_update.py`). It also prints the replay
+bytes per transition of the grid observation, stored as float32 and compactly (`GridCodec`).
+
+    python benchmarks/train_throughput.py --cnn [--encoder-channels 8 16 16] [--encoder-features 64]
+        [--batch-size 256] [--repeats 7] [--torch /work/venv-bench/bin/python] [--json PATH]
 """
 
 from __future__ import annotations
@@ -72,6 +86,14 @@ def _parser() -> argparse.ArgumentParser:
                         help="seed counts K: measure each learner's K-seed program instead of the table above")
     parser.add_argument("--learners", nargs="+", default=["td3", "ddpg", "sac", "ppo"],
                         choices=["td3", "ddpg", "sac", "ppo"], help="learners of the --seeds measurement")
+    parser.add_argument("--cnn", action="store_true", help="measure one CNN update per learner on grid40 instead")
+    parser.add_argument("--cnn-algos", nargs="+", default=["td3", "ddpg", "sac", "dqn"],
+                        choices=["td3", "ddpg", "sac", "dqn"])
+    parser.add_argument("--encoder-channels", nargs="+", type=int, default=[8, 16, 16])
+    parser.add_argument("--encoder-features", type=int, default=64)
+    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--implementations", nargs="+", default=["lax", "patches"], choices=["lax", "patches"])
+    parser.add_argument("--torch", default="", help="python with torch for the PyTorch TD3 baseline (--cnn)")
     parser.add_argument("--compile-cache", default="", help=argparse.SUPPRESS)
     parser.add_argument("--no-xla-flops", dest="xla_flops", action="store_false", help=argparse.SUPPRESS)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -358,8 +380,153 @@ def measure_seeds(args) -> dict:
             "repeats": args.repeats, "seeds": rows}
 
 
+# -- one CNN update (--cnn) ---------------------------------------------------------------------------
+
+
+def cnn_learner(algo: str, args):
+    """(learner, a batch of random grid40 transitions) of `algo` with the CNN encoder."""
+    import jax
+    import jax.numpy as jnp
+
+    import navjax
+    from navjax.agents import ddpg, dqn, sac, td3
+    from navjax.agents.policy import layouts_of
+    from navjax.agents.replay import Transition
+
+    vec = navjax.make_vec_env(args.scenario, num_envs=2, observation_kind="grid40")
+    layout, _ = layouts_of(vec)
+    obs_size, action_size = vec.observation_size, vec.action_size
+    configs = {"td3": td3.TD3Config, "ddpg": ddpg.DDPGConfig, "sac": sac.SACConfig, "dqn": dqn.DQNConfig}
+    config = dataclasses.replace(configs[algo](), encoder="cnn", encoder_channels=tuple(args.encoder_channels),
+                                 encoder_features=args.encoder_features, batch_size=args.batch_size)
+    b = args.batch_size
+    if algo == "dqn":
+        learner = dqn.make_learner(config, obs_size, action_size, dqn.discrete_actions_of(vec), observation=layout)
+        action = jnp.zeros(b, jnp.int32)
+    else:
+        make = {"td3": td3, "ddpg": ddpg, "sac": sac}[algo].make_learner
+        learner = make(config, obs_size, action_size, observation=layout)
+        action = jnp.zeros((b, action_size))
+    key = jax.random.PRNGKey(0)
+    batch = Transition(obs=jax.random.uniform(key, (b, obs_size)), action=action, reward=jnp.zeros(b),
+                       discount=jnp.ones(b), next_obs=jax.random.uniform(jax.random.PRNGKey(1), (b, obs_size)))
+    return learner, batch, vec
+
+
+def replay_bytes(vec) -> dict:
+    import jax.numpy as jnp
+
+    from navjax.agents import replay
+    from navjax.sensors import occupancy
+
+    o, a = vec.observation_size, vec.action_size
+    example = replay.Transition(obs=jnp.zeros(o), action=jnp.zeros(a), reward=jnp.zeros(()), discount=jnp.zeros(()),
+                                next_obs=jnp.zeros(o))
+    return {"float32": replay.bytes_per_transition(replay.init(example, 8)),
+            "compact": replay.bytes_per_transition(replay.init(example, 8, codec=occupancy.replay_codec(vec)))}
+
+
+def measure_cnn(args) -> dict:
+    import jax
+    import jax.numpy as jnp
+
+    from navjax.agents import networks
+
+    reference = MatmulReference(256, args.matmul_steps, False)
+    rows, rates = [], []
+    for algo in args.cnn_algos:
+        learner, batch, vec = cnn_learner(algo, args)
+        state = jax.jit(learner.init)(jax.random.PRNGKey(2))
+        weights, key = jnp.ones(args.batch_size), jax.random.PRNGKey(3)
+        compiled = {}
+        for impl in args.implementations:
+            networks.CONV_IMPLEMENTATION = impl  # read while tracing; a fresh function per implementation
+            tick = time.perf_counter()
+            compiled[impl] = jax.jit(lambda *a: learner.update(*a)).lower(state, batch, key, weights).compile()
+            compile_s = time.perf_counter() - tick
+            cost = compiled[impl].cost_analysis()
+            cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+            rows.append({"algo": algo, "conv": impl, "compile_s": round(compile_s, 1),
+                         "xla_flops_per_update": float(cost["flops"]) if cost and "flops" in cost else None,
+                         "times": []})
+        networks.CONV_IMPLEMENTATION = "auto"
+
+        def two_updates(impl):
+            def run(s):
+                s, metrics, _ = compiled[impl](s, batch, key, weights)
+                s, metrics, _ = compiled[impl](s, batch, key, weights)
+                return s, metrics
+            return run
+
+        mine = rows[-len(args.implementations):]
+        for row in mine:  # warm-up
+            jax.block_until_ready(two_updates(row["conv"])(state))
+        for _ in range(args.repeats):
+            for row in mine:
+                _, times, _ = _time_calls(two_updates(row["conv"]), state, 1)
+                row["times"].append(times[0] / 2)
+            rates.append(reference.measure(1)["flops_per_s"])
+        for row in mine:
+            row["ms_per_update"] = 1e3 * statistics.median(row["times"])
+            row["ms_per_update_min"] = 1e3 * min(row["times"])
+            print(f"  {algo:<5} {row['conv']:<8} {row['ms_per_update']:>9.1f} ms/update (min "
+                  f"{row['ms_per_update_min']:.1f}, compile {row['compile_s']:.0f} s)", file=sys.stderr, flush=True)
+    torch_row = None
+    if args.torch:
+        cmd = [args.torch, str(Path(__file__).with_name("torch_cnn_update.py")), "--channels",
+               *map(str, args.encoder_channels), "--features", str(args.encoder_features), "--batch-size",
+               str(args.batch_size), "--repeats", str(args.repeats)]
+        result = subprocess.run(cmd, capture_output=True, text=True)
+        if result.returncode == 0:
+            torch_row = json.loads(result.stdout.strip().splitlines()[-1])
+        else:
+            print(f"  the PyTorch baseline failed: {result.stderr.strip().splitlines()[-1:]}", file=sys.stderr)
+    return {"channels": list(args.encoder_channels), "features": args.encoder_features,
+            "batch_size": args.batch_size, "repeats": args.repeats, "updates": rows, "torch_td3": torch_row,
+            "matmul_flops_per_s_median": statistics.median(rates), "matmul_flops_per_s": rates,
+            "replay_bytes_per_transition": replay_bytes(vec)}
+
+
+def print_cnn(result: dict) -> None:
+    print(f"\none update, batch {result['batch_size']}, grid40 + CNN (channels {result['channels']}, features "
+          f"{result['features']}); median of {result['repeats']} (min); matmul reference "
+          f"{result['matmul_flops_per_s_median'] / 1e9:.1f} GFLOP/s in JAX during the run")
+    print(f"{'algo':<6}{'convolutions':<26}{'ms/update':>11}{'min':>9}{'XLA GFLOP':>11}{'speed-up':>10}")
+    by = {(r["algo"], r["conv"]): r for r in result["updates"]}
+    names = {"lax": "XLA conv (before)", "patches": "patches @ kernel (now)"}
+    for r in result["updates"]:
+        before = by.get((r["algo"], "lax"))
+        speedup = f"{before['ms_per_update'] / r['ms_per_update']:>9.1f}x" if before else f"{'':>10}"
+        flops = f"{r['xla_flops_per_update'] / 1e9:>11.2f}" if r["xla_flops_per_update"] else f"{'n/a':>11}"
+        print(f"{r['algo']:<6}{names[r['conv']]:<26}{r['ms_per_update']:>11.1f}{r['ms_per_update_min']:>9.1f}"
+              f"{flops}{speedup}")
+    t = result["torch_td3"]
+    if t:
+        print(f"{'td3':<6}{'PyTorch ' + t['torch'] + ' (CPU)':<26}{t['ms_per_update']:>11.1f}"
+              f"{t['ms_per_update_min']:>9.1f}{'':>11}{'':>10}   ({t['threads']} threads, matmul "
+              f"{t['matmul_flops_per_s'] / 1e9:.1f} GFLOP/s)")
+    b = result["replay_bytes_per_transition"]
+    print(f"replay bytes per transition (grid40): float32 {b['float32']:,}, compact {b['compact']:,} "
+          f"({b['float32'] / b['compact']:.1f}x less)")
+
+
 def main() -> None:
     args = _parser().parse_args()
+    if args.cnn:
+        import jax
+        import platform
+
+        tick = time.perf_counter()
+        result = measure_cnn(args)
+        result.update(scenario=args.scenario, cpu_count=os.cpu_count(), machine=platform.processor() or platform.machine(),
+                      jax=jax.__version__, seconds=round(time.perf_counter() - tick, 1),
+                      load_average=list(os.getloadavg()))
+        print_cnn(result)
+        print(f"load average at the end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+        if args.json:
+            Path(args.json).write_text(json.dumps(result, indent=2))
+            print(f"wrote {args.json}")
+        return
     if args.seeds:
         result = measure_seeds(args)
         if args.json:
