@@ -61,17 +61,25 @@ def test_cnn_encoder_matches_an_explicit_convolution(monkeypatch, implementation
     np.testing.assert_allclose(out, expected, rtol=1e-5, atol=1e-5)
 
 
-def test_strided_conv_has_nn_conv_parameters_and_gradients():
+@pytest.mark.parametrize("channels_first", [True, False])
+def test_strided_conv_has_nn_conv_parameters_and_gradients(channels_first):
     """Same names, shapes and initial values as the `nn.Conv` it replaced (older checkpoints load),
-    and gradients that agree with XLA's convolution."""
-    x = jax.random.normal(jax.random.PRNGKey(2), (4, 12, 12, 3))
+    and outputs and gradients that agree with it, channels-first (patches) or not (XLA's conv)."""
+    x = jax.random.normal(jax.random.PRNGKey(2), (4, 12, 11, 3))
     ours, theirs = StridedConv(8), nn.Conv(8, (3, 3), strides=(2, 2), padding="SAME")
     params = ours.init(jax.random.PRNGKey(3), x)
     reference = theirs.init(jax.random.PRNGKey(3), x)
     jax.tree.map(np.testing.assert_array_equal, params, reference)
-    loss = lambda module: lambda p, x: jnp.sum(jnp.sin(module.apply(p, x)))  # noqa: E731
-    ours_grad = jax.grad(loss(ours), argnums=(0, 1))(params, x)
-    theirs_grad = jax.grad(loss(theirs), argnums=(0, 1))(params, x)
+
+    def ours_apply(p, x):
+        if not channels_first:
+            return ours.apply(p, x)
+        return ours.apply(p, x.transpose(3, 0, 1, 2), True).transpose(1, 2, 3, 0)
+
+    np.testing.assert_allclose(ours_apply(params, x), theirs.apply(params, x), rtol=1e-5, atol=1e-5)
+    loss = lambda apply: lambda p, x: jnp.sum(jnp.sin(apply(p, x)))  # noqa: E731
+    ours_grad = jax.grad(loss(ours_apply), argnums=(0, 1))(params, x)
+    theirs_grad = jax.grad(loss(theirs.apply), argnums=(0, 1))(params, x)
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4), ours_grad, theirs_grad)
 
 

@@ -49,10 +49,16 @@ class CNNEncoder:
 
 CONV_IMPLEMENTATION = "auto"
 """How `StridedConv` computes its convolution: `patches` (the 3 x 3 neighbourhoods gathered by
-strided slices, then one matrix product), `lax` (`jax.lax.conv_general_dilated`), or `auto`:
-`patches` on the CPU, `lax` elsewhere (cuDNN and TPU convolutions are fast). Both compute the same
-function of the same parameters; this is read when a network is traced (benchmarks and tests
-set it to compare the two)."""
+strided slices, then one matrix product, channels-first), `lax` (`jax.lax.conv_general_dilated`,
+channels-last), or `auto`: `patches` on the CPU, `lax` elsewhere (cuDNN and TPU convolutions are
+fast). Both compute the same function of the same parameters. It is read when a network is traced
+(benchmarks and tests set it to compare the two; a jitted function traced before keeps its own)."""
+
+
+def conv_implementation() -> str:
+    if CONV_IMPLEMENTATION == "auto":
+        return "patches" if jax.default_backend() == "cpu" else "lax"
+    return CONV_IMPLEMENTATION
 
 
 def same_padding(size: int, stride: int = 2, kernel: int = 3) -> tuple[int, int]:
@@ -63,40 +69,41 @@ def same_padding(size: int, stride: int = 2, kernel: int = 3) -> tuple[int, int]
 
 
 def patches(x: jax.Array, stride: int = 2, kernel: int = 3) -> jax.Array:
-    """(N, H, W, C) -> (N, H', W', kernel * kernel * C): every output cell's `SAME`-padded
-    kernel x kernel neighbourhood (row, then column, then channel: the order of a flax / HWIO
-    kernel reshaped to (kernel * kernel * C, features)), H' = ceil(H / stride)."""
-    _, height, width, _ = x.shape
+    """Channels-first images (C, N, H, W) -> (kernel^2 C, N H' W'): column m holds output cell m's
+    `SAME`-padded kernel x kernel neighbourhood, rows ordered (row, column, channel) as a flax / HWIO
+    kernel reshaped to (kernel^2 C, features); H' = ceil(H / stride)."""
+    channels, n, height, width = x.shape
     out_h, out_w = -(-height // stride), -(-width // stride)
-    x = jnp.pad(x, ((0, 0), same_padding(height, stride, kernel), same_padding(width, stride, kernel), (0, 0)))
-    taps = [x[:, i:i + stride * (out_h - 1) + 1:stride, j:j + stride * (out_w - 1) + 1:stride, :]
+    x = jnp.pad(x, ((0, 0), (0, 0), same_padding(height, stride, kernel), same_padding(width, stride, kernel)))
+    taps = [x[:, :, i:i + stride * (out_h - 1) + 1:stride, j:j + stride * (out_w - 1) + 1:stride]
             for i in range(kernel) for j in range(kernel)]
-    return jnp.concatenate(taps, axis=-1)
+    return jnp.stack(taps).reshape(kernel * kernel * channels, n * out_h * out_w)
 
 
 class StridedConv(nn.Module):
     """A 3 x 3, stride-2, `SAME` convolution with bias: `nn.Conv(features, (3, 3), strides=(2, 2),
     padding="SAME")`'s parameters (`kernel` (3, 3, C, features), `bias`) and initialisers.
 
-    XLA's CPU convolutions are slow for these small images and channel counts, and slower still
-    for their gradients and under `vmap` over parameters (the twin critics), so on the CPU the
-    convolution is one matrix product of `patches(x)` (N H' W', 9 C) with the reshaped kernel,
-    whose gradients are matrix products and strided pads (`CONV_IMPLEMENTATION`)."""
+    XLA's CPU convolutions are slow for these small images and channel counts, slower still for
+    their gradients, and far slower under `vmap` over parameters (the twin critics: grouped
+    convolutions). With `channels_first` (images (C, N, H, W), what `GridEncoder` passes on the
+    CPU) the convolution is instead the matrix product kernel^T (features, 9 C) @ `patches(x)`
+    (9 C, N H' W'), whose long axis is the contiguous one in it and in both of its gradients'
+    products (kernel: g @ patches^T; input: kernel @ g, then strided pads). Otherwise x is
+    (N, H, W, C) and `lax.conv_general_dilated` runs."""
 
     features: int
 
     @nn.compact
-    def __call__(self, x: jax.Array) -> jax.Array:
-        channels = x.shape[-1]
+    def __call__(self, x: jax.Array, channels_first: bool = False) -> jax.Array:
+        channels = x.shape[0] if channels_first else x.shape[-1]
         kernel = self.param("kernel", nn.initializers.lecun_normal(), (3, 3, channels, self.features))
         bias = self.param("bias", nn.initializers.zeros_init(), (self.features,))
-        implementation = CONV_IMPLEMENTATION
-        if implementation == "auto":
-            implementation = "patches" if jax.default_backend() == "cpu" else "lax"
-        if implementation == "lax":
-            y = jax.lax.conv_general_dilated(x, kernel, (2, 2), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"))
-        else:
-            y = patches(x) @ kernel.reshape(9 * channels, self.features)
+        if channels_first:
+            _, n, height, width = x.shape
+            y = kernel.reshape(9 * channels, self.features).T @ patches(x) + bias[:, None]
+            return y.reshape(self.features, n, -(-height // 2), -(-width // 2))
+        y = jax.lax.conv_general_dilated(x, kernel, (2, 2), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"))
         return y + bias
 
 
@@ -112,8 +119,13 @@ class GridEncoder(nn.Module):
         stop = start + height * width * channels
         lead = obs.shape[:-1]
         x = obs[..., start:stop].reshape((-1, height, width, channels))
+        channels_first = conv_implementation() == "patches"
+        if channels_first:
+            x = x.transpose(3, 0, 1, 2)
         for i, width_out in enumerate(self.config.channels):  # named as nn.Conv was: older checkpoints load
-            x = nn.relu(StridedConv(width_out, name=f"Conv_{i}")(x))
+            x = nn.relu(StridedConv(width_out, name=f"Conv_{i}")(x, channels_first))
+        if channels_first:
+            x = x.transpose(1, 2, 3, 0)  # back to (N, H, W, C): the dense layer reads the HWC flattening
         x = nn.relu(nn.Dense(self.config.features)(x.reshape((x.shape[0], -1))))
         return jnp.concatenate([x.reshape(lead + (self.config.features,)), obs[..., :start], obs[..., stop:]], axis=-1)
 
