@@ -38,7 +38,8 @@ the median of `--repeats` timed chunks of `--iterations` iterations (PPO: iterat
 with `--encoder cnn` on the `grid40` observation (4804 entries), batch `--batch-size`, its own
 default config otherwise: `learner.update` compiled twice in one process, with the encoder's
 convolutions as XLA convolutions (`networks.CONV_IMPLEMENTATION="lax"`, what navjax ran before)
-and as patches @ kernel (`"patches"`, the CPU default now), timed alternately (`--repeats` calls
+and as it runs now (`"auto"`, which on the CPU is `"patches"`: channels-first patches @ kernel),
+timed alternately (`--repeats` calls
 of two updates each, so TD3's delayed actor step is averaged; the median per update), with the
 256 x 256 matmul reference timed between them to show the machine's speed during the run. With
 `--torch PYTHON` (an interpreter with torch, e.g. /work/venv-bench/bin/python) the same TD3
@@ -92,7 +93,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--encoder-channels", nargs="+", type=int, default=[8, 16, 16])
     parser.add_argument("--encoder-features", type=int, default=64)
     parser.add_argument("--batch-size", type=int, default=256)
-    parser.add_argument("--implementations", nargs="+", default=["lax", "patches"], choices=["lax", "patches"])
+    parser.add_argument("--implementations", nargs="+", default=["lax", "auto"], choices=["lax", "patches", "auto"],
+                        help="networks.CONV_IMPLEMENTATION values to compare (--cnn)")
     parser.add_argument("--torch", default="", help="python with torch for the PyTorch TD3 baseline (--cnn)")
     parser.add_argument("--compile-cache", default="", help=argparse.SUPPRESS)
     parser.add_argument("--no-xla-flops", dest="xla_flops", action="store_false", help=argparse.SUPPRESS)
@@ -493,7 +495,7 @@ def print_cnn(result: dict) -> None:
           f"{result['matmul_flops_per_s_median'] / 1e9:.1f} GFLOP/s in JAX during the run")
     print(f"{'algo':<6}{'convolutions':<26}{'ms/update':>11}{'min':>9}{'XLA GFLOP':>11}{'speed-up':>10}")
     by = {(r["algo"], r["conv"]): r for r in result["updates"]}
-    names = {"lax": "XLA conv (before)", "patches": "patches @ kernel (now)"}
+    names = {"lax": "XLA conv (before)", "patches": "patches @ kernel (now)", "auto": "auto (now)"}
     for r in result["updates"]:
         before = by.get((r["algo"], "lax"))
         speedup = f"{before['ms_per_update'] / r['ms_per_update']:>9.1f}x" if before else f"{'':>10}"

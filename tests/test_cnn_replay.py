@@ -45,7 +45,7 @@ def reference_encoder(params: dict, obs: np.ndarray, config: CNNEncoder) -> np.n
     return np.concatenate([features, obs[:, :start], obs[:, start + config.grid[1] * config.grid[2] * 3:]], axis=-1)
 
 
-@pytest.mark.parametrize("implementation", ["patches", "lax"])
+@pytest.mark.parametrize("implementation", ["patches", "lax", "auto"])
 def test_cnn_encoder_matches_an_explicit_convolution(monkeypatch, implementation):
     # An odd-sized image (padding (1, 1)) after the lead entries, then (0, 1) paddings.
     config = CNNEncoder(grid=(2, 9, 10, 3), channels=(4, 5), features=6)
