@@ -98,11 +98,11 @@ def learner_flops_per_update(config, obs_size: int, action_size: int) -> dict[st
     return {"target": target, "critics": critics, "actor": actor_step, "total": target + critics + actor_step}
 
 
-def xla_update_flops(learner, state, batch, key) -> float | None:
+def xla_update_flops(update, state, batch, key) -> float | None:
     import jax
 
     try:
-        cost = jax.jit(learner.update).lower(state, batch, key).compile().cost_analysis()
+        cost = jax.jit(update).lower(state, batch, key).compile().cost_analysis()
         cost = cost[0] if isinstance(cost, (list, tuple)) else cost
         return float(cost["flops"]) if cost and "flops" in cost else None
     except Exception:  # noqa: BLE001 - cost analysis is optional and backend-dependent
@@ -197,11 +197,11 @@ def xla_flops_of(algo: str, obs: int, act: int) -> float | None:
     from navjax.agents.replay import Transition
 
     config = _config(algo, 1, 1)
-    learner = td3.make_learner(config, obs, act)
     b = config.batch_size
     batch = Transition(obs=jnp.zeros((b, obs)), action=jnp.zeros((b, act)), reward=jnp.zeros(b),
                        discount=jnp.ones(b), next_obs=jnp.zeros((b, obs)))
-    return xla_update_flops(learner, jax.jit(learner.init)(jax.random.PRNGKey(0)), batch, jax.random.PRNGKey(1))
+    state = jax.jit(lambda key: td3.init(key, config, obs, act))(jax.random.PRNGKey(0))
+    return xla_update_flops(td3.update, state, batch, jax.random.PRNGKey(1))
 
 
 def time_config(prepared: dict, args) -> dict:

@@ -61,6 +61,14 @@ class VecEnv(Env):
         self._reset = jax.vmap(env.reset)
         self._step = jax.vmap(env.step)
 
+    # Equal batches of equal envs are one env: a learner's state holds its env as static jit data.
+    def __eq__(self, other):
+        return type(other) is type(self) and (other.env, other.num_envs, other.reset_slots) == (
+            self.env, self.num_envs, self.reset_slots)
+
+    def __hash__(self):
+        return hash((type(self), self.env, self.num_envs, self.reset_slots))
+
     @property
     def observation_size(self) -> int:
         return self.env.observation_size
@@ -158,6 +166,13 @@ class BraxVecEnv(Env):
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r}; must be a positive integer")
         self.env, self.num_envs, self.episode_length = env, num_envs, episode_length
+
+    def __eq__(self, other):
+        return type(other) is type(self) and (other.env, other.num_envs, other.episode_length) == (
+            self.env, self.num_envs, self.episode_length)
+
+    def __hash__(self):
+        return hash((type(self), self.env, self.num_envs, self.episode_length))
 
     observation_size = property(lambda self: self.env.observation_size)
     action_size = property(lambda self: self.env.action_size)

@@ -48,6 +48,16 @@ def most_optimizations_disabled(disabled: bool = True):
 _NO_OPT = "JAX_DISABLE_MOST_OPTIMIZATIONS"
 
 
+def trainer(learner):
+    """`train(env, config, **options)` for a learner module: `navjax.training.train` of its `make_agent(env, config)`."""
+    from navjax.training import train
+
+    def run(env, config, **options) -> dict:
+        return train(learner.make_agent(env, config), **options)
+
+    return run
+
+
 def metrics_rows(run_dir: Path) -> list[dict]:
     with (run_dir / "metrics.csv").open() as f:
         return list(csv.DictReader(f))

@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from learner_checks import check_beats_random
+from learner_checks import check_beats_random, trainer
 
 import navjax
 from navjax import checkpoint as ckpt
@@ -33,19 +33,18 @@ def test_double_dqn_target_equals_hand_computed_values():
 def test_the_loss_regresses_on_the_double_dqn_target_of_the_stored_action():
     config = dataclasses.replace(SMALL, critic_hidden=(8,), gamma=0.5, critic_loss="mse", n_step=1)
     actions = np.eye(3, 2, dtype=np.float32)
-    learner = dqn.make_learner(config, 4, 2, actions)
-    state = jax.jit(learner.init)(jax.random.PRNGKey(0))
+    state = jax.jit(lambda key: dqn.init(key, config, 4, 2, actions))(jax.random.PRNGKey(0))
     state = state.replace(target_q=jax.tree.map(lambda x: x * 2.0 + 0.1, state.target_q))
     k = jax.random.split(jax.random.PRNGKey(1), 2)
     batch = Transition(obs=jax.random.normal(k[0], (5, 4)), action=jnp.array([0, 1, 2, 1, 0]),
                        reward=jnp.arange(5.0), discount=jnp.array([1.0, 1, 0, 1, 1]),
                        next_obs=jax.random.normal(k[1], (5, 4)))
-    net = dqn.build_module(learner.network)
+    net = dqn.build_module(state.network)
     q_next, q_next_target = net.apply(state.q, batch.next_obs), net.apply(state.target_q, batch.next_obs)
     best = np.argmax(np.asarray(q_next), axis=1)
     target = np.asarray(batch.reward) + 0.5 * np.asarray(batch.discount) * np.asarray(q_next_target)[np.arange(5), best]
     q = np.asarray(net.apply(state.q, batch.obs))[np.arange(5), np.asarray(batch.action)]
-    _, metrics, td = jax.jit(learner.update)(state, batch, jax.random.PRNGKey(2), jnp.ones(5))
+    _, metrics, td = jax.jit(dqn.update)(state, batch, jax.random.PRNGKey(2), jnp.ones(5))
     np.testing.assert_allclose(td, target - q, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(metrics["q_loss"], np.mean(0.5 * (target - q) ** 2), rtol=1e-5)
 
@@ -54,21 +53,23 @@ def test_a_pessimistic_q_table_takes_plain_sgd_steps_of_half_the_td_error():
     # The grid DQN's setting: a 4-cell table from -1 / (1 - gamma), SGD at lr = 0.5 x batch.
     config = dataclasses.replace(SMALL, critic_hidden=(), cells=4, initial_q=-10.0, gamma=0.9, critic_loss="mse",
                                  optimizer="sgd", critic_lr=0.5 * 2, n_step=1, tau=1.0)
-    learner = dqn.make_learner(config, 1, 2, np.eye(2, dtype=np.float32))
-    state = learner.init(jax.random.PRNGKey(0))
-    net = dqn.build_module(learner.network)
+    state = dqn.init(jax.random.PRNGKey(0), config, 1, 2, np.eye(2, dtype=np.float32))
+    net = dqn.build_module(state.network)
     table = lambda params: np.asarray(net.apply(params, jnp.arange(4.0)[:, None]))
     np.testing.assert_array_equal(table(state.q), np.full((4, 2), -10.0))
     # cell 1, action 0 reaches the goal (terminal, -1); cell 2, action 1 steps to cell 3 (-1 + 0.9 * -10)
     batch = Transition(obs=jnp.array([[1.0], [2.0]]), action=jnp.array([0, 1]), reward=jnp.array([-1.0, -1.0]),
                        discount=jnp.array([0.0, 1.0]), next_obs=jnp.array([[0.0], [3.0]]))
-    state, _, _ = learner.update(state, batch, jax.random.PRNGKey(1), jnp.ones(2))
+    state, _, _ = dqn.update(state, batch, jax.random.PRNGKey(1), jnp.ones(2))
     expected = np.full((4, 2), -10.0)
     expected[1, 0] = -10.0 + 0.5 * (-1.0 + 10.0)
     expected[2, 1] = -10.0 + 0.5 * (-1.0 + 0.9 * -10.0 + 10.0)
     np.testing.assert_allclose(table(state.q), expected, rtol=1e-6)
     with pytest.raises(ValueError, match="optimizer='rmsprop'; allowed: 'adam', 'adamw', 'sgd'"):
-        dqn.make_learner(dataclasses.replace(config, optimizer="rmsprop"), 1, 2, np.eye(2, dtype=np.float32))
+        dqn.init(jax.random.PRNGKey(0), dataclasses.replace(config, optimizer="rmsprop"), 1, 2,
+                 np.eye(2, dtype=np.float32))
+    with pytest.raises(ValueError, match="optimizer='rmsprop'; allowed: 'adam', 'adamw', 'sgd'"):
+        dqn.make_agent(navjax.make_env("empty"), dataclasses.replace(SMALL, optimizer="rmsprop"))
 
 
 def test_epsilon_falls_linearly_to_its_final_value():
@@ -127,13 +128,13 @@ def test_short_training_with_prioritized_replay_and_a_dueling_head_beats_random_
     config = dataclasses.replace(dqn.DQNConfig(), num_envs=64, total_steps=64 * 1200, warmup_steps=3200,
                                  chunk_iterations=600, critic_hidden=(64, 64), buffer_capacity=65536,
                                  prioritized=True, dueling=True)
-    check_beats_random(dqn.train, config, margin=0.4)
+    check_beats_random(trainer(dqn), config, margin=0.4)
 
 
 def test_prioritized_replay_serves_td3_too():
     # TD3's update takes the importance weights and returns the TD errors that become priorities.
-    learner = td3.make_learner(dataclasses.replace(td3.TD3Config(), actor_hidden=(8,), critic_hidden=(8,)), 3, 2)
-    state = jax.jit(learner.init)(jax.random.PRNGKey(0))
+    config = dataclasses.replace(td3.TD3Config(), actor_hidden=(8,), critic_hidden=(8,))
+    state = jax.jit(lambda key: td3.init(key, config, 3, 2))(jax.random.PRNGKey(0))
     k = jax.random.split(jax.random.PRNGKey(1), 3)
     example = Transition(obs=jnp.zeros(3), action=jnp.zeros(2), reward=jnp.zeros(()), discount=jnp.zeros(()),
                          next_obs=jnp.zeros(3))
@@ -144,7 +145,7 @@ def test_prioritized_replay_serves_td3_too():
     buffer = jax.jit(lambda: replay.add(replay.init(example, 16, prioritized=True), data))()
     buffer = jax.jit(lambda b: replay.set_priorities(b, jnp.arange(16)[None], jnp.arange(16.0), alpha=1.0))(buffer)
     batch, index, weights = jax.jit(lambda b: replay.sample_prioritized(b, jax.random.PRNGKey(2), 8, beta=0.4))(buffer)
-    update = jax.jit(learner.update)
+    update = jax.jit(td3.update)
     _, metrics, td = update(state, batch, jax.random.PRNGKey(3), weights)
     _, plain, _ = update(state, batch, jax.random.PRNGKey(3), jnp.ones(8))
     assert td.shape == (8,) and np.all(np.isfinite(td))
@@ -162,7 +163,7 @@ def test_bad_epsilon_range_is_refused_with_one_line():
 
 def test_checkpointed_policy_plays_only_the_drlnav_actions(tmp_path):
     env = navjax.make_env("empty")
-    dqn.train(env, SMALL, seed=0, run_dir=tmp_path / "run", eval_episodes=0, validation_episodes=0, progress=False)
+    trainer(dqn)(env, SMALL, seed=0, run_dir=tmp_path / "run", eval_episodes=0, validation_episodes=0, progress=False)
     _, meta = ckpt.read_meta(tmp_path / "run")
     assert meta["algorithm"] == "dqn" and meta["network"]["kind"] == "discrete_q_mlp"
     actions = np.asarray(load_policy(tmp_path / "run")(jax.random.normal(jax.random.PRNGKey(0), (64, 44))))

@@ -305,9 +305,8 @@ def run_dir(tmp_path_factory):
 
     env = navjax.make_env("empty")
     config = td3.TD3Config(actor_hidden=(8,), critic_hidden=(8,), normalize_obs=False)
-    learner = td3.make_learner(config, 44, 2)
-    state = learner.init(jax.random.PRNGKey(0))
-    bundle = template(learner.network, *layouts_of(env)).replace(params=learner.policy_params(state))
+    state = td3.init(jax.random.PRNGKey(0), config, 44, 2)
+    bundle = template(state.network, *layouts_of(env)).replace(params=state.actor)
     path = tmp_path_factory.mktemp("evalrun")
     meta = {"algorithm": "td3", **bundle.meta(), "observation_size": 44, "action_size": 2, "seeds": 1,
             "env": {"scenario": "empty", "dynamics": "kinematic", "observation": "drlnav44"},

@@ -42,7 +42,7 @@ def unoptimized():
 def parent(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("parent")
     env = navjax.make_env("empty")
-    summary = td3.train(env, PARENT, seed=0, run_dir=run_dir, eval_episodes=200, progress=False)
+    summary = train(td3.make_agent(env, PARENT), seed=0, run_dir=run_dir, eval_episodes=200, progress=False)
     return run_dir, summary, env
 
 

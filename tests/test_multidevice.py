@@ -144,20 +144,12 @@ def child_gradients() -> dict:
     import jax
     import jax.numpy as jnp
     import numpy as np
-    import optax
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
     import navjax
-    from navjax.agents import offpolicy, td3
+    from navjax.agents import td3
     from navjax.agents.replay import Transition
 
-    def record_gradient(*args, **kwargs):
-        # An "optimiser" whose state becomes the gradient and whose update is 0: the learner's
-        # own loss code runs, and the gradient it produced can be read back exactly.
-        return optax.GradientTransformation(lambda p: jax.tree.map(jnp.zeros_like, p),
-                                            lambda g, state, params=None: (jax.tree.map(jnp.zeros_like, g), g))
-
-    offpolicy.make_optimizer = record_gradient  # what OffPolicyConfig.make_optimizer calls
     mesh = Mesh(np.asarray(jax.devices()), ("data",))
     split, replicated = NamedSharding(mesh, PartitionSpec("data")), NamedSharding(mesh, PartitionSpec())
     obs_size, action_size, batch = 44, 2, 256
@@ -170,17 +162,22 @@ def child_gradients() -> dict:
     results = {}
     nets = dict(actor_hidden=(64, 64), critic_hidden=(64, 64))
     for name, config in (("td3", td3.TD3Config(**nets)),):
-        learner = td3.make_learner(config, obs_size, action_size)
-        state = jax.jit(learner.init)(k[5])
-        update = jax.jit(learner.update)
+        state = jax.jit(lambda key, config=config: td3.init(key, config, obs_size, action_size))(k[5])
+
+        def update(state, batch, key):  # TD3's first update, and the critic and actor gradients it steps on
+            return (td3.update(state, batch, key)[1], td3.critic_gradient(state, batch, key)[1],
+                    td3.actor_gradient(state, batch.obs)[1])
+
+        update = jax.jit(update)
         one = update(*jax.device_put((state, data, k[6]), jax.devices()[0]))
         args = (jax.device_put(state, replicated), jax.device_put(data, split), jax.device_put(k[6], replicated))
         compiled = update.lower(*args).compile()
         two = compiled(*args)
-        grads = {"critic": (one[0].critic_opt, two[0].critic_opt), "actor": (one[0].actor_opt, two[0].actor_opt)}
+        one, two = (one[1:], one[0]), (two[1:], two[0])  # ((critic grads, actor grads), metrics)
+        grads = {"critic": (one[0][0], two[0][0]), "actor": (one[0][1], two[0][1])}
         r = {"devices": len(jax.devices()), "batch_shards": _shard_shapes(args[1].obs),
              "all_reduce": "all-reduce" in compiled.as_text(),
-             "grads_replicated": all(x.sharding.is_fully_replicated for x in jax.tree.leaves(two[0].critic_opt))}
+             "grads_replicated": all(x.sharding.is_fully_replicated for x in jax.tree.leaves(two[0][0]))}
         for part, (a, b) in grads.items():
             a, b = [[np.asarray(x) for x in jax.tree.leaves(t)] for t in (a, b)]
             r[f"{part}_grad_max"] = max(float(np.max(np.abs(x))) for x in a)

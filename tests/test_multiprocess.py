@@ -116,33 +116,29 @@ def _gradients(split, local) -> dict:
     """TD3 critic/actor and PPO gradients of one batch: split over the mesh, and whole on one device."""
     import jax
     import jax.numpy as jnp
-    import optax
 
-    from navjax.agents import normalizer, offpolicy, ppo, td3
+    from navjax.agents import normalizer, ppo, td3
     from navjax.agents.replay import Transition
 
     local = jax.sharding.SingleDeviceSharding(local)
 
-    def record_gradient(*args, **kwargs):  # an optimiser whose state becomes the gradient
-        return optax.GradientTransformation(lambda p: jax.tree.map(jnp.zeros_like, p),
-                                            lambda g, state, params=None: (jax.tree.map(jnp.zeros_like, g), g))
-
-    original, offpolicy.make_optimizer = offpolicy.make_optimizer, record_gradient
     k = jax.random.split(jax.random.PRNGKey(0), 8)
     n, obs, act = 64, 44, 2
     batch = Transition(obs=jax.random.normal(k[0], (n, obs)), action=jax.random.uniform(k[1], (n, act), minval=-1),
                        reward=jax.random.normal(k[2], (n,)), discount=jnp.ones(n),
                        next_obs=jax.random.normal(k[3], (n, obs)))
-    learner = td3.make_learner(td3.TD3Config(actor_hidden=(16,), critic_hidden=(16,)), obs, act)
-    state = jax.jit(learner.init, out_shardings=local)(k[4])
-    update = jax.jit(learner.update)
-    whole = update(jax.device_put(state, local), jax.device_put(batch, local), jax.device_put(k[5], local))[0]
-    shared = jax.jit(learner.update, out_shardings=split["replicated"])(
-        jax.jit(learner.init, out_shardings=split["replicated"])(k[4]),
-        jax.jit(lambda: batch, out_shardings=split["data"])(), k[5])[0]
-    out = {"td3_grads_local": _flat((whole.critic_opt, whole.actor_opt)),
-           "td3_grads_split": _flat((shared.critic_opt, shared.actor_opt))}
-    offpolicy.make_optimizer = original
+    config = td3.TD3Config(actor_hidden=(16,), critic_hidden=(16,))
+    init = lambda key: td3.init(key, config, obs, act)  # noqa: E731
+
+    def td3_grads(state, batch, key):  # the gradients TD3's first update steps on
+        return td3.critic_gradient(state, batch, key)[1], td3.actor_gradient(state, batch.obs)[1]
+
+    whole = jax.jit(td3_grads)(jax.jit(init, out_shardings=local)(k[4]), jax.device_put(batch, local),
+                               jax.device_put(k[5], local))
+    shared = jax.jit(td3_grads, out_shardings=split["replicated"])(
+        jax.jit(init, out_shardings=split["replicated"])(k[4]), jax.jit(lambda: batch, out_shardings=split["data"])(),
+        k[5])
+    out = {"td3_grads_local": _flat(whole), "td3_grads_split": _flat(shared)}
 
     config = ppo.PPOConfig(**PPO)
     network = ppo.policy_network(config, obs, act)
@@ -150,11 +146,12 @@ def _gradients(split, local) -> dict:
     params = {"policy": actor.init(k[6], jnp.zeros((1, obs))), "value": critic.init(k[7], jnp.zeros((1, obs)))}
     rollout = ppo.Rollout(obs=batch.obs, raw_action=batch.action, log_prob=batch.reward, reward=batch.reward,
                           termination=jnp.zeros(n), truncation=jnp.zeros(n), next_obs=batch.next_obs, valid=jnp.ones(n))
-    norm = normalizer.init(obs)
+    state = ppo.PPOState(params=params, opt_state=None, env_state=None, normalizer=normalizer.init(obs), key=None,
+                         iteration=None, env=None, config=config, network=network)
     advantages, returns = batch.reward * 0.5, batch.reward
 
     def grad(params, data, adv, ret):
-        return jax.grad(ppo.loss, argnums=3, has_aux=True)(actor, critic, config, params, norm, data, adv, ret)[0]
+        return jax.grad(ppo.loss, has_aux=True)(params, state, data, adv, ret)[0]
 
     out["ppo_grads_local"] = _flat(jax.jit(grad)(*jax.device_put((params, rollout, advantages, returns), local)))
     put = jax.jit(lambda: (params, rollout, advantages, returns),

@@ -188,52 +188,51 @@ def test_cnn_networks_of_every_learner_run_on_the_flat_observation():
     obs = jax.random.uniform(jax.random.PRNGKey(0), (5, 4804))
     action = jnp.zeros((5, 2))
     # TD3 / DDPG: the actor and both critics read the grid through their own CNN.
-    learner = td3.make_learner(td3.TD3Config(actor_hidden=(16,), critic_hidden=(16,), **TINY_CNN), 4804, 2,
-                               observation=observation)
-    state = jax.jit(learner.init)(jax.random.PRNGKey(1))  # jitted: one compile, not one per operation
+    config = td3.TD3Config(actor_hidden=(16,), critic_hidden=(16,), **TINY_CNN)
+    # jitted: one compile, not one per operation
+    state = jax.jit(lambda key: td3.init(key, config, 4804, 2, observation=observation))(jax.random.PRNGKey(1))
     assert "GridEncoder_0" in state.actor["params"]
     kernel = state.actor["params"]["GridEncoder_0"]["Conv_0"]["kernel"]
     assert kernel.shape == (3, 3, 3, 4)
     assert state.critic["params"]["VmapEncodedQ_0"]["GridEncoder_0"]["Conv_1"]["kernel"].shape == (2, 3, 3, 4, 8)
-    assert learner.network.option("grid") == (0, 40, 40, 3)
-    assert jax.jit(policy_lib.build_module(learner.network).apply)(state.actor, obs).shape == (5, 2)
-    critic = QEnsemble(hidden=(16,), encoder=encoder_of(learner.network))
+    assert state.network.option("grid") == (0, 40, 40, 3)
+    assert jax.jit(policy_lib.build_module(state.network).apply)(state.actor, obs).shape == (5, 2)
+    critic = QEnsemble(hidden=(16,), encoder=encoder_of(state.network))
     assert jax.jit(critic.apply)(state.critic, obs, action).shape == (2, 5)
     # SAC, DQN, PPO.
-    sac_learner = sac.make_learner(sac.SACConfig(actor_hidden=(16,), critic_hidden=(16,), **TINY_CNN), 4804, 2,
-                                   observation=observation)
-    sac_state = jax.jit(sac_learner.init)(jax.random.PRNGKey(2))
-    mean, log_std = jax.jit(policy_lib.build_module(sac_learner.network).apply)(sac_state.actor, obs)
+    sac_config = sac.SACConfig(actor_hidden=(16,), critic_hidden=(16,), **TINY_CNN)
+    sac_state = jax.jit(lambda key: sac.init(key, sac_config, 4804, 2, observation=observation))(jax.random.PRNGKey(2))
+    mean, log_std = jax.jit(policy_lib.build_module(sac_state.network).apply)(sac_state.actor, obs)
     assert mean.shape == log_std.shape == (5, 2)
     table = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], np.float32)
-    dqn_learner = dqn.make_learner(dqn.DQNConfig(critic_hidden=(16,), **TINY_CNN), 4804, 2, table,
-                                   observation=observation)
-    q = jax.jit(policy_lib.build_module(dqn_learner.network).apply)(jax.jit(dqn_learner.init)(jax.random.PRNGKey(3)).q,
-                                                                obs)
+    dqn_config = dqn.DQNConfig(critic_hidden=(16,), **TINY_CNN)
+    dqn_state = jax.jit(lambda key: dqn.init(key, dqn_config, 4804, 2, table, observation=observation))(
+        jax.random.PRNGKey(3))
+    q = jax.jit(policy_lib.build_module(dqn_state.network).apply)(dqn_state.q, obs)
     assert q.shape == (5, 3)
     network = ppo.policy_network(ppo.PPOConfig(policy_hidden=(16,), **TINY_CNN), 4804, 2, observation)
     assert network.option("log_std_min") == -3.0 and encoder_of(network).channels == (4, 8)
     value = ValueMLP(hidden=(16,), encoder=encoder_of(network))
     assert jax.jit(value.apply)(jax.jit(value.init)(jax.random.PRNGKey(4), obs), obs).shape == (5,)
     # One unbatched observation works too.
-    assert policy_lib.build_module(learner.network).apply(state.actor, obs[0]).shape == (2,)
+    assert policy_lib.build_module(state.network).apply(state.actor, obs[0]).shape == (2,)
 
 
 def test_cnn_policy_survives_checkpoint_inference_and_export(tmp_path):
     observation = _layout()
     env = env_and_step(**GRID)[0]
-    learner = td3.make_learner(td3.TD3Config(actor_hidden=(16,), critic_hidden=(16,), normalize_obs=True, **TINY_CNN),
-                               4804, 2, observation=observation)
-    params = learner.init(jax.random.PRNGKey(5)).actor
+    state = td3.init(jax.random.PRNGKey(5), td3.TD3Config(actor_hidden=(16,), critic_hidden=(16,), normalize_obs=True,
+                                                          **TINY_CNN), 4804, 2, observation=observation)
+    params = state.actor
     rng = np.random.default_rng(6)
     norm = norm_lib.Normalizer(mean=jnp.asarray(rng.uniform(0, 0.5, 4804), jnp.float32),
                                var=jnp.asarray(rng.uniform(0.5, 2.0, 4804), jnp.float32), count=jnp.array(100.0))
-    bundle = policy_lib.PolicyBundle(params=params, normalizer=norm, network=learner.network, observation=observation,
+    bundle = policy_lib.PolicyBundle(params=params, normalizer=norm, network=state.network, observation=observation,
                                      action=layouts_of(env)[1])
     meta = {"algorithm": "td3", **bundle.meta(), "seeds": 1}
     ckpt.save(ckpt.manager(tmp_path / "run"), 3, {"x": jnp.zeros(2)}, bundle, meta)
     policy = load_policy(tmp_path / "run")
-    assert policy.network == learner.network  # options (grid, channels) round-trip exactly
+    assert policy.network == state.network  # options (grid, channels) round-trip exactly
     assert policy.bundle.observation.grid == (0, 40, 40, 3) and "cnn encoder" in repr(policy)
     obs = rng.uniform(0, 1, (7, 4804)).astype(np.float32)
     actions = np.asarray(bundle.act(jnp.asarray(obs)))

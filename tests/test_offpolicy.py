@@ -4,15 +4,17 @@ logged losses, and what a resume keeps (OU noise, the best policy, warm-up witho
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
-from unittest import mock
+import logging
+import re
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from learner_checks import check_resume_is_exact, metrics_rows
+from learner_checks import check_resume_is_exact, metrics_rows, trainer
 
 import navjax
 from navjax.agents import ddpg, sac, td3
@@ -58,9 +60,8 @@ def test_smoothing_noise_is_clipped_before_it_is_added():
 
 def test_policy_delay_and_polyak_toward_the_updated_actor():
     config = dataclasses.replace(td3.TD3Config(), actor_hidden=(16,), critic_hidden=(16,), policy_delay=2, tau=0.1)
-    learner = td3.make_learner(config, OBS, ACT)
-    update, batch = jax.jit(learner.update), jax.jit(_batch)
-    state = jax.jit(learner.init)(jax.random.PRNGKey(0))
+    update, batch = jax.jit(td3.update), jax.jit(_batch)
+    state = jax.jit(lambda key: td3.init(key, config, OBS, ACT))(jax.random.PRNGKey(0))
     # A target that differs from the online actor, so the Polyak average is visible.
     state = state.replace(target_actor=jax.tree.map(lambda x: x + 0.5, state.target_actor))
     history = [state]
@@ -100,9 +101,8 @@ def test_sac_temperature_moves_toward_the_target_entropy(target_entropy, directi
     # the two targets: alpha must fall when the entropy is above its target and rise below it.
     config = dataclasses.replace(sac.SACConfig(), actor_hidden=(16,), critic_hidden=(16,), init_alpha=0.1,
                                  target_entropy=target_entropy, alpha_lr=0.01)
-    learner = sac.make_learner(config, OBS, ACT)
-    state = jax.jit(learner.init)(jax.random.PRNGKey(0))
-    update, batch = jax.jit(learner.update), jax.jit(_batch)  # one compile, not one per operation
+    state = jax.jit(lambda key: sac.init(key, config, OBS, ACT))(jax.random.PRNGKey(0))
+    update, batch = jax.jit(sac.update), jax.jit(_batch)  # one compile, not one per operation
     alphas = [float(jnp.exp(state.log_alpha))]
     for i in range(5):
         state, metrics, _ = update(state, batch(jax.random.PRNGKey(i)), jax.random.PRNGKey(100 + i))
@@ -141,7 +141,7 @@ def test_ornstein_uhlenbeck_noise_continues_through_a_resume(tmp_path):
                                                         if f.name not in ("exploration", "policy_delay", "target_noise",
                                                                           "target_noise_clip", "num_critics")})
     assert config.exploration == "ou"
-    assert len(check_resume_is_exact(ddpg.train, config, tmp_path)) == 4
+    assert len(check_resume_is_exact(trainer(ddpg), config, tmp_path)) == 4
 
 
 def test_best_policy_selection_survives_a_resume(tmp_path):
@@ -192,18 +192,43 @@ def test_validation_compiles_its_rollout_once():
     assert 0.0 <= score.summary["success_rate"] <= 1.0
 
 
+@contextlib.contextmanager
+def compiles():
+    """The names of the functions XLA compiles inside (jax's `jax_log_compiles` records)."""
+    names = []
+
+    class Names(logging.Handler):
+        def emit(self, record):
+            match = re.match(r"Compiling (?:jit\()?([\w<>.]+)", record.getMessage())
+            if match:
+                names.append(match.group(1))
+
+    handler, logger = Names(), logging.getLogger("jax")
+    logger.addHandler(handler)
+    try:
+        with jax.log_compiles(True):
+            yield names
+    finally:
+        logger.removeHandler(handler)
+
+
 def test_a_second_run_of_an_equal_agent_compiles_nothing():
     env, again = navjax.make_env("empty"), navjax.make_env("empty")
     assert env == again and hash(env) == hash(again) and env != navjax.make_env("arena")
-    assert td3.make_agent(again, SMALL) is td3.make_agent(env, SMALL)  # equal env and config: one agent
-    assert td3.make_agent(env, dataclasses.replace(SMALL, batch_size=32)) is not td3.make_agent(env, SMALL)
+    # equal env and config: equal agents (their functions are module-level), so jit's caches serve both
+    assert td3.make_agent(again, SMALL) == td3.make_agent(env, SMALL)
+    assert hash(td3.make_agent(again, SMALL)) == hash(td3.make_agent(env, SMALL))
+    assert td3.make_agent(env, dataclasses.replace(SMALL, batch_size=32)) != td3.make_agent(env, SMALL)
+    assert ddpg.make_agent(env, ddpg.DDPGConfig()) != td3.make_agent(env, ddpg.DDPGConfig())  # another name
     config = dataclasses.replace(SMALL, total_steps=32 * 40)
     train(td3.make_agent(env, config), eval_episodes=16, progress=False)
-    program, rollouts = Program.of(td3.make_agent(again, config)), episodes._scan._cache_size()
-    with mock.patch.object(Program, "__init__", side_effect=AssertionError("a new Program was built")):
+    rollouts = episodes._scan._cache_size()
+    with compiles() as compiled:
         train(td3.make_agent(navjax.make_env("empty"), config), seed=3, eval_episodes=16, progress=False)
-    assert program.train_chunk._cache_size() == program._init._cache_size() == 1
-    assert episodes._scan._cache_size() == rollouts  # the held-out rollout of a rebuilt env: no recompile
+    # init, the chunk, the policy and the held-out rollout of a rebuilt env compile nothing again; only
+    # the evaluation's latency timing jits the bundle's `act` afresh (`navjax.evaluate.timing`, a `call`)
+    assert compiled and set(compiled) == {"call"}, compiled
+    assert episodes._scan._cache_size() == rollouts
 
 
 def test_n_step_transition_matches_hand_computed_returns():
@@ -249,3 +274,93 @@ def test_n_step_and_layer_norm_train_and_fill_the_buffer_with_n_step_returns():
     # 3 steps ahead within an episode (gamma^2 stored), fewer where the time-out cuts the window
     np.testing.assert_allclose(np.unique(np.round(discount, 6)), sorted({1.0, 0.99, round(0.99 ** 2, 6)}))
     assert "LayerNorm_0" in str(jax.tree_util.tree_structure(state.learner.critic))
+
+
+# -- hand-computed critic targets: the learners' update functions called directly, no monkeypatching ------------
+
+
+def _mlp(params: dict, x: np.ndarray) -> np.ndarray:
+    """An `networks.MLP`'s forward pass in numpy: Dense layers, ReLU between them."""
+    layers = sorted(params, key=lambda name: int(name.split("_")[-1]))
+    for i, name in enumerate(layers):
+        x = x @ np.asarray(params[name]["kernel"], np.float64) + np.asarray(params[name]["bias"], np.float64)
+        if i < len(layers) - 1:
+            x = np.maximum(x, 0.0)
+    return x
+
+
+def _critics(params: dict, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
+    """A `QEnsemble`'s (num_critics, N) values in numpy: one MLP per slice of the stacked params."""
+    stacked = params["params"]["VmapMLP_0"]
+    count = next(iter(stacked.values()))["bias"].shape[0]
+    x = np.concatenate([obs, action], axis=-1)
+    return np.stack([_mlp(jax.tree.map(lambda p, i=i: np.asarray(p)[i], stacked), x)[:, 0] for i in range(count)])
+
+
+def _numpy(tree):
+    return jax.tree.map(lambda x: np.asarray(x, np.float64), tree)
+
+
+def _small_batch(key, obs_size: int = 3, action_size: int = 2, n: int = 6) -> Transition:
+    k = jax.random.split(key, 4)
+    return Transition(obs=jax.random.normal(k[0], (n, obs_size)),
+                      action=jax.random.uniform(k[1], (n, action_size), minval=-1, maxval=1),
+                      reward=jax.random.normal(k[2], (n,)), discount=jnp.array([1.0, 1.0, 0.0, 1.0, 0.5, 1.0]),
+                      next_obs=jax.random.normal(k[3], (n, obs_size)))
+
+
+def test_td3_critic_target_and_gradient_match_a_hand_computation():
+    # SGD at learning rate 1: the update moves the critic by exactly minus its gradient.
+    config = dataclasses.replace(td3.TD3Config(), actor_hidden=(4,), critic_hidden=(5,), gamma=0.9, target_noise=0.3,
+                                 target_noise_clip=0.4, optimizer="sgd", critic_lr=1.0, critic_loss="mse")
+    state = td3.init(jax.random.PRNGKey(0), config, 3, 2)
+    shift = lambda tree, by: jax.tree.map(lambda x: x + by, tree)  # noqa: E731  (targets apart from the networks)
+    state = state.replace(target_actor=shift(state.target_actor, 0.1), target_critic=shift(state.target_critic, -0.05))
+    batch, key = _small_batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2)
+
+    b = _numpy(batch)
+    eps = np.asarray(jax.random.normal(key, (6, 2)), np.float64)  # the smoothing draw update makes from its key
+    next_pi = np.tanh(_mlp(_numpy(state.target_actor)["params"]["MLP_0"], b.next_obs))
+    next_action = np.clip(next_pi + np.clip(0.3 * eps, -0.4, 0.4), -1.0, 1.0)
+    next_q = np.min(_critics(_numpy(state.target_critic), b.next_obs, next_action), axis=0)
+    target = b.reward + 0.9 * b.discount * next_q
+    np.testing.assert_allclose(td3.critic_target(state, batch, key), target, rtol=1e-5, atol=1e-5)
+
+    q = _critics(_numpy(state.critic), b.obs, b.action)
+    new, metrics, td_error = jax.jit(td3.update)(state, batch, key)
+    np.testing.assert_allclose(td_error, target - q[0], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(metrics["critic_loss"], np.sum(np.mean(0.5 * (q - target) ** 2, axis=1)), rtol=1e-5)
+    np.testing.assert_allclose(metrics["q"], np.mean(q[0]), rtol=1e-5, atol=1e-6)
+    # d loss / d (last bias of critic i) = mean_j (Q_i(s_j, a_j) - target_j)
+    bias = lambda s: np.asarray(s.critic["params"]["VmapMLP_0"]["Dense_1"]["bias"])[:, 0]  # noqa: E731
+    np.testing.assert_allclose(bias(state) - bias(new), np.mean(q - target, axis=1), rtol=1e-4, atol=1e-6)
+    (_, _), grads = td3.critic_gradient(state, batch, key)  # the same gradient, read directly
+    np.testing.assert_allclose(np.asarray(grads["params"]["VmapMLP_0"]["Dense_1"]["bias"])[:, 0],
+                               np.mean(q - target, axis=1), rtol=1e-4, atol=1e-6)
+
+
+def test_sac_critic_target_matches_a_hand_computation():
+    config = dataclasses.replace(sac.SACConfig(), actor_hidden=(4,), critic_hidden=(5,), gamma=0.8, init_alpha=0.3,
+                                 critic_loss="mse")
+    state = sac.init(jax.random.PRNGKey(3), config, 3, 2)
+    state = state.replace(target_critic=jax.tree.map(lambda x: x * 1.5, state.target_critic))
+    batch, key = _small_batch(jax.random.PRNGKey(4)), jax.random.PRNGKey(5)
+    b = _numpy(batch)
+
+    def target_from(k):
+        out = _mlp(_numpy(state.actor)["params"]["MLP_0"], b.next_obs)
+        mean, raw = out[:, :2], out[:, 2:]
+        log_std = -5.0 + 0.5 * (2.0 + 5.0) * (np.tanh(raw) + 1.0)  # the actor's bounds, LOG_STD_MIN/MAX
+        u = mean + np.exp(log_std) * np.asarray(jax.random.normal(k, (6, 2)), np.float64)
+        gaussian = np.sum(-0.5 * ((u - mean) / np.exp(log_std)) ** 2 - log_std - 0.5 * np.log(2 * np.pi), axis=1)
+        logp = gaussian - np.sum(np.log(1.0 - np.tanh(u) ** 2), axis=1)
+        next_q = np.min(_critics(_numpy(state.target_critic), b.next_obs, np.tanh(u)), axis=0)
+        return b.reward + 0.8 * b.discount * (next_q - 0.3 * logp)
+
+    np.testing.assert_allclose(sac.critic_target(state, batch, key), target_from(key), rtol=1e-4, atol=1e-4)
+    # update draws the next action with the first half of its key
+    q = _critics(_numpy(state.critic), b.obs, b.action)
+    _, metrics, td_error = jax.jit(sac.update)(state, batch, key)
+    target = target_from(jax.random.split(key)[0])
+    np.testing.assert_allclose(td_error, target - q[0], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(metrics["critic_loss"], np.sum(np.mean(0.5 * (q - target) ** 2, axis=1)), rtol=1e-4)

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from learner_checks import (check_beats_random, check_checkpoint_round_trip, check_resume_is_exact,
-                            check_trains_on_brax_env, error_lines, metrics_rows, run_cli)
+                            check_trains_on_brax_env, error_lines, metrics_rows, run_cli, trainer)
 
 import navjax
 from navjax import checkpoint as ckpt
@@ -58,8 +58,7 @@ def test_rollout_marks_timeouts_and_keeps_the_true_last_observation():
     config = dataclasses.replace(SMALL, num_envs=8, unroll_length=12)
     agent = ppo.make_agent(env, config)
     state = jax.jit(agent.init)(jax.random.PRNGKey(0))
-    actor = ppo.build_module(ppo.policy_network(config, env.observation_size, env.action_size))
-    rollout = jax.jit(lambda s, k: ppo.rollout(agent.env, actor, config, s.params, s.normalizer, s.env_state, k))
+    rollout = jax.jit(ppo.rollout)
     _, data, episodes = rollout(state, jax.random.PRNGKey(1))
     ended = np.asarray(data.truncation + data.termination) > 0
     assert np.asarray(data.truncation).sum() > 0
@@ -73,7 +72,7 @@ def test_rollout_marks_timeouts_and_keeps_the_true_last_observation():
 
 
 def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path):
-    rows = check_resume_is_exact(ppo.train, SMALL, tmp_path)
+    rows = check_resume_is_exact(trainer(ppo), SMALL, tmp_path)
     assert len(rows) == 4
     assert "policy_loss" in rows[0] and "approx_kl" in rows[0]
 
@@ -86,11 +85,11 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
 
 def test_short_training_beats_random_policy():
     config = dataclasses.replace(ppo.PPOConfig(), num_envs=256, total_steps=256 * 32 * 24, chunk_iterations=24)
-    check_beats_random(ppo.train, config, margin=0.4)
+    check_beats_random(trainer(ppo), config, margin=0.4)
 
 
 def test_trains_on_any_brax_env(tmp_path):
-    check_trains_on_brax_env(ppo.train, SMALL, tmp_path / "run", "ppo", "value_loss")
+    check_trains_on_brax_env(trainer(ppo), SMALL, tmp_path / "run", "ppo", "value_loss")
 
 
 def test_cli_trains_several_seeds_writes_run_dir_and_refuses_bad_input(tmp_path):

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from learner_checks import (assert_same_rows, check_beats_random, check_checkpoint_round_trip,
-                            check_trains_on_brax_env, metrics_rows, run_cli)
+                            check_trains_on_brax_env, metrics_rows, run_cli, trainer)
 
 import navjax
 from navjax import checkpoint as ckpt
@@ -85,13 +85,13 @@ def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path)
     env = navjax.make_env("empty")
     full, part = tmp_path / "full", tmp_path / "part"
     half = SMALL.total_steps // 2
-    sac.train(env, SMALL, seed=3, run_dir=full, eval_episodes=0, progress=False)
-    sac.train(env, SMALL, seed=3, run_dir=part, eval_episodes=0, progress=False, checkpoint_every=half)
+    trainer(sac)(env, SMALL, seed=3, run_dir=full, eval_episodes=0, progress=False)
+    trainer(sac)(env, SMALL, seed=3, run_dir=part, eval_episodes=0, progress=False, checkpoint_every=half)
     assert_same_rows(metrics_rows(full), metrics_rows(part))  # same seed, same numbers (checkpointing changes nothing)
     steps = sorted(int(p.name) for p in (part / "checkpoints").iterdir() if p.name.isdigit())
     assert steps == [half, SMALL.total_steps]
     shutil.rmtree(part / "checkpoints" / str(SMALL.total_steps))  # as if stopped at half-time
-    sac.train(env, SMALL, seed=3, run_dir=part, resume=True, eval_episodes=0, progress=False)
+    trainer(sac)(env, SMALL, seed=3, run_dir=part, resume=True, eval_episodes=0, progress=False)
     # The resumed run continues exactly (replay buffer included).
     assert_same_rows(metrics_rows(full), metrics_rows(part))
     assert len(metrics_rows(part)) == 4
@@ -109,11 +109,11 @@ def test_short_training_beats_random_policy():
     config = dataclasses.replace(sac.SACConfig(), num_envs=64, total_steps=64 * 800, warmup_steps=3200,
                                  chunk_iterations=800, batch_size=256, updates_per_step=2, buffer_capacity=65536,
                                  actor_hidden=(64, 64), critic_hidden=(128, 128))
-    check_beats_random(sac.train, config, margin=0.4)
+    check_beats_random(trainer(sac), config, margin=0.4)
 
 
 def test_trains_on_any_brax_env(tmp_path):
-    check_trains_on_brax_env(sac.train, SMALL, tmp_path / "run", "sac", "critic_loss")
+    check_trains_on_brax_env(trainer(sac), SMALL, tmp_path / "run", "sac", "critic_loss")
 
 
 def test_cli_writes_run_dir(tmp_path):

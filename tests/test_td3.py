@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 from learner_checks import (check_beats_random, check_checkpoint_round_trip, check_resume_is_exact,
-                            check_trains_on_brax_env, error_lines, run_cli)
+                            check_trains_on_brax_env, error_lines, run_cli, trainer)
 
 import navjax
 from navjax.agents import ddpg, offpolicy, td3
@@ -18,7 +18,7 @@ SMALL = td3.TD3Config(num_envs=32, total_steps=32 * 40 * 4, warmup_steps=640, ch
 
 
 def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path):
-    assert len(check_resume_is_exact(td3.train, SMALL, tmp_path)) == 4
+    assert len(check_resume_is_exact(trainer(td3), SMALL, tmp_path)) == 4
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
@@ -35,7 +35,7 @@ def test_short_training_beats_random_policy():
                                  chunk_iterations=400, updates_per_step=4, batch_size=128, buffer_capacity=65536,
                                  actor_hidden=(64, 64), critic_hidden=(128, 128), normalize_obs=True, actor_lr=1e-3,
                                  critic_lr=1e-3, exploration_noise=0.2)
-    check_beats_random(ddpg.train, config, margin=0.3)
+    check_beats_random(trainer(ddpg), config, margin=0.3)
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -55,7 +55,7 @@ def test_run_dir_of_another_algorithm_is_refused(tmp_path):
     env = navjax.make_env("empty")
     run = tmp_path / "run"
     shared = {f.name: getattr(SMALL, f.name) for f in dataclasses.fields(offpolicy.ActorCriticConfig)}
-    ddpg.train(env, dataclasses.replace(ddpg.DDPGConfig(), **{**shared, "total_steps": 32 * 40}),
+    trainer(ddpg)(env, dataclasses.replace(ddpg.DDPGConfig(), **{**shared, "total_steps": 32 * 40}),
                run_dir=run, eval_episodes=0, progress=False)
     before = sorted(p.name for p in (run / "checkpoints").iterdir())
     for extra in ([], ["--resume"]):
@@ -67,7 +67,7 @@ def test_run_dir_of_another_algorithm_is_refused(tmp_path):
 
 
 def test_trains_on_any_brax_env(tmp_path):
-    check_trains_on_brax_env(td3.train, SMALL, tmp_path / "run", "td3", "critic_loss")
+    check_trains_on_brax_env(trainer(td3), SMALL, tmp_path / "run", "td3", "critic_loss")
 
 
 def test_a_run_dir_in_use_is_refused_until_its_process_dies(tmp_path):
@@ -85,7 +85,7 @@ def test_a_run_dir_in_use_is_refused_until_its_process_dies(tmp_path):
     try:
         assert holder.stdout.readline().strip() == "locked"
         with pytest.raises(RunError, match=f"in use by another training process \\(pid {holder.pid}"):
-            td3.train(navjax.make_env("empty"), SMALL, run_dir=run, eval_episodes=0, progress=False)
+            trainer(td3)(navjax.make_env("empty"), SMALL, run_dir=run, eval_episodes=0, progress=False)
         assert not (run / "config.json").exists()  # refused before writing anything
     finally:
         holder.send_signal(signal.SIGKILL)

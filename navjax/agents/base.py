@@ -1,26 +1,33 @@
 """The contract every learner implements, and the pieces of it the learners share.
 
-An `Agent` is a learner as pure functions over its own training state:
+A learner is a module of pure functions over `flax.struct` states (`td3`, `ddpg`, `sac`, `dqn`,
+`ppo`). What the host driver (`navjax.training`) runs is an `Agent`: which of those functions,
+on which batched env, with which config:
 
     state = agent.init(key)                      # networks, optimisers, worlds, replay, PRNG key
     state, metrics = agent.train_chunk(state)    # `steps_per_chunk` env steps and their updates
     bundle = agent.policy(state)                 # the deterministic policy (a PolicyBundle)
 
-All three are traceable (no host side effects), so the host driver (`navjax.training`) can jit
-them, `vmap` them over K seeds' states, and shard the world axis over devices. `world_axis`
-says which leaves of the state carry worlds (or replay shards) on their leading axis: those are
-split across devices, the rest is replicated.
+All three are traceable (no host side effects), so the driver can jit them, `vmap` them over K
+seeds' states and shard the world axis over devices. An `Agent` is hashable by value (its
+functions are module-level), so the driver's programs take it as a static argument and an equal
+agent built again finds them compiled.
+
+A state field whose leaves carry worlds (or replay shards) on their leading axis says so in its
+metadata (`world_field`); `world_axis` reads that, so sharding needs no per-learner code. The
+static parts of a state (config, network spec, env) are `static_field`s: part of its tree
+structure, not arrays.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
+from flax import struct
 
 from navjax.agents.policy import PolicyBundle
 
@@ -31,16 +38,54 @@ COUNTS = ("nan_resets",)
 """Chunk metrics that are plain counts: worlds reset because their state went non-finite."""
 
 
+def world_field(**kwargs) -> Any:
+    """A state field whose array leaves have the world (or replay shard) axis first: split over devices."""
+    return struct.field(metadata={"axis": "world"}, **kwargs)
+
+
+def static_field(**kwargs) -> Any:
+    """A state field that is not an array (config, network spec, env): part of the tree structure."""
+    return struct.field(pytree_node=False, **kwargs)
+
+
+def _is_struct(node: Any) -> bool:
+    return dataclasses.is_dataclass(node) and not isinstance(node, type) and hasattr(node, "replace")
+
+
+def world_axis(tree: Any) -> Any:
+    """A tree of bools shaped like `tree`, True where a leaf's leading axis is the world axis: the
+    non-empty, non-scalar leaves under a `world_field`; every other leaf is replicated."""
+
+    def mark(node: Any) -> Any:
+        if not _is_struct(node):
+            return False
+        return node.replace(**{f.name: (leading_axis_is_worlds if f.metadata.get("axis") == "world" else world_axis)(
+            getattr(node, f.name)) for f in dataclasses.fields(node) if f.metadata.get("pytree_node", True)})
+
+    return jax.tree.map(mark, tree, is_leaf=_is_struct)
+
+
+def leading_axis_is_worlds(tree: Any) -> Any:
+    """`world_axis` for a subtree whose every array has worlds first (zero-size and scalar leaves
+    excepted: those stay replicated, e.g. an empty scenario's (N, 0, 2) obstacles)."""
+    return jax.tree.map(lambda x: len(jnp.shape(x)) > 0 and math.prod(jnp.shape(x)) > 0, tree)
+
+
+def arrays_of(node: Any) -> dict:
+    """A struct's array fields by name, without its static ones (what carries from one config to another)."""
+    return {f.name: getattr(node, f.name) for f in dataclasses.fields(node) if f.metadata.get("pytree_node", True)}
+
+
 @dataclasses.dataclass(frozen=True)
 class Agent:
-    """A learner, as the host driver sees it."""
+    """A learner on an env, as the host driver sees it. Every callable is a module-level function."""
 
     name: str
     config: Any
     env: Any
     """The batched env the agent trains on."""
-    init: Callable[[jax.Array], Any]
-    """key -> training state."""
+    start: Callable[[Any, Any, jax.Array], Any]
+    """(env, config, key) -> training state."""
     train_chunk: Callable[[Any], tuple[Any, dict]]
     """state -> (state, metrics): `steps_per_chunk` env steps; metrics are scalars, the
     `EPISODE_SUMS` summed over the chunk and the rest averaged (NaN where nothing happened)."""
@@ -48,11 +93,9 @@ class Agent:
     """state -> the deterministic policy that state holds."""
     steps_per_chunk: int
     total_chunks: int
-    world_axis: Callable[[Any], Any]
-    """state -> a tree of bools, True where a leaf's leading axis is the world (or replay shard) axis."""
     learned: Callable[[Any], Any] | None = None
-    """state -> what it has learned: networks, optimiser states, normaliser. `--init-from` and a
-    change of dynamics within a run (`finetune`) carry this into a fresh state on another env."""
+    """state -> what it has learned: networks, optimiser states, normaliser (arrays only). `--init-from`
+    and a change of dynamics within a run (`finetune`) carry this into a fresh state on another env."""
     with_learned: Callable[[Any, Any], Any] | None = None
     """(state, learned) -> state holding that learned part."""
     replay: Callable[[Any], Any] | None = None
@@ -60,43 +103,25 @@ class Agent:
     with_replay: Callable[[Any, Any], Any] | None = None
     """(state, buffer) -> state holding that buffer."""
 
-    @functools.cached_property
+    def init(self, key: jax.Array) -> Any:
+        """key -> one seed's training state."""
+        return self.start(self.env, self.config, key)
+
+    def world_axis(self, state: Any) -> Any:
+        return world_axis(state)
+
+    @property
     def state_shape(self) -> Any:
-        """Shapes and dtypes of one seed's `init` state, traced once (an MJX env's reset takes seconds)."""
-        return jax.eval_shape(self.init, jax.random.PRNGKey(0))
+        """Shapes and dtypes of one seed's `init` state, traced once per equal agent (an MJX env's
+        reset takes seconds): jit's trace cache holds it."""
+        return _state_shape(self, jax.random.PRNGKey(0))
 
 
-def remember(cache: dict, key: Any, build: Callable[[], Any], limit: int) -> Any:
-    """`cache[key]`, from `build()` on a miss (dropping the oldest entry past `limit`); an
-    unhashable key builds afresh and caches nothing."""
-    try:
-        found = cache.get(key)
-    except TypeError:
-        return build()
-    if found is None:
-        if len(cache) >= limit:
-            cache.pop(next(iter(cache)))
-        found = cache[key] = build()
-    return found
+def _init_one(agent: Agent, key: jax.Array) -> Any:
+    return agent.init(key)
 
 
-REUSED_AGENTS = 16
-"""How many agents `reuse_agents` keeps per learner: enough for a run's two stages and a few configs."""
-
-
-def reuse_agents(make: Callable[..., Agent]) -> Callable[..., Agent]:
-    """`make` (a learner's `make_agent`) memoised on its arguments where they are hashable: building
-    the agent again for an equal env and config (a resume, a second stage, the next run in a
-    notebook or test) gives the same `Agent`, and `Program.of` then hands back its compiled
-    programs instead of tracing and compiling them again. Unhashable arguments build afresh."""
-    cache: dict = {}
-
-    @functools.wraps(make)
-    def reused(*args, **kwargs) -> Agent:
-        key = (args, tuple(sorted(kwargs.items())), jax.device_count())
-        return remember(cache, key, lambda: make(*args, **kwargs), REUSED_AGENTS)
-
-    return reused
+_state_shape = jax.jit(_init_one, static_argnums=0).eval_shape
 
 
 def episode_metrics(info: dict) -> dict[str, jax.Array]:
@@ -130,13 +155,3 @@ def check_divisible(config: Any, devices: int, *names: str) -> None:
         value = getattr(config, name)
         if value % devices:
             raise ValueError(f"{name.replace('_', '-')}={value} does not divide by the {devices} devices")
-
-
-def leading_axis_is_worlds(tree: Any) -> Any:
-    """`world_axis` for a subtree whose every array has worlds first (zero-size and scalar leaves
-    excepted: those stay replicated, e.g. an empty scenario's (N, 0, 2) obstacles)."""
-    return jax.tree.map(lambda x: len(jnp.shape(x)) > 0 and math.prod(jnp.shape(x)) > 0, tree)
-
-
-def replicated(tree: Any) -> Any:
-    return jax.tree.map(lambda _: False, tree)

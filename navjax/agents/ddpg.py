@@ -21,16 +21,10 @@ class DDPGConfig(td3.TD3Config):
     """Classic one-step DDPG (paper 000)."""
 
 
-make_learner = td3.make_learner
+init, act, update, policy = td3.init, td3.act, td3.update, td3.policy
+start, train_chunk = td3.start, td3.train_chunk
 
 
 def make_agent(env, config: DDPGConfig = DDPGConfig()):
     """DDPG on any brax-API env, as an `Agent` for `navjax.training.train`."""
     return td3.make_agent(env, config, name="ddpg")
-
-
-def train(env, config: DDPGConfig = DDPGConfig(), **options) -> dict:
-    """Train DDPG on `env` and return the held-out evaluation; `options` are `navjax.training.train`'s."""
-    from navjax.training import train as run
-
-    return run(make_agent(env, config), **options)

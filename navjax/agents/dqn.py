@@ -11,7 +11,7 @@ pairs, for `navjax.grid` the moves). Exploration is epsilon-greedy, epsilon fall
 `epsilon_start` to `epsilon_final` over the first `exploration_fraction` of the updates. The
 target network follows the online one by Polyak averaging every `target_update_every` updates
 (tau = 1 with a large period is the classic periodic copy). Options: n-step returns, a dueling
-head and prioritized replay (`OffPolicyConfig`). The file reads: config, learner, agent.
+head and prioritized replay (`OffPolicyConfig`). The file reads: config, state, target, acting, loss, update, training state.
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ import optax
 from flax import struct
 
 from navjax.agents import offpolicy
-from navjax.agents.base import Agent, reuse_agents
+from navjax.agents.base import Agent, static_field
 from navjax.agents.losses import polyak, regression
-from navjax.agents.offpolicy import Learner, OffPolicyConfig
-from navjax.agents.policy import NetworkSpec, build_module
+from navjax.agents.offpolicy import OffPolicyConfig
+from navjax.agents.policy import NetworkSpec, PolicyBundle, build_module
 from navjax.agents.replay import Transition
 
 
@@ -73,6 +73,9 @@ class DQNState:
     target_q: Any
     opt: Any
     updates: jax.Array
+    config: DQNConfig = static_field()
+    network: NetworkSpec = static_field()
+    """The Q-network's spec; its option `actions` is the table of env actions."""
 
 
 def td_target(q_next_online: jax.Array, q_next_target: jax.Array, reward: jax.Array, discount: jax.Array,
@@ -90,54 +93,75 @@ def epsilon(config: DQNConfig, updates: jax.Array) -> jax.Array:
     return config.epsilon_start + (config.epsilon_final - config.epsilon_start) * progress
 
 
-def make_learner(config: DQNConfig, obs_size: int, action_size: int, actions: np.ndarray, observation=None) -> Learner:
-    """`observation`: the env's `ObservationLayout`, where `encoder="cnn"` finds its image."""
+def action_table(actions: Any, action_size: int) -> tuple[tuple[float, ...], ...]:
+    """(K, A) env actions as the tuple a network spec holds; a ValueError unless K >= 2 rows of `action_size`."""
     actions = np.asarray(actions, np.float32)
     if actions.ndim != 2 or actions.shape[1] != action_size or len(actions) < 2:
         raise ValueError(f"discrete actions of shape {actions.shape}; need (K >= 2, {action_size}) env actions")
-    table = tuple(tuple(float(x) for x in row) for row in actions)
-    network = NetworkSpec(kind="discrete_q_mlp", hidden=tuple(config.critic_hidden), observation_size=obs_size,
-                          action_size=action_size, normalize_obs=config.normalize_obs,
-                          options=tuple(sorted({"actions": table, "dueling": config.dueling,
-                                                **({"cells": config.cells} if config.cells else {}),
-                                                **({"initial_q": config.initial_q} if config.initial_q else {}),
-                                                **dict(offpolicy.network_options(config, observation))}.items())))
-    q_net = build_module(network)
-    tx = config.make_optimizer(config.critic_lr, config.total_updates)
-    num_actions = len(table)
+    return tuple(tuple(float(x) for x in row) for row in actions)
 
-    def init(key):
-        params = q_net.init(key, jnp.zeros((1, obs_size)))
-        return DQNState(q=params, target_q=params, opt=tx.init(params), updates=jnp.zeros((), jnp.int32))
 
-    def act(state, obs, key, exploration_state):
-        explore_key, random_key = jax.random.split(key)
-        greedy = jnp.argmax(q_net.apply(state.q, obs), axis=-1)
-        random = jax.random.randint(random_key, greedy.shape, 0, num_actions)
-        explore = jax.random.uniform(explore_key, greedy.shape) < epsilon(config, state.updates)
-        return jnp.where(explore, random, greedy), exploration_state
+def q_spec(config: DQNConfig, obs_size: int, action_size: int, actions: Any, observation=None) -> NetworkSpec:
+    """`observation`: the env's `ObservationLayout`, where `encoder="cnn"` finds its image."""
+    return NetworkSpec(kind="discrete_q_mlp", hidden=tuple(config.critic_hidden), observation_size=obs_size,
+                       action_size=action_size, normalize_obs=config.normalize_obs,
+                       options=tuple(sorted({"actions": action_table(actions, action_size), "dueling": config.dueling,
+                                             **({"cells": config.cells} if config.cells else {}),
+                                             **({"initial_q": config.initial_q} if config.initial_q else {}),
+                                             **dict(offpolicy.network_options(config, observation))}.items())))
 
-    def loss(params, state, batch: Transition, weights):
-        next_online = q_net.apply(params, batch.next_obs)
-        next_target = q_net.apply(state.target_q, batch.next_obs)
-        target = jax.lax.stop_gradient(td_target(next_online, next_target, batch.reward, batch.discount,
-                                                 config.gamma, config.double))
-        q = jnp.take_along_axis(q_net.apply(params, batch.obs), batch.action[:, None], axis=-1)[:, 0]
-        return regression(q, target, config.critic_loss, weights), (jnp.mean(q), target - q)
 
-    def update(state: DQNState, batch: Transition, key, weights=None):
-        (value, (q_mean, td_error)), grads = jax.value_and_grad(loss, has_aux=True)(state.q, state, batch, weights)
-        updates, opt = tx.update(grads, state.opt, state.q)
-        params = optax.apply_updates(state.q, updates)
-        do_target = (state.updates + 1) % config.target_update_every == 0
-        target_q = jax.tree.map(lambda new, old: jnp.where(do_target, new, old),
-                                polyak(state.target_q, params, config.tau), state.target_q)
-        state = DQNState(q=params, target_q=target_q, opt=opt, updates=state.updates + 1)
-        return state, {"q_loss": value, "q": q_mean, "epsilon": epsilon(config, state.updates)}, td_error
+def optimizer(config: DQNConfig) -> optax.GradientTransformation:
+    return config.make_optimizer(config.critic_lr, config.total_updates)
 
-    return Learner(init=init, act=act, update=update, init_exploration=lambda n: jnp.zeros(()),
-                   reset_exploration=lambda s, done: s, network=network, policy_params=lambda s: s.q,
-                   discrete_actions=actions)
+
+def init(key: jax.Array, config: DQNConfig, obs_size: int, action_size: int, actions: Any,
+         observation=None) -> DQNState:
+    """A fresh Q-network (target equal to it) on the (K, A) table `actions`, its optimiser state."""
+    network = q_spec(config, obs_size, action_size, actions, observation)
+    params = build_module(network).init(key, jnp.zeros((1, obs_size)))
+    return DQNState(q=params, target_q=params, opt=optimizer(config).init(params), updates=jnp.zeros((), jnp.int32),
+                    config=config, network=network)
+
+
+def act(state: DQNState, obs: jax.Array, key: jax.Array, noise_state: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Epsilon-greedy action indices (DQN keeps no exploration noise state)."""
+    explore_key, random_key = jax.random.split(key)
+    greedy = jnp.argmax(build_module(state.network).apply(state.q, obs), axis=-1)
+    random = jax.random.randint(random_key, greedy.shape, 0, len(state.network.option("actions")))
+    explore = jax.random.uniform(explore_key, greedy.shape) < epsilon(state.config, state.updates)
+    return jnp.where(explore, random, greedy), noise_state
+
+
+def loss(params: Any, state: DQNState, batch: Transition, weights: jax.Array | None = None):
+    """(L(Q(s, a), target), (mean Q, TD errors)), target by `td_target` (no gradient through it)."""
+    config = state.config
+    q_net = build_module(state.network)
+    next_online = q_net.apply(params, batch.next_obs)
+    next_target = q_net.apply(state.target_q, batch.next_obs)
+    target = jax.lax.stop_gradient(td_target(next_online, next_target, batch.reward, batch.discount,
+                                             config.gamma, config.double))
+    q = jnp.take_along_axis(q_net.apply(params, batch.obs), batch.action[:, None], axis=-1)[:, 0]
+    return regression(q, target, config.critic_loss, weights), (jnp.mean(q), target - q)
+
+
+def gradient(state: DQNState, batch: Transition, weights: jax.Array | None = None):
+    """((loss, (mean Q, TD errors)), its gradient in the Q-network's params): what `update` steps on."""
+    return jax.value_and_grad(loss, has_aux=True)(state.q, state, batch, weights)
+
+
+def update(state: DQNState, batch: Transition, key: jax.Array, weights: jax.Array | None = None
+           ) -> tuple[DQNState, dict, jax.Array]:
+    """One gradient step, then the target's Polyak step every `target_update_every` updates."""
+    config = state.config
+    (value, (q_mean, td_error)), grads = gradient(state, batch, weights)
+    updates, opt = optimizer(config).update(grads, state.opt, state.q)
+    params = optax.apply_updates(state.q, updates)
+    do_target = (state.updates + 1) % config.target_update_every == 0
+    target_q = jax.tree.map(lambda new, old: jnp.where(do_target, new, old),
+                            polyak(state.target_q, params, config.tau), state.target_q)
+    state = state.replace(q=params, target_q=target_q, opt=opt, updates=state.updates + 1)
+    return state, {"q_loss": value, "q": q_mean, "epsilon": epsilon(config, state.updates)}, td_error
 
 
 def discrete_actions_of(env: Any) -> np.ndarray:
@@ -150,7 +174,25 @@ def discrete_actions_of(env: Any) -> np.ndarray:
                      f"its discrete actions as rows of env actions")
 
 
-@reuse_agents  # its learner factory is a fresh partial each call, so the memo sits here
+# ----------------------------------------------------------------------------------- training state
+
+
+def start(env, config: DQNConfig, key: jax.Array) -> offpolicy.TrainState:
+    """The training state on the batched `env`: fresh worlds, an empty replay, a fresh Q-network."""
+    table = action_table(discrete_actions_of(env), env.action_size)
+    return offpolicy.init(key, env, config, functools.partial(init, actions=table), actions=table)
+
+
+def train_chunk(state: offpolicy.TrainState) -> tuple[offpolicy.TrainState, dict]:
+    """`chunk_iterations` iterations of the off-policy loop with DQN's `act` and `update`."""
+    return offpolicy.train_chunk(state, act, update)
+
+
+def policy(state: offpolicy.TrainState) -> PolicyBundle:
+    """The greedy policy: the env action of the largest Q-value."""
+    return offpolicy.bundle(state, state.learner.q)
+
+
 def make_agent(env, config: DQNConfig = DQNConfig(), name: str = "dqn") -> Agent:
     """DQN on any brax-API env with a `discrete_actions` table, as an `Agent` for `navjax.training.train`."""
     if not 0.0 <= config.epsilon_final <= config.epsilon_start <= 1.0:
@@ -158,12 +200,6 @@ def make_agent(env, config: DQNConfig = DQNConfig(), name: str = "dqn") -> Agent
                          f"need 0 <= final <= start <= 1")
     if config.target_update_every < 1:
         raise ValueError(f"target-update-every={config.target_update_every}; must be >= 1")
-    learner = functools.partial(make_learner, actions=discrete_actions_of(env))
-    return offpolicy.make_agent(name, env, config, learner)
-
-
-def train(env, config: DQNConfig = DQNConfig(), **options) -> dict:
-    """Train DQN on `env` and return the held-out evaluation; `options` are `navjax.training.train`'s."""
-    from navjax.training import train as run
-
-    return run(make_agent(env, config), **options)
+    action_table(discrete_actions_of(env), env.action_size)
+    optimizer(config)  # an unknown optimizer fails here, in one line, not inside the first trace
+    return offpolicy.make_agent(name, env, config, start, train_chunk, policy)

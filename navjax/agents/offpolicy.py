@@ -1,4 +1,4 @@
-"""The off-policy loop TD3, DDPG and SAC share, as an `Agent` (`navjax.agents.base`).
+"""The off-policy loop TD3, DDPG, SAC and DQN share: collection, replay and n-step returns.
 
 One iteration steps all `num_envs` worlds once, stores the transitions in the replay buffer and
 runs `updates_per_step` gradient updates; `train_chunk` is `chunk_iterations` of them in one
@@ -8,9 +8,10 @@ and nothing is updated (so a resume without a saved buffer warms up again).
 Time-outs bootstrap: the stored `next_obs` is the true last observation (`info['last_obs']`) and
 `discount` is 0 only at a real termination (`done` and not `truncation`).
 
-A learner supplies its algorithm through `Learner`: init, an exploring action, one gradient
-update, exploration noise state, and its policy network. A discrete learner (DQN) also gives
-its table of env actions: it acts, and the replay stores, action indices into that table.
+A learner's module calls it with its own module-level functions: `init` builds the `TrainState`
+around the learner's state, `train_chunk(state, act, update)` runs the loop with the learner's
+exploring action and gradient update. A discrete learner (DQN) also gives its table of env
+actions: it acts, and the replay stores, action indices into that table.
 
 With `prioritized=True` the batches come from prioritized replay (`navjax.agents.replay`):
 each update gets the importance weights and returns the TD errors that become the new
@@ -20,7 +21,7 @@ priorities; beta rises linearly from `priority_beta` to 1 over the run.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -28,12 +29,13 @@ import optax
 from brax.envs.base import Env
 from flax import struct
 
+from navjax.agents import exploration
 from navjax.agents import normalizer as norm_lib
 from navjax.agents import replay
-from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, leading_axis_is_worlds,
-                                reduce_chunk, replicated, reuse_agents)
+from navjax.agents.base import (Agent, arrays_of, check_divisible, check_positive, episode_metrics, reduce_chunk,
+                                static_field, world_field)
 from navjax.agents.losses import make_optimizer
-from navjax.agents.policy import EncoderConfig, NetworkSpec, ObservationLayout, PolicyBundle, encoder_options, layouts_of
+from navjax.agents.policy import EncoderConfig, ObservationLayout, PolicyBundle, encoder_options, layouts_of
 from navjax.agents.replay import Transition
 
 
@@ -112,52 +114,26 @@ class ActorCriticConfig(OffPolicyConfig):
     actor_lr: float = 3e-4
 
 
-class Learner(NamedTuple):
-    """The algorithm-specific part of an off-policy agent, as pure functions."""
-
-    init: Callable[[jax.Array], Any]
-    """key -> learner state (params, targets, optimiser states, counters)."""
-    act: Callable[[Any, jax.Array, jax.Array, Any], tuple[jax.Array, Any]]
-    """(learner state, normalised obs (N, O), key, exploration state) -> (exploring actions (N, A), exploration state)."""
-    update: Callable[[Any, Transition, jax.Array, jax.Array], tuple[Any, dict, jax.Array]]
-    """(learner state, normalised batch, key, importance weights (B,)) -> (learner state, scalar
-    metrics (NaN for a part not updated), TD errors (B,) for prioritized replay)."""
-    init_exploration: Callable[[int], Any]
-    """num_envs -> exploration state (e.g. Ornstein-Uhlenbeck noise), reset per episode."""
-    reset_exploration: Callable[[Any, jax.Array], Any]
-    """(exploration state, done mask (N,)) -> exploration state."""
-    network: NetworkSpec
-    """The policy network (a registered kind, `navjax.agents.policy`); its options carry the
-    encoder, which the learner's other networks share (`encoder_of`)."""
-    policy_params: Callable[[Any], Any]
-    """learner state -> the params of `network`."""
-    discrete_actions: Any = None
-    """(K, A) env actions of a discrete learner: `act` returns, and the replay stores, indices
-    into it; None: continuous actions in [-1, 1]^A."""
-
-    def env_action(self, action: jax.Array) -> jax.Array:
-        return action if self.discrete_actions is None else jnp.asarray(self.discrete_actions)[action]
-
-    def random_action(self, key: jax.Array, num_envs: int, action_size: int) -> jax.Array:
-        if self.discrete_actions is None:
-            return jax.random.uniform(key, (num_envs, action_size), minval=-1.0, maxval=1.0)
-        return jax.random.randint(key, (num_envs,), 0, len(self.discrete_actions))
-
-    def stored_action(self, action_size: int) -> jax.Array:
-        """One zero action as the replay stores it."""
-        return jnp.zeros(action_size) if self.discrete_actions is None else jnp.zeros((), jnp.int32)
-
-
 @struct.dataclass
 class TrainState:
     learner: Any
+    """The algorithm's own state (`td3.TD3State`, `sac.SACState`, `dqn.DQNState`)."""
     buffer: replay.ReplayBuffer
-    env_state: Any
+    env_state: Any = world_field()
     normalizer: norm_lib.Normalizer
-    exploration: Any
+    exploration: Any = world_field()
+    """Exploration noise state (`navjax.agents.exploration`), reset per episode."""
     key: jax.Array
     iteration: jax.Array
-    window: Any = None
+    env: Any = static_field()
+    """The batched env the worlds live in."""
+    config: OffPolicyConfig = static_field()
+    noise: str = static_field()
+    """The exploration kind, which says how `exploration` is reset (`none`: no noise state)."""
+    actions: tuple | None = static_field()
+    """(K, A) env actions of a discrete learner (DQN): it acts, and the replay stores, indices into
+    them; None: continuous actions in [-1, 1]^A."""
+    window: Any = world_field(default=None)
     """With n-step returns: the last n steps of every world (`Step`, leaves (N, n, ...), oldest first)."""
 
 
@@ -201,133 +177,181 @@ def nstep_transition(window: Step, gamma: float) -> tuple[Transition, jax.Array]
     return transition, ~(dropped & (last == 0))
 
 
-@reuse_agents
-def make_agent(name: str, env: Env, config: OffPolicyConfig,
-               make_learner: Callable[[Any, int, int], Learner]) -> Agent:
-    """An off-policy `Agent` on `env` (a NavEnv, a batched env or any brax Env)."""
-    from navjax.wrappers import as_vec_env
-
+def check(config: OffPolicyConfig) -> None:
+    """One-line ValueErrors for settings the loop cannot run with on this many devices."""
     check_positive(config, "num_envs", "chunk_iterations", "updates_per_step", "batch_size", "n_step")
     if not 0.0 <= config.priority_alpha <= 1.0 or not 0.0 <= config.priority_beta <= 1.0:
         raise ValueError(f"priority-alpha={config.priority_alpha}, priority-beta={config.priority_beta}; "
                          f"both must be in [0, 1]")
-    shards = jax.device_count()
-    check_divisible(config, shards, "num_envs", "batch_size", "buffer_capacity")
+    check_divisible(config, jax.device_count(), "num_envs", "batch_size", "buffer_capacity")
     if config.buffer_capacity < config.num_envs:
         raise ValueError(f"buffer-capacity={config.buffer_capacity} is smaller than one step of "
                          f"num-envs={config.num_envs} worlds")
     if config.warmup_steps > config.buffer_capacity:
         raise ValueError(f"warmup-steps={config.warmup_steps} exceeds buffer-capacity={config.buffer_capacity}: "
                          f"warm-up would never end")
-    vec = as_vec_env(env, config.num_envs)
-    observation_layout, action_layout = layouts_of(vec)
-    learner = make_learner(config, vec.observation_size, vec.action_size, observation=observation_layout)
-    cfg = config
 
-    def init(key: jax.Array) -> TrainState:
-        learner_key, env_key, key = jax.random.split(key, 3)
-        env_state = vec.reset(env_key)
-        obs_size = env_state.obs.shape[-1]
-        stored = learner.stored_action(vec.action_size)
-        example = Transition(obs=jnp.zeros(obs_size), action=stored, reward=jnp.zeros(()),
-                             discount=jnp.zeros(()), next_obs=jnp.zeros(obs_size))
-        window = None
-        if cfg.n_step > 1:
-            zeros = lambda *shape: jnp.zeros((cfg.num_envs, cfg.n_step, *shape))  # noqa: E731
-            window = Step(obs=zeros(obs_size), action=jnp.zeros((cfg.num_envs, cfg.n_step, *stored.shape), stored.dtype),
-                          reward=zeros(), terminated=zeros(), ended=zeros(), next_obs=zeros(obs_size), dropped=zeros())
-        buffer = replay.init(example, cfg.buffer_capacity, shards, prioritized=cfg.prioritized)
-        return TrainState(learner=learner.init(learner_key), buffer=buffer,
-                          env_state=env_state, normalizer=norm_lib.init(obs_size),
-                          exploration=learner.init_exploration(cfg.num_envs), key=key,
-                          iteration=jnp.zeros((), jnp.int32), window=window)
 
-    def normalizer(state: TrainState):
-        return state.normalizer if cfg.normalize_obs else None
+def env_action(state: TrainState, action: jax.Array) -> jax.Array:
+    return action if state.actions is None else jnp.asarray(state.actions)[action]
 
-    def iteration(state: TrainState, _) -> tuple[TrainState, dict]:
-        key, act_key, random_key, update_key = jax.random.split(state.key, 4)
-        norm = normalizer(state)
-        obs = state.env_state.obs
-        policy_action, exploration = learner.act(state.learner, norm_lib.apply(norm, obs), act_key, state.exploration)
-        random_action = learner.random_action(random_key, cfg.num_envs, vec.action_size)
-        warm = state.buffer.size * shards < cfg.warmup_steps
-        action = jnp.where(warm, random_action, policy_action)
 
-        env_state = vec.step(state.env_state, learner.env_action(action))
-        done = env_state.done
-        truncated = env_state.info.get("truncation", jnp.zeros_like(done))
-        next_obs = env_state.info.get("last_obs", env_state.obs)
-        dropped = env_state.info.get("nan_reset", jnp.zeros_like(done))
-        window = state.window
-        if cfg.n_step == 1:
-            buffer = replay.add(state.buffer, Transition(obs=obs, action=action, reward=env_state.reward,
-                                                         discount=1.0 - done * (1.0 - truncated), next_obs=next_obs),
-                                valid=dropped == 0)
-        else:  # the window's oldest step gets its n-step transition once the window is full
-            step = Step(obs=obs, action=action, reward=env_state.reward, terminated=done * (1.0 - truncated),
-                        ended=done, next_obs=next_obs, dropped=dropped)
-            window = jax.tree.map(lambda w, x: jnp.concatenate([w[:, 1:], x[:, None]], axis=1), window, step)
-            batch, valid = nstep_transition(window, cfg.gamma)
-            # until the window first fills nothing enters (a mask, not a cond over the buffer; see replay.add)
-            buffer = replay.add(state.buffer, batch, valid & (state.iteration + 1 >= cfg.n_step))
-        new_normalizer = norm_lib.update(state.normalizer, obs) if cfg.normalize_obs else state.normalizer
-        exploration = learner.reset_exploration(exploration, done)
+def random_action(state: TrainState, key: jax.Array) -> jax.Array:
+    if state.actions is None:
+        return jax.random.uniform(key, (state.config.num_envs, state.env.action_size), minval=-1.0, maxval=1.0)
+    return jax.random.randint(key, (state.config.num_envs,), 0, len(state.actions))
 
-        # The scan carries only what an update changes: the learner and, with prioritized replay, the
-        # sum-trees; the transitions are read-only here.
-        def gradient_step(carry, k):
-            learner_state, trees = carry
-            sample_key, step_key = jax.random.split(k)
-            if cfg.prioritized:
-                view = buffer.replace(priorities=trees[0], max_priority=trees[1])
-                progress = jnp.minimum(state.iteration / cfg.iterations, 1.0)
-                beta = cfg.priority_beta + (1.0 - cfg.priority_beta) * progress
-                sample, index, weights = replay.sample_prioritized(view, sample_key, cfg.batch_size, beta)
-            else:
-                sample, weights = replay.sample(buffer, sample_key, cfg.batch_size), jnp.ones(cfg.batch_size)
-            sample = sample.replace(obs=norm_lib.apply(norm, sample.obs), next_obs=norm_lib.apply(norm, sample.next_obs))
-            learner_state, metrics, td_error = learner.update(learner_state, sample, step_key, weights)
-            if cfg.prioritized:
-                view = replay.set_priorities(view, index, td_error, cfg.priority_alpha)
-                trees = (view.priorities, view.max_priority)
-            return (learner_state, trees), metrics
 
-        def train(carry):
-            return jax.lax.scan(gradient_step, carry, jax.random.split(update_key, cfg.updates_per_step))
+def init(key: jax.Array, env: Env, config: OffPolicyConfig, init_learner: Callable[..., Any], noise: str = "none",
+         actions: tuple | None = None) -> TrainState:
+    """Fresh worlds of the batched `env`, an empty replay and `init_learner(key, config, obs_size,
+    action_size, observation=layout)`'s networks."""
+    learner_key, env_key, key = jax.random.split(key, 3)
+    env_state = env.reset(env_key)
+    obs_size = env_state.obs.shape[-1]
+    stored = jnp.zeros(env.action_size) if actions is None else jnp.zeros((), jnp.int32)
+    example = Transition(obs=jnp.zeros(obs_size), action=stored, reward=jnp.zeros(()),
+                         discount=jnp.zeros(()), next_obs=jnp.zeros(obs_size))
+    window = None
+    if config.n_step > 1:
+        zeros = lambda *shape: jnp.zeros((config.num_envs, config.n_step, *shape))  # noqa: E731
+        window = Step(obs=zeros(obs_size), reward=zeros(), terminated=zeros(), ended=zeros(), next_obs=zeros(obs_size),
+                      action=jnp.zeros((config.num_envs, config.n_step, *stored.shape), stored.dtype), dropped=zeros())
+    buffer = replay.init(example, config.buffer_capacity, jax.device_count(), prioritized=config.prioritized)
+    learner = init_learner(learner_key, config, env.observation_size, env.action_size, observation=layouts_of(env)[0])
+    return TrainState(learner=learner, buffer=buffer, env_state=env_state, normalizer=norm_lib.init(obs_size),
+                      exploration=exploration.init(noise, config.num_envs, env.action_size), key=key,
+                      iteration=jnp.zeros((), jnp.int32), window=window, env=env, config=config, noise=noise,
+                      actions=actions)
 
-        def skip(carry):  # warm-up: nothing trained, every loss NaN
-            losses = jax.eval_shape(train, carry)[1]
-            return carry, jax.tree.map(lambda s: jnp.full(s.shape, jnp.nan, s.dtype), losses)
 
-        trees = (buffer.priorities, buffer.max_priority) if cfg.prioritized else None
-        (learner_state, trees), losses = jax.lax.cond(warm, skip, train, (state.learner, trees))
+def collect(state: TrainState, action: jax.Array) -> tuple[TrainState, Any]:
+    """Step every world with `action` and store its transitions (n-step ones with `n_step` > 1) ->
+    (state with the new env, buffer, window and normaliser, the new env state)."""
+    cfg = state.config
+    obs = state.env_state.obs
+    env_state = state.env.step(state.env_state, env_action(state, action))
+    done = env_state.done
+    truncated = env_state.info.get("truncation", jnp.zeros_like(done))
+    next_obs = env_state.info.get("last_obs", env_state.obs)
+    dropped = env_state.info.get("nan_reset", jnp.zeros_like(done))
+    window = state.window
+    if cfg.n_step == 1:
+        buffer = replay.add(state.buffer, Transition(obs=obs, action=action, reward=env_state.reward,
+                                                     discount=1.0 - done * (1.0 - truncated), next_obs=next_obs),
+                            valid=dropped == 0)
+    else:  # the window's oldest step gets its n-step transition once the window is full
+        step = Step(obs=obs, action=action, reward=env_state.reward, terminated=done * (1.0 - truncated),
+                    ended=done, next_obs=next_obs, dropped=dropped)
+        window = jax.tree.map(lambda w, x: jnp.concatenate([w[:, 1:], x[:, None]], axis=1), window, step)
+        batch, valid = nstep_transition(window, cfg.gamma)
+        # until the window first fills nothing enters (a mask, not a cond over the buffer; see replay.add)
+        buffer = replay.add(state.buffer, batch, valid & (state.iteration + 1 >= cfg.n_step))
+    normalizer = norm_lib.update(state.normalizer, obs) if cfg.normalize_obs else state.normalizer
+    return state.replace(env_state=env_state, buffer=buffer, window=window, normalizer=normalizer), env_state
+
+
+def normalizer(state: TrainState) -> norm_lib.Normalizer | None:
+    """The normaliser the networks see (None: raw observations)."""
+    return state.normalizer if state.config.normalize_obs else None
+
+
+def iteration(state: TrainState, act: Callable, update: Callable) -> tuple[TrainState, dict]:
+    """Step every world once (random actions during warm-up, `act`'s after), store the transitions
+    and run `updates_per_step` `update`s on batches from the replay (none during warm-up).
+
+    `act(learner, normalised obs (N, O), key, exploration) -> (actions, exploration)`;
+    `update(learner, normalised batch, key, importance weights (B,)) -> (learner, scalar metrics,
+    TD errors (B,))`."""
+    cfg = state.config
+    key, act_key, random_key, update_key = jax.random.split(state.key, 4)
+    norm = normalizer(state)
+    policy_action, noise_state = act(state.learner, norm_lib.apply(norm, state.env_state.obs), act_key,
+                                     state.exploration)
+    random = random_action(state, random_key)
+    warm = state.buffer.size * jax.device_count() < cfg.warmup_steps
+    action = jnp.where(warm, random, policy_action)
+    collected, env_state = collect(state, action)
+    buffer = collected.buffer
+    noise_state = exploration.reset(state.noise, noise_state, env_state.done)
+
+    # The scan carries only what an update changes: the learner and, with prioritized replay, the
+    # sum-trees; the transitions are read-only here.
+    def gradient_step(carry, k):
+        learner_state, trees = carry
+        sample_key, step_key = jax.random.split(k)
         if cfg.prioritized:
-            buffer = buffer.replace(priorities=trees[0], max_priority=trees[1])
-        state = TrainState(learner=learner_state, buffer=buffer, env_state=env_state, normalizer=new_normalizer,
-                           exploration=exploration, key=key, iteration=state.iteration + 1, window=window)
-        return state, {**episode_metrics(env_state.info), **losses}
+            view = buffer.replace(priorities=trees[0], max_priority=trees[1])
+            progress = jnp.minimum(state.iteration / cfg.iterations, 1.0)
+            beta = cfg.priority_beta + (1.0 - cfg.priority_beta) * progress
+            sample, index, weights = replay.sample_prioritized(view, sample_key, cfg.batch_size, beta)
+        else:
+            sample, weights = replay.sample(buffer, sample_key, cfg.batch_size), jnp.ones(cfg.batch_size)
+        sample = sample.replace(obs=norm_lib.apply(norm, sample.obs), next_obs=norm_lib.apply(norm, sample.next_obs))
+        learner_state, metrics, td_error = update(learner_state, sample, step_key, weights)
+        if cfg.prioritized:
+            view = replay.set_priorities(view, index, td_error, cfg.priority_alpha)
+            trees = (view.priorities, view.max_priority)
+        return (learner_state, trees), metrics
 
-    def train_chunk(state: TrainState) -> tuple[TrainState, dict]:
-        state, metrics = jax.lax.scan(iteration, state, None, length=cfg.chunk_iterations)
-        return state, reduce_chunk(metrics)
+    def train(carry):
+        return jax.lax.scan(gradient_step, carry, jax.random.split(update_key, cfg.updates_per_step))
 
-    def policy(state: TrainState) -> PolicyBundle:
-        return PolicyBundle(params=learner.policy_params(state.learner), normalizer=state.normalizer,
-                            network=learner.network, observation=observation_layout, action=action_layout)
+    def skip(carry):  # warm-up: nothing trained, every loss NaN
+        losses = jax.eval_shape(train, carry)[1]
+        return carry, jax.tree.map(lambda s: jnp.full(s.shape, jnp.nan, s.dtype), losses)
 
-    def world_axis(state: TrainState) -> TrainState:
-        return TrainState(learner=replicated(state.learner),
-                          buffer=replay.ReplayBuffer(data=leading_axis_is_worlds(state.buffer.data), position=False,
-                                                     size=False, priorities=leading_axis_is_worlds(state.buffer.priorities),
-                                                     max_priority=replicated(state.buffer.max_priority)),
-                          env_state=leading_axis_is_worlds(state.env_state), normalizer=replicated(state.normalizer),
-                          exploration=leading_axis_is_worlds(state.exploration), key=False, iteration=False,
-                          window=leading_axis_is_worlds(state.window))
+    trees = (buffer.priorities, buffer.max_priority) if cfg.prioritized else None
+    (learner_state, trees), losses = jax.lax.cond(warm, skip, train, (state.learner, trees))
+    if cfg.prioritized:
+        buffer = buffer.replace(priorities=trees[0], max_priority=trees[1])
+    state = collected.replace(learner=learner_state, buffer=buffer, exploration=noise_state, key=key,
+                              iteration=state.iteration + 1)
+    return state, {**episode_metrics(env_state.info), **losses}
 
-    steps_per_chunk = cfg.chunk_iterations * cfg.num_envs
-    return Agent(name=name, config=config, env=vec, init=init, train_chunk=train_chunk, policy=policy,
-                 steps_per_chunk=steps_per_chunk, total_chunks=max(1, -(-cfg.total_steps // steps_per_chunk)),
-                 world_axis=world_axis, replay=lambda s: s.buffer, with_replay=lambda s, b: s.replace(buffer=b),
-                 learned=lambda s: {"learner": s.learner, "normalizer": s.normalizer},
-                 with_learned=lambda s, learned: s.replace(**learned))
+
+def train_chunk(state: TrainState, act: Callable, update: Callable) -> tuple[TrainState, dict]:
+    """`chunk_iterations` `iteration`s in one `lax.scan`, their metrics reduced to one scalar each."""
+    state, metrics = jax.lax.scan(lambda s, _: iteration(s, act, update), state, None,
+                                  length=state.config.chunk_iterations)
+    return state, reduce_chunk(metrics)
+
+
+def bundle(state: TrainState, params: Any) -> PolicyBundle:
+    """The deterministic policy of the learner's policy network (`state.learner.network`) with `params`."""
+    observation, action = layouts_of(state.env)
+    return PolicyBundle(params=params, normalizer=state.normalizer, network=state.learner.network,
+                        observation=observation, action=action)
+
+
+def learned(state: TrainState) -> dict:
+    return {"learner": arrays_of(state.learner), "normalizer": state.normalizer}
+
+
+def with_learned(state: TrainState, learned: dict) -> TrainState:
+    return state.replace(learner=state.learner.replace(**learned["learner"]), normalizer=learned["normalizer"])
+
+
+def buffer_of(state: TrainState) -> replay.ReplayBuffer:
+    return state.buffer
+
+
+def with_buffer(state: TrainState, buffer: replay.ReplayBuffer) -> TrainState:
+    return state.replace(buffer=buffer)
+
+
+def make_agent(name: str, env: Env, config: OffPolicyConfig, start: Callable, train_chunk: Callable,
+               policy: Callable) -> Agent:
+    """An off-policy `Agent` on `env` (a NavEnv, a batched env or any brax Env) running a learner's
+    module-level `start(env, config, key)`, `train_chunk(state)` and `policy(state)`."""
+    from navjax.wrappers import as_vec_env
+
+    check(config)
+    vec = as_vec_env(env, config.num_envs)
+    network_options(config, layouts_of(vec)[0])  # an encoder the env cannot feed fails here, in one line
+    steps_per_chunk = config.chunk_iterations * config.num_envs
+    return Agent(name=name, config=config, env=vec, start=start, train_chunk=train_chunk,
+                 policy=policy, steps_per_chunk=steps_per_chunk,
+                 total_chunks=max(1, -(-config.total_steps // steps_per_chunk)), learned=learned,
+                 with_learned=with_learned, replay=buffer_of, with_replay=with_buffer)
+

@@ -16,10 +16,12 @@ One iteration:
 The policy ratio is taken on the pre-squash sample u: the tanh Jacobian is the same under the old
 and the new policy and cancels. The entropy bonus is the pre-squash Gaussian's entropy.
 
-`make_agent` returns an `Agent` (`navjax.agents.base`, no replay buffer), so run directories,
+The functions are module-level over `PPOState`: `init`, `act`, `rollout`, `update` (GAE and the
+epochs), `iteration`, `train_chunk` and `policy`. `make_agent` returns an `Agent` of them
+(`navjax.agents.base`, no replay buffer), so run directories,
 `metrics.csv`, TensorBoard, orbax checkpoints, `--resume`, `--seeds` and the final held-out
 `eval.json` are the same code as TD3's. Any brax-API env works (`navjax.wrappers.as_vec_env`).
-The file reads: config, GAE, networks, rollout, loss, update, agent.
+The file reads: config, GAE, networks and state, rollout, loss, update, training.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import optax
@@ -35,8 +38,8 @@ from flax import struct
 
 from navjax.agents import distributions as dist
 from navjax.agents import normalizer as norm_lib
-from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, leading_axis_is_worlds,
-                                reduce_chunk, replicated, reuse_agents)
+from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, reduce_chunk, static_field,
+                                world_field)
 from navjax.agents.networks import ValueMLP
 from navjax.agents.policy import EncoderConfig, NetworkSpec, PolicyBundle, build_module, encoder_of, encoder_options, layouts_of
 
@@ -156,10 +159,40 @@ def scale_last_layer(params, scale: float):
 class PPOState:
     params: Any  # {'policy': actor params, 'value': critic params}
     opt_state: Any
-    env_state: Any
+    env_state: Any = world_field()
     normalizer: norm_lib.Normalizer
     key: jax.Array
     iteration: jax.Array
+    env: Any = static_field()
+    """The batched env the worlds live in."""
+    config: PPOConfig = static_field()
+    network: NetworkSpec = static_field()
+    """The policy's spec; its options carry the encoder, which the value network shares."""
+
+
+def networks(config: PPOConfig, network: NetworkSpec) -> tuple[nn.Module, ValueMLP]:
+    """(policy, value network) of a config and its policy spec."""
+    return build_module(network), ValueMLP(hidden=config.value_hidden, encoder=encoder_of(network))
+
+
+def optimizer(config: PPOConfig) -> optax.GradientTransformation:
+    adam = optax.adam(config.learning_rate, eps=1e-5)
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), adam) if config.max_grad_norm > 0 else adam
+
+
+def init(env: Env, config: PPOConfig, key: jax.Array) -> PPOState:
+    """The training state on the batched `env`: fresh worlds, networks, optimiser state and normaliser."""
+    network = policy_network(config, env.observation_size, env.action_size, layouts_of(env)[0])
+    actor, critic = networks(config, network)
+    tx = optimizer(config)
+    actor_key, critic_key, env_key, key = jax.random.split(key, 4)
+    env_state = env.reset(env_key)
+    obs = jnp.zeros((1, env_state.obs.shape[-1]))
+    params = {"policy": scale_last_layer(actor.init(actor_key, obs), config.policy_init_scale),
+              "value": critic.init(critic_key, obs)}
+    return PPOState(params=params, opt_state=tx.init(params), env_state=env_state,
+                    normalizer=norm_lib.init(obs.shape[-1]), key=key, iteration=jnp.zeros((), jnp.int32), env=env,
+                    config=config, network=network)
 
 
 # ------------------------------------------------------------------------------------------- rollout
@@ -177,15 +210,21 @@ class Rollout:
     valid: jax.Array  # 0 where the world went non-finite in this step (info['nan_reset']): out of the loss
 
 
-def rollout(env: Env, actor, config: PPOConfig, params, norm, env_state, key):
+def act(state: PPOState, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """A pre-squash sample u ~ N(mean, std) of the policy at `obs` (the env action is tanh(u)), and (mean, log_std)."""
+    actor, _ = networks(state.config, state.network)
+    mean, log_std = actor.apply(state.params["policy"], normalize(state.config, state.normalizer, obs))
+    return mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape), mean, log_std
+
+
+def rollout(state: PPOState, key: jax.Array) -> tuple[Any, Rollout, dict]:
     """`unroll_length` steps of every world with the stochastic policy -> (env state, Rollout (T, N, ...),
     summed episode metrics)."""
 
     def step(env_state, k):
         obs = env_state.obs
-        mean, log_std = actor.apply(params["policy"], normalize(config, norm, obs))
-        u = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
-        env_state = env.step(env_state, jnp.tanh(u))
+        u, mean, log_std = act(state, obs, k)
+        env_state = state.env.step(env_state, jnp.tanh(u))
         done = env_state.done
         truncation = env_state.info.get("truncation", jnp.zeros_like(done)) * done
         data = Rollout(obs=obs, raw_action=u, log_prob=dist.gaussian_log_prob(u, mean, log_std),
@@ -194,7 +233,8 @@ def rollout(env: Env, actor, config: PPOConfig, params, norm, env_state, key):
                        valid=1.0 - env_state.info.get("nan_reset", jnp.zeros_like(done)))
         return env_state, (data, episode_metrics(env_state.info))
 
-    env_state, (data, episodes) = jax.lax.scan(step, env_state, jax.random.split(key, config.unroll_length))
+    env_state, (data, episodes) = jax.lax.scan(step, state.env_state,
+                                               jax.random.split(key, state.config.unroll_length))
     return env_state, data, jax.tree.map(jnp.sum, episodes)
 
 
@@ -205,12 +245,15 @@ def normalize(config: PPOConfig, norm: norm_lib.Normalizer, obs: jax.Array) -> j
 # ---------------------------------------------------------------------------------------------- loss
 
 
-def loss(actor, critic, config: PPOConfig, params, norm, batch: Rollout, advantages, returns):
-    """Clipped surrogate + value loss - entropy bonus, and diagnostics, over the batch's valid samples."""
-    cfg = config
+def loss(params: Any, state: PPOState, batch: Rollout, advantages: jax.Array, returns: jax.Array
+         ) -> tuple[jax.Array, dict]:
+    """Clipped surrogate + value loss - entropy bonus, and diagnostics, over the batch's valid samples
+    (observations normalised by `state.normalizer`)."""
+    cfg = state.config
+    actor, critic = networks(cfg, state.network)
     weight = batch.valid / jnp.maximum(jnp.sum(batch.valid), 1.0)
     mean_of = lambda x: jnp.sum(weight * x)  # noqa: E731  (the mean over valid samples)
-    obs = normalize(cfg, norm, batch.obs)
+    obs = normalize(cfg, state.normalizer, batch.obs)
     mean, log_std = actor.apply(params["policy"], obs)
     log_ratio = dist.gaussian_log_prob(batch.raw_action, mean, log_std) - batch.log_prob
     ratio = jnp.exp(log_ratio)
@@ -228,88 +271,87 @@ def loss(actor, critic, config: PPOConfig, params, norm, batch: Rollout, advanta
                    "clip_fraction": mean_of(jnp.abs(ratio - 1.0) > cfg.clip_epsilon)}
 
 
-# ------------------------------------------------------------------------------------------- the agent
+# -------------------------------------------------------------------------------------------- update
 
 
-@reuse_agents
+def update(state: PPOState, data: Rollout, key: jax.Array) -> tuple[PPOState, dict]:
+    """GAE over a rollout (values from the state's networks), then `update_epochs` passes of
+    `num_minibatches` shuffled minibatch steps -> (state with new params and optimiser state, metrics
+    (T epochs, M minibatches) and the mean value)."""
+    cfg = state.config
+    _, critic = networks(cfg, state.network)
+    tx = optimizer(cfg)
+    value = lambda obs: critic.apply(state.params["value"], normalize(cfg, state.normalizer, obs))  # noqa: E731
+    advantages, returns = gae(data.reward * cfg.reward_scale, value(data.obs), value(data.next_obs),
+                              data.termination, data.truncation, cfg.gamma, cfg.gae_lambda, data.valid)
+    flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (data, advantages, returns))
+
+    def minibatch(carry, batch):
+        params, opt_state = carry
+        grads, metrics = jax.grad(loss, has_aux=True)(params, state, *batch)
+        updates, opt_state = tx.update(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state), metrics
+
+    def epoch(carry, k):
+        order = jax.random.permutation(k, cfg.steps_per_iteration)
+        shuffled = jax.tree.map(lambda x: x[order].reshape((cfg.num_minibatches, -1) + x.shape[1:]), flat)
+        return jax.lax.scan(minibatch, carry, shuffled)
+
+    (params, opt_state), metrics = jax.lax.scan(
+        epoch, (state.params, state.opt_state), jax.random.split(key, cfg.update_epochs))
+    return state.replace(params=params, opt_state=opt_state), {**metrics, "value": jnp.mean(returns - advantages)}
+
+
+# ------------------------------------------------------------------------------------------ training
+
+
+def iteration(state: PPOState, _=None) -> tuple[PPOState, dict]:
+    """Roll out, update, then merge the rollout's observations into the normaliser."""
+    cfg = state.config
+    key, rollout_key, update_key = jax.random.split(state.key, 3)
+    env_state, data, episodes = rollout(state, rollout_key)
+    updated, metrics = update(state, data, update_key)
+    value = metrics.pop("value")
+    norm = state.normalizer
+    normalizer = norm_lib.update(norm, data.obs.reshape(-1, data.obs.shape[-1])) if cfg.normalize_obs else norm
+    state = updated.replace(env_state=env_state, normalizer=normalizer, key=key, iteration=state.iteration + 1)
+    return state, {**episodes, **jax.tree.map(jnp.mean, metrics), "value": value}
+
+
+def train_chunk(state: PPOState) -> tuple[PPOState, dict]:
+    """`chunk_iterations` PPO iterations in one `lax.scan`, their metrics reduced to one scalar each."""
+    state, metrics = jax.lax.scan(iteration, state, None, length=state.config.chunk_iterations)
+    return state, reduce_chunk(metrics)
+
+
+def policy(state: PPOState) -> PolicyBundle:
+    """The deterministic policy tanh(mean(obs))."""
+    observation, action = layouts_of(state.env)
+    return PolicyBundle(params=state.params["policy"], normalizer=state.normalizer, network=state.network,
+                        observation=observation, action=action)
+
+
+def learned(state: PPOState) -> dict:
+    return {"params": state.params, "opt_state": state.opt_state, "normalizer": state.normalizer}
+
+
+def with_learned(state: PPOState, learned: dict) -> PPOState:
+    return state.replace(**learned)
+
+
 def make_agent(env: Env, config: PPOConfig = PPOConfig(), name: str = "ppo") -> Agent:
     """PPO on `env` (a NavEnv, a batched env or any brax Env), as an `Agent`."""
     from navjax.wrappers import as_vec_env
 
-    cfg = config
-    check_positive(cfg, "num_envs", "unroll_length", "num_minibatches", "update_epochs", "chunk_iterations")
-    check_divisible(cfg, jax.device_count(), "num_envs")
-    if cfg.steps_per_iteration % cfg.num_minibatches:
-        raise ValueError(f"num-envs * unroll-length = {cfg.steps_per_iteration} does not divide into "
-                         f"num-minibatches={cfg.num_minibatches}")
-    vec = as_vec_env(env, cfg.num_envs)
-    observation_layout, action_layout = layouts_of(vec)
-    network = policy_network(cfg, vec.observation_size, vec.action_size, observation_layout)
-    actor, critic = build_module(network), ValueMLP(hidden=cfg.value_hidden, encoder=encoder_of(network))
-    adam = optax.adam(cfg.learning_rate, eps=1e-5)
-    tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), adam) if cfg.max_grad_norm > 0 else adam
-
-    def init(key: jax.Array) -> PPOState:
-        actor_key, critic_key, env_key, key = jax.random.split(key, 4)
-        env_state = vec.reset(env_key)
-        obs = jnp.zeros((1, env_state.obs.shape[-1]))
-        params = {"policy": scale_last_layer(actor.init(actor_key, obs), cfg.policy_init_scale),
-                  "value": critic.init(critic_key, obs)}
-        return PPOState(params=params, opt_state=tx.init(params), env_state=env_state,
-                        normalizer=norm_lib.init(obs.shape[-1]), key=key, iteration=jnp.zeros((), jnp.int32))
-
-    def iteration(state: PPOState, _) -> tuple[PPOState, dict]:
-        key, rollout_key, update_key = jax.random.split(state.key, 3)
-        norm = state.normalizer
-        env_state, data, episodes = rollout(vec, actor, cfg, state.params, norm, state.env_state, rollout_key)
-
-        value = lambda obs: critic.apply(state.params["value"], normalize(cfg, norm, obs))  # noqa: E731
-        advantages, returns = gae(data.reward * cfg.reward_scale, value(data.obs), value(data.next_obs),
-                                  data.termination, data.truncation, cfg.gamma, cfg.gae_lambda, data.valid)
-        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (data, advantages, returns))
-
-        def minibatch(carry, batch):
-            params, opt_state = carry
-            grads, metrics = jax.grad(loss, argnums=3, has_aux=True)(actor, critic, cfg, params, norm, *batch)
-            updates, opt_state = tx.update(grads, opt_state, params)
-            return (optax.apply_updates(params, updates), opt_state), metrics
-
-        def epoch(carry, k):
-            order = jax.random.permutation(k, cfg.steps_per_iteration)
-            shuffled = jax.tree.map(lambda x: x[order].reshape((cfg.num_minibatches, -1) + x.shape[1:]), flat)
-            return jax.lax.scan(minibatch, carry, shuffled)
-
-        (params, opt_state), metrics = jax.lax.scan(
-            epoch, (state.params, state.opt_state), jax.random.split(update_key, cfg.update_epochs))
-        normalizer = norm_lib.update(norm, data.obs.reshape(-1, data.obs.shape[-1])) if cfg.normalize_obs else norm
-        state = PPOState(params=params, opt_state=opt_state, env_state=env_state, normalizer=normalizer, key=key,
-                         iteration=state.iteration + 1)
-        return state, {**episodes, **jax.tree.map(jnp.mean, metrics), "value": jnp.mean(returns - advantages)}
-
-    def train_chunk(state: PPOState) -> tuple[PPOState, dict]:
-        state, metrics = jax.lax.scan(iteration, state, None, length=cfg.chunk_iterations)
-        return state, reduce_chunk(metrics)
-
-    def policy(state: PPOState) -> PolicyBundle:
-        return PolicyBundle(params=state.params["policy"], normalizer=state.normalizer, network=network,
-                            observation=observation_layout, action=action_layout)
-
-    def world_axis(state: PPOState) -> PPOState:
-        return PPOState(params=replicated(state.params), opt_state=replicated(state.opt_state),
-                        env_state=leading_axis_is_worlds(state.env_state), normalizer=replicated(state.normalizer),
-                        key=False, iteration=False)
-
-    steps_per_chunk = cfg.chunk_iterations * cfg.steps_per_iteration
-    return Agent(name=name, config=cfg, env=vec, init=init, train_chunk=train_chunk, policy=policy,
-                 steps_per_chunk=steps_per_chunk, total_chunks=max(1, -(-cfg.total_steps // steps_per_chunk)),
-                 world_axis=world_axis,
-                 learned=lambda s: {"params": s.params, "opt_state": s.opt_state, "normalizer": s.normalizer},
-                 with_learned=lambda s, learned: s.replace(**learned))
-
-
-def train(env: Env, config: PPOConfig = PPOConfig(), **options) -> dict:
-    """Train PPO on `env` and return the held-out evaluation; `options` are `navjax.training.train`'s
-    (`save_buffer` has no effect: PPO keeps no replay)."""
-    from navjax.training import train as run
-
-    return run(make_agent(env, config), **options)
+    check_positive(config, "num_envs", "unroll_length", "num_minibatches", "update_epochs", "chunk_iterations")
+    check_divisible(config, jax.device_count(), "num_envs")
+    if config.steps_per_iteration % config.num_minibatches:
+        raise ValueError(f"num-envs * unroll-length = {config.steps_per_iteration} does not divide into "
+                         f"num-minibatches={config.num_minibatches}")
+    vec = as_vec_env(env, config.num_envs)
+    policy_network(config, vec.observation_size, vec.action_size, layouts_of(vec)[0])  # encoder errors, in one line
+    steps_per_chunk = config.chunk_iterations * config.steps_per_iteration
+    return Agent(name=name, config=config, env=vec, start=init, train_chunk=train_chunk,
+                 policy=policy, steps_per_chunk=steps_per_chunk,
+                 total_chunks=max(1, -(-config.total_steps // steps_per_chunk)), learned=learned,
+                 with_learned=with_learned)

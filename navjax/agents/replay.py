@@ -31,10 +31,11 @@ class Transition:
 
 @struct.dataclass
 class ReplayBuffer:
-    data: Transition  # leaves of shape (shards, capacity_per_shard, ...)
+    data: Transition = struct.field(metadata={"axis": "world"})  # leaves (shards, capacity_per_shard, ...)
     position: jax.Array  # next write index within a shard
     size: jax.Array  # filled entries per shard
-    priorities: jax.Array | None = None  # (shards, 2 * leaves) sum-trees, prioritized buffers only
+    # (shards, 2 * leaves) sum-trees, prioritized buffers only
+    priorities: jax.Array | None = struct.field(default=None, metadata={"axis": "world"})
     max_priority: jax.Array | None = None
 
     @property

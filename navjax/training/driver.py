@@ -88,7 +88,7 @@ def learned_from_run(parent: Agent, parent_dir: str | Path) -> Any:
     is not read."""
     parent_dir = Path(parent_dir)
     saved = json.loads((parent_dir / "config.json").read_text())
-    program = Program.of(parent, int(saved.get("seeds", 1)))
+    program = Program(parent, int(saved.get("seeds", 1)))
     state_like = program.abstract_state()
     if parent.replay is not None:
         state_like = parent.with_replay(state_like, None)
@@ -109,7 +109,7 @@ def check_learned_fits(agent: Agent, learned: Any, source: str) -> None:
 def switch_stage(run: Run, finetune: Agent, seed: int) -> None:
     """Carry the learner (and the replay buffer) into fresh worlds of `finetune`'s env."""
     old = run.program.agent
-    program = Program.of(finetune, len(run.seeds))
+    program = Program(finetune, len(run.seeds))
     state = finetune.with_learned(program.init(seed, stream=FINETUNE_STREAM), old.learned(run.state))
     if old.replay and finetune.replay:
         buffer, fresh = old.replay(run.state), finetune.replay(state)
@@ -279,7 +279,7 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
         header["finetune"] = {"dynamics": navjax_env(finetune).config.dynamics,
                               "env_steps": finetune.total_chunks * finetune.steps_per_chunk}
     saved = start_run_dir(run_dir, agent, resume, header, cleanup)
-    program = Program.of(agent, seeds)
+    program = Program(agent, seeds)
     run = Run(program=program, state=program.init(seed), chunk=0, selections=[Selection() for _ in range(seeds)],
               seeds=program.seed_values(seed))
     if init_from is not None:

@@ -18,23 +18,16 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from navjax.agents.base import Agent, remember
+from navjax.agents.base import Agent
 from navjax.agents.policy import PolicyBundle
-
-REUSED_PROGRAMS = 16
-"""How many compiled programs `Program.of` keeps (each holds its executables)."""
 
 
 class Program:
-    """`init(seed)`, `train_chunk(state)` and `policies(state)` of an agent for `seeds` seeds."""
+    """`init(seed)`, `train_chunk(state)` and `policies(state)` of an agent for `seeds` seeds.
 
-    _reused: dict = {}
-
-    @classmethod
-    def of(cls, agent: Agent, seeds: int = 1) -> "Program":
-        """`Program(agent, seeds)`, the same one again for the same agent (see `reuse_agents`), so
-        that a second run of it in this process finds its functions traced and compiled."""
-        return remember(cls._reused, (agent, seeds, tuple(jax.devices())), lambda: cls(agent, seeds), REUSED_PROGRAMS)
+    Each is a jit of a module-level function with the agent as a static argument: an equal agent
+    (built again for a resume, a second run, the next test) finds its programs traced and compiled
+    in jit's own caches."""
 
     def __init__(self, agent: Agent, seeds: int = 1):
         if not isinstance(seeds, int) or seeds < 1:
@@ -44,11 +37,14 @@ class Program:
         single = agent.state_shape
         self.sharding = jax.tree.map(self._leaf_sharding, agent.world_axis(single), single)
         self.replicated = NamedSharding(self.mesh, PartitionSpec())
-        lift = jax.vmap if self.stacked else (lambda f: f)
-        self._init = jax.jit(lambda key: _strong(lift(agent.init)(key)), out_shardings=self.sharding)
-        self.train_chunk = jax.jit(lift(agent.train_chunk), in_shardings=(self.sharding,),
-                                   out_shardings=(self.sharding, self.replicated), donate_argnums=0)
-        self._policy = jax.jit(lift(agent.policy), out_shardings=self.replicated)
+        self._init = jax.jit(_init, static_argnums=(0, 1), out_shardings=self.sharding)
+        self._train_chunk = jax.jit(_train_chunk, static_argnums=(0, 1), in_shardings=(self.sharding,),
+                                    out_shardings=(self.sharding, self.replicated), donate_argnums=2)
+        self._policy = jax.jit(_policy, static_argnums=(0, 1), out_shardings=self.replicated)
+
+    def train_chunk(self, state: Any) -> tuple[Any, dict]:
+        """The next chunk of every seed (the input state's buffers are donated)."""
+        return self._train_chunk(self.agent, self.stacked, state)
 
     def _leaf_sharding(self, worlds: bool, leaf: Any) -> NamedSharding:
         seed_axis = (None,) if self.stacked else ()
@@ -65,7 +61,7 @@ class Program:
         keys = [jax.random.PRNGKey(s) for s in self.seed_values(seed)]
         if stream:
             keys = [jax.random.fold_in(k, stream) for k in keys]
-        return self._init(jnp.stack(keys) if self.stacked else keys[0])
+        return self._init(self.agent, self.stacked, jnp.stack(keys) if self.stacked else keys[0])
 
     def abstract_state(self) -> Any:
         """Shapes and dtypes of `init`'s state, without computing it."""
@@ -84,10 +80,26 @@ class Program:
     def policies(self, state: Any) -> list[PolicyBundle]:
         """Each seed's current policy, copied to the host: jit may forward the state's own buffers as
         outputs and a CPU device_get may share them, but the next chunk donates (reuses) them."""
-        bundles = jax.tree.map(np.array, jax.device_get(self._policy(state)))
+        bundles = jax.tree.map(np.array, jax.device_get(self._policy(self.agent, self.stacked, state)))
         if not self.stacked:
             return [bundles]
         return [jax.tree.map(lambda x: x[i], bundles) for i in range(self.seeds)]
+
+
+def _lift(f, stacked: bool):
+    return jax.vmap(f) if stacked else f
+
+
+def _init(agent: Agent, stacked: bool, key: jax.Array) -> Any:
+    return _strong(_lift(agent.init, stacked)(key))
+
+
+def _train_chunk(agent: Agent, stacked: bool, state: Any) -> tuple[Any, dict]:
+    return _lift(agent.train_chunk, stacked)(state)
+
+
+def _policy(agent: Agent, stacked: bool, state: Any) -> PolicyBundle:
+    return _lift(agent.policy, stacked)(state)
 
 
 def _strong(tree: Any) -> Any:
