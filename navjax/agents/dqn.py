@@ -179,7 +179,8 @@ def discrete_actions_of(env: Any) -> np.ndarray:
 
 def start(env, config: DQNConfig, key: jax.Array) -> offpolicy.TrainState:
     """The training state on the batched `env`: fresh worlds, an empty replay, a fresh Q-network."""
-    table = action_table(discrete_actions_of(env), env.action_size)
+    with jax.ensure_compile_time_eval():  # the env's table is a constant (it may be computed with jnp)
+        table = action_table(discrete_actions_of(env), env.action_size)
     return offpolicy.init(key, env, config, functools.partial(init, actions=table), actions=table)
 
 
