@@ -87,7 +87,7 @@ def learned_from_run(parent: Agent, parent_dir: str | Path) -> Any:
 
     `parent` is the agent the parent run trained (built from its spec); its replay buffer is not
     read."""
-    program = Program.of(parent, RunSpec.load(parent_dir).run.seeds)
+    program = Program(parent, RunSpec.load(parent_dir).run.seeds)
     state_like = program.abstract_state()
     if parent.replay is not None:
         state_like = parent.with_replay(state_like, None)
@@ -108,7 +108,7 @@ def check_learned_fits(agent: Agent, learned: Any, source: str) -> None:
 def switch_stage(run: Run, finetune: Agent, seed: int) -> None:
     """Carry the learner (and the replay buffer) into fresh worlds of `finetune`'s env."""
     old = run.program.agent
-    program = Program.of(finetune, len(run.seeds))
+    program = Program(finetune, len(run.seeds))
     state = finetune.with_learned(program.init(seed, stream=FINETUNE_STREAM), old.learned(run.state))
     if old.replay and finetune.replay:
         buffer, fresh = old.replay(run.state), finetune.replay(state)
@@ -312,7 +312,7 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
             raise rundir.RunError("finetune: the second stage needs a navjax env and the same env steps per chunk")
         check_learned_fits(finetune, agent.learned(agent.state_shape), "finetune")
     saved = start_run_dir(run_dir, agent, resume, header, cleanup)
-    program = Program.of(agent, seeds)
+    program = Program(agent, seeds)
     run = Run(program=program, state=program.init(seed), chunk=0, selections=[Selection() for _ in range(seeds)],
               seeds=program.seed_values(seed))
     if init_from is not None:
