@@ -50,11 +50,12 @@ def train_small(path: Path) -> Path:
 
     import navjax
     from navjax.agents import ppo
+    from navjax.training import train
 
     jax.config.update("jax_disable_most_optimizations", True)
     config = dataclasses.replace(ppo.PPOConfig(), num_envs=256, total_steps=256 * 32 * 24, chunk_iterations=8,
                                  policy_hidden=(32, 32), value_hidden=(64, 64))
-    ppo.train(navjax.make_env("empty"), config, seed=0, run_dir=path, eval_episodes=0, progress=False)
+    train(ppo.make_agent(navjax.make_env("empty"), config), seed=0, run_dir=path, eval_episodes=0, progress=False)
     jax.config.update("jax_disable_most_optimizations", False)
     return path
 

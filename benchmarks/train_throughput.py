@@ -386,7 +386,8 @@ def measure_seeds(args) -> dict:
 
 
 def cnn_learner(algo: str, args):
-    """(learner, a batch of random grid40 transitions) of `algo` with the CNN encoder."""
+    """(the learner's module, a fresh learner state, a batch of random grid40 transitions, the env)
+    of `algo` with the CNN encoder."""
     import jax
     import jax.numpy as jnp
 
@@ -402,17 +403,19 @@ def cnn_learner(algo: str, args):
     config = dataclasses.replace(configs[algo](), encoder="cnn", encoder_channels=tuple(args.encoder_channels),
                                  encoder_features=args.encoder_features, batch_size=args.batch_size)
     b = args.batch_size
+    module = {"td3": td3, "ddpg": ddpg, "sac": sac, "dqn": dqn}[algo]
+    init_key = jax.random.PRNGKey(2)
     if algo == "dqn":
-        learner = dqn.make_learner(config, obs_size, action_size, dqn.discrete_actions_of(vec), observation=layout)
+        table = dqn.action_table(dqn.discrete_actions_of(vec), action_size)
+        state = jax.jit(lambda k: dqn.init(k, config, obs_size, action_size, table, observation=layout))(init_key)
         action = jnp.zeros(b, jnp.int32)
     else:
-        make = {"td3": td3, "ddpg": ddpg, "sac": sac}[algo].make_learner
-        learner = make(config, obs_size, action_size, observation=layout)
+        state = jax.jit(lambda k: module.init(k, config, obs_size, action_size, observation=layout))(init_key)
         action = jnp.zeros((b, action_size))
     key = jax.random.PRNGKey(0)
     batch = Transition(obs=jax.random.uniform(key, (b, obs_size)), action=action, reward=jnp.zeros(b),
                        discount=jnp.ones(b), next_obs=jax.random.uniform(jax.random.PRNGKey(1), (b, obs_size)))
-    return learner, batch, vec
+    return module, state, batch, vec
 
 
 def replay_bytes(vec) -> dict:
@@ -437,8 +440,7 @@ def measure_cnn(args) -> dict:
     reference = MatmulReference(256, args.matmul_steps, False)
     rows, rates = [], []
     for algo in args.cnn_algos:
-        learner, batch, vec = cnn_learner(algo, args)
-        state = jax.jit(learner.init)(jax.random.PRNGKey(2))
+        learner, state, batch, vec = cnn_learner(algo, args)
         weights, key = jnp.ones(args.batch_size), jax.random.PRNGKey(3)
         compiled = {}
         for impl in args.implementations:

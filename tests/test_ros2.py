@@ -70,12 +70,13 @@ def run_dir(tmp_path_factory):
     from learner_checks import most_optimizations_disabled
 
     from navjax.agents import ppo
+    from navjax.training import train
 
     config = dataclasses.replace(ppo.PPOConfig(), num_envs=256, total_steps=256 * 32 * 24, chunk_iterations=8,
                                  policy_hidden=(32, 32), value_hidden=(64, 64))
     path = tmp_path_factory.mktemp("ros2-run")
     with most_optimizations_disabled():
-        ppo.train(navjax.make_env("empty"), config, seed=0, run_dir=path, eval_episodes=0, progress=False)
+        train(ppo.make_agent(navjax.make_env("empty"), config), seed=0, run_dir=path, eval_episodes=0, progress=False)
     return path
 
 
