@@ -189,7 +189,9 @@ def test_validation_compiles_its_rollout_once():
     compiled = episodes._scan._cache_size()
     score = evaluate(env, second, 16, 0, spl=False, timing=False, record=False, validation=True)
     assert episodes._scan._cache_size() == compiled  # a new policy of the same network: no recompile
-    assert 0.0 <= score.summary["success_rate"] <= 1.0
+    again = evaluate(env, second, 16, 0, spl=False, timing=False, record=False, validation=True)
+    untimed = lambda summary: {k: v for k, v in summary.items() if not k.endswith("_seconds")}  # noqa: E731
+    np.testing.assert_equal(untimed(again.summary), untimed(score.summary))  # same worlds and policy: same score
 
 
 @contextlib.contextmanager
@@ -271,8 +273,10 @@ def test_n_step_and_layer_norm_train_and_fill_the_buffer_with_n_step_returns():
     assert np.isfinite(float(metrics["critic_loss"]))
     assert int(state.buffer.size) == (20 - 2) * 8  # the first n - 1 steps wait for their window to fill
     discount = np.asarray(state.buffer.data.discount[0, :18 * 8]).reshape(18, 8)
-    # 3 steps ahead within an episode (gamma^2 stored), fewer where the time-out cuts the window
-    np.testing.assert_allclose(np.unique(np.round(discount, 6)), sorted({1.0, 0.99, round(0.99 ** 2, 6)}))
+    # The transition stored at iteration i starts at step i - 2 of every world's 5-step episodes:
+    # 3 steps ahead (gamma^2 stored) at steps 0-2 of an episode, then cut by the time-out at 3 and 4.
+    per_step = np.array([0.99**2, 0.99**2, 0.99**2, 0.99, 1.0])
+    np.testing.assert_allclose(discount, np.broadcast_to(per_step[np.arange(18) % 5, None], (18, 8)), rtol=1e-6)
     assert "LayerNorm_0" in str(jax.tree_util.tree_structure(state.learner.critic))
 
 

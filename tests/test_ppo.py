@@ -105,7 +105,9 @@ def test_cli_trains_several_seeds_writes_run_dir_and_refuses_bad_input(tmp_path)
     summary = json.loads((run / "eval.json").read_text())
     assert summary["seeds"] == [0, 1] and summary["mean"]["success_rate"] == summary["success_rate"]
     assert [s["episodes"] for s in summary["per_seed"]] == [20, 20]
-    assert 0.0 <= summary["success_rate"] <= 1.0
+    per_seed = [s["success_rate"] for s in summary["per_seed"]]
+    assert summary["success_rate"] == pytest.approx(np.mean(per_seed))
+    assert all(abs(20 * rate - round(20 * rate)) < 1e-9 for rate in per_seed)  # successes out of 20 episodes
     obs = np.random.default_rng(0).uniform(0, 1, (8, 44)).astype(np.float32)
     a0, a1 = (np.asarray(load_policy(run, seed=i)(obs)) for i in (0, 1))
     assert not np.allclose(a0, a1)  # the vmapped seeds learned different policies
