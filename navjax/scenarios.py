@@ -62,8 +62,8 @@ SCENARIOS["maze_dynamic"] = dataclasses.replace(SCENARIOS["maze"], world=datacla
 # Paper 001's crowd: a 6 x 6 m room with four pieces of furniture and twelve pedestrians walking to
 # random goals at 0.10-0.30 m/s under social forces, while the robot's goal drifts at 5 cm/s. The
 # reward keeps a wider berth from people than the default: its proximity penalty starts at 0.5 m
-# (not 0.25 m) at twice the weight, and a collision costs 20 (TD3: 5.3 % -> 1.1 % collisions,
-# docs/results.md).
+# (not 0.25 m) at twice the weight, and a collision costs 20 (chosen by tuning TD3 on the crowd;
+# docs/results.md has the before and after).
 CROWD_PEOPLE = tuple(_round(0.15, 0.10 + 0.20 * i / 11) for i in range(12))
 CROWD_REWARD = (("proximity_threshold", 0.5), ("proximity_weight", 0.4), ("collision_reward", -20.0))
 SCENARIOS["crowd"] = EnvConfig(reward_overrides=CROWD_REWARD, world=WorldConfig(

@@ -68,7 +68,7 @@ class SACConfig(ActorCriticConfig):
     """Tune alpha toward `target_entropy`; False keeps `init_alpha` fixed."""
     target_entropy: float | None = -4.0
     """Target entropy of the squashed policy (nats); None means the usual -|A| (-2 here). -4 keeps
-    the policy a little sharper (and alpha smaller), which learned faster and held up better."""
+    the policy a little sharper (and alpha smaller): chosen by tuning on `arena`."""
     num_critics: int = 2
     target_update_every: int = 1
     """Gradient steps between Polyak updates of the critic targets."""

@@ -48,8 +48,8 @@ class TD3Config(ActorCriticConfig):
     critic_lr: float = 1e-3
     normalize_obs: bool = True
     n_step: int = 5
-    """5-step returns: on the main job 95 % validation success came 2x sooner than with 1-step
-    returns (20.5 and 23.7 s against 47-51 s, two seeds each) and stayed higher (0.99 against 0.95)."""
+    """5-step returns: chosen on the main job, where they reached 95 % validation success sooner
+    than 1-, 3- or 8-step returns (docs/results.md, "Against Stable-Baselines3")."""
 
     policy_delay: int = 2
     """Critic updates per actor and target update."""
