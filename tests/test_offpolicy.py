@@ -228,8 +228,9 @@ def test_a_second_run_of_an_equal_agent_compiles_nothing():
     with compiles() as compiled:
         train(td3.make_agent(navjax.make_env("empty"), config), seed=3, eval_episodes=16, progress=False)
     # init, the chunk, the policy and the held-out rollout of a rebuilt env compile nothing again; only
-    # the evaluation's latency timing jits the bundle's `act` afresh (`navjax.evaluate.timing`, a `call`)
-    assert compiled and set(compiled) == {"call"}, compiled
+    # the evaluation's latency timing jits the policy's `act` afresh, with its parameters baked in as
+    # deployment would (`navjax.evaluate.timing`: one batched, one single-observation program)
+    assert sorted(compiled) == ["act", "act"], compiled
     assert episodes._scan._cache_size() == rollouts
 
 
