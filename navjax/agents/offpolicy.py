@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable
 
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import optax
@@ -35,7 +36,9 @@ from navjax.agents import replay
 from navjax.agents.base import (Agent, arrays_of, check_divisible, check_positive, episode_metrics, reduce_chunk,
                                 static_field, world_field)
 from navjax.agents.losses import make_optimizer
-from navjax.agents.policy import EncoderConfig, ObservationLayout, PolicyBundle, encoder_options, layouts_of
+from navjax.agents.networks import QEnsemble
+from navjax.agents.policy import (EncoderConfig, NetworkSpec, ObservationLayout, PolicyBundle, build_module,
+                                  encoder_of, encoder_options, layouts_of)
 from navjax.agents.replay import Transition
 from navjax.sensors import occupancy
 
@@ -113,6 +116,21 @@ class ActorCriticConfig(OffPolicyConfig):
 
     actor_hidden: tuple[int, ...] = (256, 256)
     actor_lr: float = 3e-4
+
+
+def actor_spec(kind: str, config: ActorCriticConfig, obs_size: int, action_size: int,
+               observation: ObservationLayout | None = None) -> NetworkSpec:
+    """The actor of network kind `kind` (`navjax.agents.policy`); `observation`: the env's
+    `ObservationLayout`, where `encoder="cnn"` finds its image."""
+    return NetworkSpec(kind=kind, hidden=tuple(config.actor_hidden), observation_size=obs_size,
+                       action_size=action_size, normalize_obs=config.normalize_obs,
+                       options=network_options(config, observation))
+
+
+def actor_and_critics(config: ActorCriticConfig, network: NetworkSpec) -> tuple[nn.Module, QEnsemble]:
+    """(actor, critics) of a config and its actor spec; the critics read the observation as the actor does."""
+    return build_module(network), QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics,
+                                            layer_norm=config.critic_layer_norm, encoder=encoder_of(network))
 
 
 @struct.dataclass

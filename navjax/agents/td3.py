@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import optax
@@ -26,9 +25,8 @@ from flax import struct
 from navjax.agents import exploration, offpolicy
 from navjax.agents.base import Agent, static_field
 from navjax.agents.losses import polyak, regression
-from navjax.agents.networks import QEnsemble
 from navjax.agents.offpolicy import ActorCriticConfig
-from navjax.agents.policy import NetworkSpec, PolicyBundle, build_module, encoder_of
+from navjax.agents.policy import NetworkSpec, PolicyBundle
 from navjax.agents.replay import Transition
 
 
@@ -88,16 +86,11 @@ class TD3State:
 
 
 def actor_spec(config: TD3Config, obs_size: int, action_size: int, observation=None) -> NetworkSpec:
-    """`observation`: the env's `ObservationLayout`, where `encoder="cnn"` finds its image."""
-    return NetworkSpec(kind="deterministic_tanh_mlp", hidden=tuple(config.actor_hidden), observation_size=obs_size,
-                       action_size=action_size, normalize_obs=config.normalize_obs,
-                       options=offpolicy.network_options(config, observation))
+    return offpolicy.actor_spec("deterministic_tanh_mlp", config, obs_size, action_size, observation)
 
 
-def networks(config: TD3Config, network: NetworkSpec) -> tuple[nn.Module, QEnsemble]:
-    """(actor, critics) of a config and its actor spec; the critics read the observation as the actor does."""
-    return build_module(network), QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics,
-                                            layer_norm=config.critic_layer_norm, encoder=encoder_of(network))
+networks = offpolicy.actor_and_critics
+"""(actor, critics) of a config and its actor spec."""
 
 
 def optimizers(config: TD3Config) -> tuple[optax.GradientTransformation, optax.GradientTransformation]:

@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from navjax.config import LidarConfig
 from navjax.env import NavEnv, Outcome
 from navjax.robot.actions import from_velocity
 from navjax.sensors import lidar
@@ -50,9 +51,10 @@ class Lds01:
 
     beams: int = 360
     """Beams per sweep, evenly spaced over the full turn from angle 0 (the lidar's forward axis)."""
-    range_min: float = 0.12
-    range_max: float = 3.5
-    """Measurable range (m); outside it a reading is -inf (too near) or +inf (nothing), REP 117."""
+    range_min: float = LidarConfig.range_min
+    range_max: float = LidarConfig.range_max
+    """Measurable range (m), the LDS-01's as navjax's lidar config holds it; outside it a reading is
+    -inf (too near) or +inf (nothing), REP 117."""
     noise_std: float = 0.0
     """Standard deviation of Gaussian noise added to every measured reading (m)."""
     scan_time: float = 0.2
