@@ -97,8 +97,12 @@ class RunOptions:
     """Dynamics the kept policy is evaluated on at the end (eval.json's by_dynamics); the dynamics
     trained on last always is, and comes first."""
     init_from: str = ""
-    """Run directory whose latest networks and normaliser this run starts from (same algorithm and
-    network sizes), e.g. to fine-tune an env1 policy on env2 (paper 003)."""
+    """Run directory this run starts from (same algorithm and network sizes), e.g. to fine-tune an
+    env1 policy on env2 (paper 003): seed k takes parent seed k's kept (validated) policy and
+    normaliser, and its latest critics; optimisers and schedules start fresh."""
+    keep_optimiser: bool = False
+    """With --init-from: keep the parent's optimiser states and update counters too, so its
+    learning-rate, exploration and delay schedules go on where the parent left them."""
     eval_episodes: int = 1000
     """Held-out episodes evaluated at the end (0 skips evaluation)."""
     validation_episodes: int = 500

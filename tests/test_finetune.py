@@ -20,7 +20,7 @@ import navjax
 from navjax.agents import td3
 from navjax.inference import load_policy
 from navjax.training import RunError, train
-from navjax.training.driver import learned_from_run
+from navjax.training.driver import load_parent
 
 # TD3's learning run (tests/test_td3.py checks DDPG's with the same settings), held-out success about 1.0.
 PARENT = td3.TD3Config(num_envs=64, total_steps=64 * 400, warmup_steps=3200, chunk_iterations=400,
@@ -48,7 +48,7 @@ def parent(tmp_path_factory):
 
 def test_init_from_starts_at_the_parents_level(parent, unoptimized):
     run_dir, parent_summary, env = parent
-    learned = learned_from_run(td3.make_agent(env, PARENT), run_dir)
+    learned = load_parent(td3.make_agent(env, PARENT), run_dir)
     child = CHILD  # one chunk, all warm-up
     summary = train(td3.make_agent(env, child), seed=5, init_from=learned, eval_episodes=200, progress=False)
     # (Not exactly equal: the running observation statistics go on updating during warm-up.)
@@ -59,7 +59,7 @@ def test_init_from_starts_at_the_parents_level(parent, unoptimized):
 
 def test_init_from_other_network_sizes_is_refused(parent, unoptimized):
     run_dir, _, env = parent
-    learned = learned_from_run(td3.make_agent(env, PARENT), run_dir)
+    learned = load_parent(td3.make_agent(env, PARENT), run_dir)
     other = dataclasses.replace(PARENT, critic_hidden=(64, 64), total_steps=64 * 10, chunk_iterations=10)
     with pytest.raises(RunError, match="--init-from: its networks do not match") as error:
         train(td3.make_agent(env, other), init_from=learned, eval_episodes=0, progress=False)

@@ -43,6 +43,14 @@ def world_field(**kwargs) -> Any:
     return struct.field(metadata={"axis": "world"}, **kwargs)
 
 
+def optimiser_field(**kwargs) -> Any:
+    """A state field that is optimiser progress rather than something learned: an optax state
+    (its step count drives the learning-rate schedule) or an update counter (exploration and
+    delay schedules). A run started from another (`--init-from`) takes these fresh unless told
+    to keep them (`with_fresh_optimisers`)."""
+    return struct.field(metadata={"optimiser": True}, **kwargs)
+
+
 def static_field(**kwargs) -> Any:
     """A state field that is not an array (config, network spec, env): part of the tree structure."""
     return struct.field(pytree_node=False, **kwargs)
@@ -69,6 +77,16 @@ def leading_axis_is_worlds(tree: Any) -> Any:
     """`world_axis` for a subtree whose every array has worlds first (zero-size and scalar leaves
     excepted: those stay replicated, e.g. an empty scenario's (N, 0, 2) obstacles)."""
     return jax.tree.map(lambda x: len(jnp.shape(x)) > 0 and math.prod(jnp.shape(x)) > 0, tree)
+
+
+def with_fresh_optimisers(state: Any, fresh: Any) -> Any:
+    """`state` with every `optimiser_field` anywhere in it taken from `fresh` (a state of the same
+    structure, e.g. a new run's initial one); networks, normaliser and the rest kept."""
+    if not _is_struct(state):
+        return state
+    return state.replace(**{f.name: getattr(fresh, f.name) if f.metadata.get("optimiser")
+                            else with_fresh_optimisers(getattr(state, f.name), getattr(fresh, f.name))
+                            for f in dataclasses.fields(state) if f.metadata.get("pytree_node", True)})
 
 
 def arrays_of(node: Any) -> dict:
@@ -98,6 +116,9 @@ class Agent:
     and a change of dynamics within a run (`finetune`) carry this into a fresh state on another env."""
     with_learned: Callable[[Any, Any], Any] | None = None
     """(state, learned) -> state holding that learned part."""
+    with_policy: Callable[[Any, PolicyBundle], Any] | None = None
+    """(state, bundle) -> state whose policy network (and its target) and normaliser are the
+    bundle's: a child run starts from its parent's kept policy this way."""
     replay: Callable[[Any], Any] | None = None
     """state -> its replay buffer, which checkpoints store as an item of its own (None: on-policy)."""
     with_replay: Callable[[Any, Any], Any] | None = None

@@ -27,7 +27,7 @@ import optax
 from flax import struct
 
 from navjax.agents import offpolicy
-from navjax.agents.base import Agent, static_field
+from navjax.agents.base import Agent, optimiser_field, static_field
 from navjax.agents.losses import polyak, regression
 from navjax.agents.offpolicy import OffPolicyConfig
 from navjax.agents.policy import NetworkSpec, PolicyBundle, build_module
@@ -71,8 +71,8 @@ class DQNConfig(OffPolicyConfig):
 class DQNState:
     q: Any
     target_q: Any
-    opt: Any
-    updates: jax.Array
+    opt: Any = optimiser_field()
+    updates: jax.Array = optimiser_field()
     config: DQNConfig = static_field()
     network: NetworkSpec = static_field()
     """The Q-network's spec; its option `actions` is the table of env actions."""
@@ -194,6 +194,11 @@ def policy(state: offpolicy.TrainState) -> PolicyBundle:
     return offpolicy.bundle(state, state.learner.q)
 
 
+def with_policy(state: offpolicy.TrainState, bundle: PolicyBundle) -> offpolicy.TrainState:
+    """The bundle's Q-network as the online and the target network, and its normaliser."""
+    return state.replace(learner=state.learner.replace(q=bundle.params, target_q=bundle.params), normalizer=bundle.normalizer)
+
+
 def make_agent(env, config: DQNConfig = DQNConfig(), name: str = "dqn") -> Agent:
     """DQN on any brax-API env with a `discrete_actions` table, as an `Agent` for `navjax.training.train`."""
     if not 0.0 <= config.epsilon_final <= config.epsilon_start <= 1.0:
@@ -203,4 +208,4 @@ def make_agent(env, config: DQNConfig = DQNConfig(), name: str = "dqn") -> Agent
         raise ValueError(f"target-update-every={config.target_update_every}; must be >= 1")
     action_table(discrete_actions_of(env), env.action_size)
     optimizer(config)  # an unknown optimizer fails here, in one line, not inside the first trace
-    return offpolicy.make_agent(name, env, config, start, train_chunk, policy)
+    return offpolicy.make_agent(name, env, config, start, train_chunk, policy, with_policy)

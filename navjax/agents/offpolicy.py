@@ -361,9 +361,10 @@ def with_buffer(state: TrainState, buffer: replay.ReplayBuffer) -> TrainState:
 
 
 def make_agent(name: str, env: Env, config: OffPolicyConfig, start: Callable, train_chunk: Callable,
-               policy: Callable) -> Agent:
+               policy: Callable, with_policy: Callable) -> Agent:
     """An off-policy `Agent` on `env` (a NavEnv, a batched env or any brax Env) running a learner's
-    module-level `start(env, config, key)`, `train_chunk(state)` and `policy(state)`."""
+    module-level `start(env, config, key)`, `train_chunk(state)`, `policy(state)` and
+    `with_policy(state, bundle)`."""
     from navjax.wrappers import as_vec_env
 
     check(config)
@@ -373,5 +374,5 @@ def make_agent(name: str, env: Env, config: OffPolicyConfig, start: Callable, tr
     return Agent(name=name, config=config, env=vec, start=start, train_chunk=train_chunk,
                  policy=policy, steps_per_chunk=steps_per_chunk,
                  total_chunks=max(1, -(-config.total_steps // steps_per_chunk)), learned=learned,
-                 with_learned=with_learned, replay=buffer_of, with_replay=with_buffer)
+                 with_learned=with_learned, with_policy=with_policy, replay=buffer_of, with_replay=with_buffer)
 

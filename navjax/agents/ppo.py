@@ -38,8 +38,8 @@ from flax import struct
 
 from navjax.agents import distributions as dist
 from navjax.agents import normalizer as norm_lib
-from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, reduce_chunk, static_field,
-                                world_field)
+from navjax.agents.base import (Agent, check_divisible, check_positive, episode_metrics, optimiser_field, reduce_chunk,
+                                static_field, world_field)
 from navjax.agents.networks import ValueMLP
 from navjax.agents.policy import EncoderConfig, NetworkSpec, PolicyBundle, build_module, encoder_of, encoder_options, layouts_of
 
@@ -158,7 +158,7 @@ def scale_last_layer(params, scale: float):
 @struct.dataclass
 class PPOState:
     params: Any  # {'policy': actor params, 'value': critic params}
-    opt_state: Any
+    opt_state: Any = optimiser_field()
     env_state: Any = world_field()
     normalizer: norm_lib.Normalizer
     key: jax.Array
@@ -339,6 +339,10 @@ def with_learned(state: PPOState, learned: dict) -> PPOState:
     return state.replace(**learned)
 
 
+def with_policy(state: PPOState, bundle: PolicyBundle) -> PPOState:
+    return state.replace(params={**state.params, "policy": bundle.params}, normalizer=bundle.normalizer)
+
+
 def make_agent(env: Env, config: PPOConfig = PPOConfig(), name: str = "ppo") -> Agent:
     """PPO on `env` (a NavEnv, a batched env or any brax Env), as an `Agent`."""
     from navjax.wrappers import as_vec_env
@@ -354,4 +358,4 @@ def make_agent(env: Env, config: PPOConfig = PPOConfig(), name: str = "ppo") -> 
     return Agent(name=name, config=config, env=vec, start=init, train_chunk=train_chunk,
                  policy=policy, steps_per_chunk=steps_per_chunk,
                  total_chunks=max(1, -(-config.total_steps // steps_per_chunk)), learned=learned,
-                 with_learned=with_learned)
+                 with_learned=with_learned, with_policy=with_policy)

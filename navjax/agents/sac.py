@@ -26,7 +26,7 @@ from flax import struct
 
 from navjax.agents import distributions as dist
 from navjax.agents import offpolicy
-from navjax.agents.base import Agent, static_field
+from navjax.agents.base import Agent, optimiser_field, static_field
 from navjax.agents.losses import polyak, regression
 from navjax.agents.offpolicy import ActorCriticConfig
 from navjax.agents.policy import NetworkSpec, PolicyBundle
@@ -78,10 +78,10 @@ class SACState:
     critic: Any
     target_critic: Any
     log_alpha: jax.Array
-    actor_opt: Any
-    critic_opt: Any
-    alpha_opt: Any
-    updates: jax.Array
+    actor_opt: Any = optimiser_field()
+    critic_opt: Any = optimiser_field()
+    alpha_opt: Any = optimiser_field()
+    updates: jax.Array = optimiser_field()
     config: SACConfig = static_field()
     network: NetworkSpec = static_field()
     """The actor's spec; its options carry the encoder, which the critics share."""
@@ -238,7 +238,12 @@ def policy(state: offpolicy.TrainState) -> PolicyBundle:
     return offpolicy.bundle(state, state.learner.actor)
 
 
+def with_policy(state: offpolicy.TrainState, bundle: PolicyBundle) -> offpolicy.TrainState:
+    """The bundle's actor and normaliser (SAC's actor has no target)."""
+    return state.replace(learner=state.learner.replace(actor=bundle.params), normalizer=bundle.normalizer)
+
+
 def make_agent(env, config: SACConfig = SACConfig()) -> Agent:
     """SAC on any brax-API env, as an `Agent` for `navjax.training.train`."""
     optimizers(config)  # an unknown optimizer fails here, in one line, not inside the first trace
-    return offpolicy.make_agent("sac", env, config, start, train_chunk, policy)
+    return offpolicy.make_agent("sac", env, config, start, train_chunk, policy, with_policy)

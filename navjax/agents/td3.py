@@ -23,7 +23,7 @@ import optax
 from flax import struct
 
 from navjax.agents import exploration, offpolicy
-from navjax.agents.base import Agent, static_field
+from navjax.agents.base import Agent, optimiser_field, static_field
 from navjax.agents.losses import polyak, regression
 from navjax.agents.offpolicy import ActorCriticConfig
 from navjax.agents.policy import NetworkSpec, PolicyBundle
@@ -73,9 +73,9 @@ class TD3State:
     critic: Any
     target_actor: Any
     target_critic: Any
-    actor_opt: Any
-    critic_opt: Any
-    updates: jax.Array
+    actor_opt: Any = optimiser_field()
+    critic_opt: Any = optimiser_field()
+    updates: jax.Array = optimiser_field()
     config: TD3Config = static_field()
     network: NetworkSpec = static_field()
     """The actor's spec (a registered kind, `navjax.agents.policy`); its options carry the encoder,
@@ -220,8 +220,14 @@ def policy(state: offpolicy.TrainState) -> PolicyBundle:
     return offpolicy.bundle(state, state.learner.actor)
 
 
+def with_policy(state: offpolicy.TrainState, bundle: PolicyBundle) -> offpolicy.TrainState:
+    """The bundle's actor as the actor and its target, and its normaliser."""
+    learner = state.learner.replace(actor=bundle.params, target_actor=bundle.params)
+    return state.replace(learner=learner, normalizer=bundle.normalizer)
+
+
 def make_agent(env, config: TD3Config = TD3Config(), name: str = "td3") -> Agent:
     """TD3 on any brax-API env, as an `Agent` for `navjax.training.train`."""
     exploration.check(config.exploration)
     optimizers(config)  # an unknown optimizer fails here, in one line, not inside the first trace
-    return offpolicy.make_agent(name, env, config, start, train_chunk, policy)
+    return offpolicy.make_agent(name, env, config, start, train_chunk, policy, with_policy)

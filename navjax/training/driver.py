@@ -9,7 +9,8 @@ A run may have a second stage (`finetune`): the same learner on another env, typ
 `wheels` dynamics after a fast `kinematic` start. At the switch the networks, optimiser states,
 normaliser and replay buffer carry over into fresh worlds, each seed's kept policy is chosen
 again among the second stage's validations (on the new env), and the final evaluation scores it
-on both dynamics. `init_from` starts a run from another run's networks and normaliser.
+on both dynamics. `init_from` starts a run from another run (`load_parent`): child seed k from
+parent seed k's kept policy and latest critics, with fresh optimisers unless told to keep them.
 
 A resumed run cuts `metrics.csv` back to the restored step and continues, reproducing the
 uninterrupted run exactly (the replay buffer is checkpointed too unless `save_buffer=False`; a
@@ -30,7 +31,7 @@ import jax
 import numpy as np
 
 from navjax import checkpoint as ckpt
-from navjax.agents.base import Agent
+from navjax.agents.base import Agent, with_fresh_optimisers
 from navjax.agents.policy import PolicyBundle
 from navjax.env import NavEnv
 from navjax.training import rundir
@@ -82,25 +83,67 @@ FINETUNE_STREAM = 1
 """Key stream (`Program.init`) of the second stage's fresh worlds."""
 
 
-def learned_from_run(parent: Agent, parent_dir: str | Path) -> Any:
-    """Seed 0's learned part (networks, optimisers, normaliser) of `parent_dir`'s latest checkpoint.
+@dataclasses.dataclass(frozen=True)
+class ParentRun:
+    """What a child run (`--init-from`) takes from its parent, for each of the child's seeds
+    (a leading seed axis when there are several): the parent's latest learned part (networks,
+    optimisers, normaliser) and its kept (validated) policy."""
 
-    `parent` is the agent the parent run trained (built from its spec); its replay buffer is not
-    read."""
-    program = Program(parent, RunSpec.load(parent_dir).run.seeds)
+    learned: Any
+    kept: PolicyBundle
+    seeds: int
+
+
+def load_parent(parent: Agent, parent_dir: str | Path, seeds: int = 1) -> ParentRun:
+    """Seeds 0 .. `seeds`-1 of `parent_dir`'s latest checkpoint, for a child of `seeds` seeds: child
+    seed k starts from parent seed k. `parent` is the agent the parent run trained (built from its
+    spec); its replay buffer is not read."""
+    parent_seeds = RunSpec.load(parent_dir).run.seeds
+    if seeds > parent_seeds:
+        raise rundir.RunError(f"--init-from: {parent_dir} trained {parent_seeds} seed(s) and this run has "
+                              f"--seeds {seeds}; child seed k starts from parent seed k, so use --seeds <= {parent_seeds}")
+    program = Program(parent, parent_seeds)
     state_like = program.abstract_state()
     if parent.replay is not None:
         state_like = parent.with_replay(state_like, None)
-    _, state, _ = ckpt.restore_training(ckpt.manager(Path(parent_dir)), state_like, None)
+    step, state, _ = ckpt.restore_training(ckpt.manager(Path(parent_dir)), state_like, None)
+    policy_like = jax.eval_shape(lambda s: program._policy(parent, program.stacked, s), state_like)
+    kept = ckpt.restore_policy(parent_dir, policy_like, step)
     learned = jax.tree.map(np.asarray, parent.learned(state))
-    return jax.tree.map(lambda x: x[0], learned) if program.stacked else learned
+    kept = jax.tree.map(np.asarray, kept)
+    if program.stacked:  # the first `seeds` of the parent's, stacked again only if the child has several
+        pick = (lambda x: x[:seeds]) if seeds > 1 else (lambda x: x[0])
+        learned, kept = jax.tree.map(pick, learned), jax.tree.map(pick, kept)
+    return ParentRun(learned=learned, kept=kept, seeds=seeds)
+
+
+def start_from_parent(agent: Agent, state: Any, parent: ParentRun, keep_optimiser: bool) -> Any:
+    """A fresh `state` of `agent` holding `parent`'s learned part and kept policy. Its optimiser
+    states and update counters (learning-rate, exploration and delay schedules) stay the fresh
+    ones unless `keep_optimiser`."""
+    child = agent.with_learned(state, parent.learned)
+    if not keep_optimiser:
+        child = with_fresh_optimisers(child, state)
+    child = agent.with_policy(child, parent.kept)
+    if not same_layout(child, state):
+        raise rundir.RunError("--init-from: its networks do not match this run's (different algorithm options, "
+                              "network sizes or observation size)" if not keep_optimiser else
+                              "--init-from with --keep-optimiser: its networks or optimiser states do not match this "
+                              "run's (different network sizes, optimizer or learning-rate schedule)")
+    return child
+
+
+def same_layout(a: Any, b: Any) -> bool:
+    """The same tree structure with leaves of the same shapes and dtypes."""
+    def shapes(tree: Any) -> list:
+        return [(tuple(np.shape(x)), np.dtype(x.dtype).name) for x in jax.tree.leaves(tree)]
+
+    return jax.tree.structure(a) == jax.tree.structure(b) and shapes(a) == shapes(b)
 
 
 def check_learned_fits(agent: Agent, learned: Any, source: str) -> None:
     """A one-line error unless `learned` has exactly the shapes `agent` learns."""
-    like = agent.learned(agent.state_shape)
-    shapes = lambda tree: [(tuple(x.shape), np.dtype(x.dtype).name) for x in jax.tree.leaves(tree)]  # noqa: E731
-    if jax.tree.structure(like) != jax.tree.structure(learned) or shapes(like) != shapes(learned):
+    if not same_layout(agent.learned(agent.state_shape), learned):
         raise rundir.RunError(f"{source}: its networks do not match this run's (different algorithm options, "
                               f"network sizes or observation size)")
 
@@ -262,13 +305,13 @@ def train_spec(spec: RunSpec, run_dir: str | Path, resume: bool = False, progres
         if parent.algorithm != spec.algorithm:
             raise rundir.RunError(f"run dir {run.init_from} holds a {parent.algorithm!r} run, not "
                                   f"{spec.algorithm!r}; choose another --init-from directory")
-        init_from = learned_from_run(make_agent(parent.algorithm, NavEnv(parent.env_config), parent.learner),
-                                     run.init_from)
+        init_from = load_parent(make_agent(parent.algorithm, NavEnv(parent.env_config), parent.learner),
+                                run.init_from, run.seeds)
     return train(built.agent, spec=spec, seed=run.seed, seeds=run.seeds, run_dir=run_dir, resume=resume,
                  eval_episodes=run.eval_episodes, checkpoint_every=run.checkpoint_every,
                  validation_episodes=run.validation_episodes, validate_every=run.validate_every,
                  save_buffer=run.save_buffer, progress=progress, finetune=built.finetune, init_from=init_from,
-                 eval_dynamics=tuple(run.eval_dynamics))
+                 eval_dynamics=tuple(run.eval_dynamics), keep_optimiser=run.keep_optimiser)
 
 
 def train(agent: Agent, **options) -> dict:
@@ -282,8 +325,8 @@ def train(agent: Agent, **options) -> dict:
 
     `finetune` is a second stage: the same learner on another env (same steps per chunk), trained
     for its own `total_chunks` after `agent`'s, starting from what `agent` learned and its replay.
-    `init_from` is a learned part (`learned_from_run`) that replaces the fresh networks at the
-    start. `eval_dynamics` adds dynamics the kept policy is also evaluated on at the end.
+    `init_from` is a parent run (`load_parent`) whose learned part and kept policy replace the
+    fresh networks at the start (its optimisers too with `keep_optimiser`). `eval_dynamics` adds dynamics the kept policy is also evaluated on at the end.
 
     The run directory is locked while training (`navjax.training.rundir.lock`).
     """
@@ -295,8 +338,8 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
            run_dir: str | Path | None = None, resume: bool = False,
            eval_episodes: int = 1000, checkpoint_every: int = 0, save_buffer: bool = True, progress: bool = True,
            validation_episodes: int = 0, validate_every: int = 0, env_spec: dict | None = None,
-           finetune: Agent | None = None, init_from: Any = None, eval_dynamics: tuple[str, ...] = (),
-           run_options: dict | None = None, spec: RunSpec | None = None) -> dict:
+           finetune: Agent | None = None, init_from: ParentRun | None = None, keep_optimiser: bool = False,
+           eval_dynamics: tuple[str, ...] = (), run_options: dict | None = None, spec: RunSpec | None = None) -> dict:
     from tqdm import tqdm
 
     env = navjax_env(agent)
@@ -316,8 +359,9 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
     run = Run(program=program, state=program.init(seed), chunk=0, selections=[Selection() for _ in range(seeds)],
               seeds=program.seed_values(seed))
     if init_from is not None:
-        check_learned_fits(agent, init_from, "--init-from")
-        run.state = program.with_learned(run.state, init_from)
+        if init_from.seeds != seeds:
+            raise rundir.RunError(f"--init-from: the parent was loaded for {init_from.seeds} seed(s), this run has {seeds}")
+        run.state = program.place(start_from_parent(agent, run.state, init_from, keep_optimiser))
     mngr = ckpt.manager(run_dir) if run_dir is not None else None
     if saved is not None:
         latest = mngr.latest_step()

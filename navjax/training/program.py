@@ -67,12 +67,6 @@ class Program:
         """Shapes and dtypes of `init`'s state, without computing it."""
         return jax.eval_shape(lambda: self.init(0))
 
-    def with_learned(self, state: Any, learned: Any) -> Any:
-        """`state` holding `learned` (one seed's, given to every seed), laid out like `init`'s."""
-        if self.stacked:
-            learned = jax.tree.map(lambda x: np.broadcast_to(x, (self.seeds,) + np.shape(x)), learned)
-        return self.place(self.agent.with_learned(state, learned))
-
     def place(self, state: Any) -> Any:
         """A restored state, laid out like `init`'s."""
         return jax.device_put(state, self.sharding)
