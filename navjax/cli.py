@@ -12,6 +12,7 @@ from typing import Annotated
 
 import tyro
 
+from navjax import compile_cache
 from navjax.training.rundir import RunError
 from navjax.spec import EnvSpec, RunOptions, RunSpec, learner_class
 
@@ -29,6 +30,10 @@ class ProcessArgs:
     """Continue the run in --run-dir from its latest checkpoint (its saved config wins)."""
     progress: bool = True
     """Show the progress bar."""
+    compile_cache: str | None = None
+    """Directory of the persistent XLA compilation cache, so that a second run loads its programs
+    in seconds instead of compiling them (default: $JAX_COMPILATION_CACHE_DIR, else
+    ~/.cache/navjax/xla; '' turns it off)."""
     coordinator: str = ""
     """HOST:PORT of process 0 for a multi-process run (`jax.distributed.initialize`); empty: one process."""
     num_processes: int = 1
@@ -76,6 +81,10 @@ def main(name: str, argv: list[str] | None = None, run_defaults: dict | None = N
     process = args.process
     if process.coordinator:
         start_distributed(process)
+    try:
+        compile_cache.use(process.compile_cache)
+    except ValueError as error:
+        fail(str(error))
     run_dir = process.run_dir or os.path.join(
         "runs", f"{name}-{args.env.scenario}-s{args.run.seed}-{time.strftime('%Y%m%d-%H%M%S')}")
     try:

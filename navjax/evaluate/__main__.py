@@ -58,6 +58,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--animate-episodes", type=int, default=3, help="episodes side by side in --animate (1-8)")
     p.add_argument("--animate-stride", type=int, default=1, help="draw every N-th control step in --animate")
     p.add_argument("--no-spl", action="store_true", help="skip the A*-optimal path lengths (SPL)")
+    p.add_argument("--compile-cache", default=None, metavar="DIR",
+                   help="persistent XLA compilation cache (default: $JAX_COMPILATION_CACHE_DIR, else "
+                        "~/.cache/navjax/xla; '' turns it off)")
     return p
 
 
@@ -68,10 +71,12 @@ def _protect_negative_targets(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> dict:
     args = parser().parse_args(_protect_negative_targets(sys.argv[1:] if argv is None else list(argv)))
+    from navjax import compile_cache
     from navjax.checkpoint import CheckpointError
     from navjax.evaluate import evaluate_run, format_per_target, format_summary
 
     try:
+        compile_cache.use(args.compile_cache)
         if args.episodes < 1 or args.per_target < 1:
             raise ValueError(f"--episodes={args.episodes}, --per-target={args.per_target}; both must be >= 1")
         if args.animate:
