@@ -344,23 +344,32 @@ def test_td3_critic_target_and_gradient_match_a_hand_computation():
                                np.mean(q - target, axis=1), rtol=1e-4, atol=1e-6)
 
 
-def test_sac_critic_target_matches_a_hand_computation():
+def _sac_soft_value(state, next_obs: np.ndarray, key) -> np.ndarray:
+    """min_i Q'_i(s', a') - alpha log pi(a'|s') in numpy, a' drawn from the actor with `key`."""
+    out = _mlp(_numpy(state.actor)["params"]["MLP_0"], next_obs)
+    mean, raw = out[:, :2], out[:, 2:]
+    log_std = -5.0 + 0.5 * (2.0 + 5.0) * (np.tanh(raw) + 1.0)  # the actor's bounds, LOG_STD_MIN/MAX
+    u = mean + np.exp(log_std) * np.asarray(jax.random.normal(key, mean.shape), np.float64)
+    gaussian = np.sum(-0.5 * ((u - mean) / np.exp(log_std)) ** 2 - log_std - 0.5 * np.log(2 * np.pi), axis=1)
+    logp = gaussian - np.sum(np.log(1.0 - np.tanh(u) ** 2), axis=1)
+    next_q = np.min(_critics(_numpy(state.target_critic), next_obs, np.tanh(u)), axis=0)
+    return next_q - float(np.exp(state.log_alpha)) * logp
+
+
+def _small_sac(**overrides):
     config = dataclasses.replace(sac.SACConfig(), actor_hidden=(4,), critic_hidden=(5,), gamma=0.8, init_alpha=0.3,
-                                 critic_loss="mse")
+                                 critic_loss="mse", **overrides)
     state = sac.init(jax.random.PRNGKey(3), config, 3, 2)
-    state = state.replace(target_critic=jax.tree.map(lambda x: x * 1.5, state.target_critic))
+    return state.replace(target_critic=jax.tree.map(lambda x: x * 1.5, state.target_critic))
+
+
+def test_sac_critic_target_matches_a_hand_computation():
+    state = _small_sac()
     batch, key = _small_batch(jax.random.PRNGKey(4)), jax.random.PRNGKey(5)
     b = _numpy(batch)
 
     def target_from(k):
-        out = _mlp(_numpy(state.actor)["params"]["MLP_0"], b.next_obs)
-        mean, raw = out[:, :2], out[:, 2:]
-        log_std = -5.0 + 0.5 * (2.0 + 5.0) * (np.tanh(raw) + 1.0)  # the actor's bounds, LOG_STD_MIN/MAX
-        u = mean + np.exp(log_std) * np.asarray(jax.random.normal(k, (6, 2)), np.float64)
-        gaussian = np.sum(-0.5 * ((u - mean) / np.exp(log_std)) ** 2 - log_std - 0.5 * np.log(2 * np.pi), axis=1)
-        logp = gaussian - np.sum(np.log(1.0 - np.tanh(u) ** 2), axis=1)
-        next_q = np.min(_critics(_numpy(state.target_critic), b.next_obs, np.tanh(u)), axis=0)
-        return b.reward + 0.8 * b.discount * (next_q - 0.3 * logp)
+        return b.reward + 0.8 * b.discount * _sac_soft_value(state, b.next_obs, k)
 
     np.testing.assert_allclose(sac.critic_target(state, batch, key), target_from(key), rtol=1e-4, atol=1e-4)
     # update draws the next action with the first half of its key
@@ -369,3 +378,29 @@ def test_sac_critic_target_matches_a_hand_computation():
     target = target_from(jax.random.split(key)[0])
     np.testing.assert_allclose(td_error, target - q[0], rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(metrics["critic_loss"], np.sum(np.mean(0.5 * (q - target) ** 2, axis=1)), rtol=1e-4)
+
+
+def test_sac_n_step_target_has_the_entropy_bonus_at_the_bootstrap_step_only():
+    """SAC's n-step target (docs/training.md): r0 + g r1 + g^2 r2 + g^3 (min Q'(s3, a') - alpha log pi(a'|s3)),
+    with no entropy terms for the intermediate steps; after a termination, the rewards up to it alone."""
+    from navjax.agents.offpolicy import Step, nstep_transition
+
+    state = _small_sac(n_step=3)
+    rng = np.random.default_rng(7)
+    reward = rng.normal(size=(4, 3))
+    ended = terminated = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0], [1, 0, 0]], np.float32)
+    next_obs = rng.normal(size=(4, 3, 3)).astype(np.float32)
+    zeros = np.zeros((4, 3), np.float32)
+    window = Step(obs=jnp.asarray(rng.normal(size=(4, 3, 3)), jnp.float32), action=jnp.zeros((4, 3, 2)),
+                  reward=jnp.asarray(reward, jnp.float32), terminated=jnp.asarray(terminated), ended=jnp.asarray(ended),
+                  next_obs=jnp.asarray(next_obs), dropped=jnp.asarray(zeros))
+    transition, valid = nstep_transition(window, 0.8)
+    assert np.all(valid)
+    key = jax.random.PRNGKey(11)
+    bonus = _sac_soft_value(state, np.asarray(next_obs[:, 2], np.float64), key)
+    g = 0.8
+    hand = [reward[0, 0] + g * reward[0, 1] + g ** 2 * reward[0, 2] + g ** 3 * bonus[0],
+            reward[1, 0] + g * reward[1, 1],  # terminated at its second step: no bootstrap
+            reward[2, 0] + g * reward[2, 1] + g ** 2 * reward[2, 2] + g ** 3 * bonus[2],
+            reward[3, 0]]
+    np.testing.assert_allclose(sac.critic_target(state, transition, key), hand, rtol=1e-4, atol=1e-4)
