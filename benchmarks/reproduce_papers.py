@@ -158,7 +158,19 @@ def rows() -> list[Row]:
             out.append(_train(f"003-transfer-{algorithm}-{reward}", "003", "then obstacles (`cylinders`)",
                               f"{algorithm.upper()}, {reward.upper()}", algorithm, "cylinders",
                               PAPER003_TRANSFER[algorithm], {**flags, "--total-steps": "512000"}, parent=first))
+        for reward in ("r1", "r2"):  # the paper's own setting: equal hyperparameters, its worlds, 10 cm goals
+            first = f"003-paper-env1-{algorithm}-{reward}"
+            method = f"{algorithm.upper()}, {reward.upper()} (paper's setting: `--preset paper003-{algorithm}-{reward}-env1`)"
+            out.append(_train(first, "003", "paper's env1 (`paper003_env1`)", method, algorithm, "paper003_env1",
+                              PAPER003[algorithm], {"--preset": f"paper003-{algorithm}-{reward}-env1"}))
+            out.append(_train(f"003-paper-env2-{algorithm}-{reward}", "003", "then the paper's env2 (`paper003_env2`)",
+                              method.replace("-env1", "-env2"), algorithm, "paper003_env2", PAPER003_TRANSFER[algorithm],
+                              {"--preset": f"paper003-{algorithm}-{reward}-env2"}, parent=first))
     for key, group in (("static", "cylinders"), ("dynamic", "dynamic")):
+        out.append(_train(f"004-paper-{key}-ddpg", "004", f"{key} obstacles (`{group}`)",
+                          f"DDPG, progress reward (paper's setting: `--preset paper004-ddpg-{key}`: 0.7 m/s, 1.5 rad/s, lr 1e-4)",
+                          "ddpg", group, "trained 36 h on a GTX 1050 (no success rate reported)",
+                          {"--preset": f"paper004-ddpg-{key}"}))
         out.append(_train(f"004-{key}-ddpg", "004", f"{key} obstacles (`{group}`)", "DDPG, progress reward", "ddpg",
                           group, "trained 36 h on a GTX 1050 (no success rate reported)",
                           {"--observation": "front14", "--env": "reward=progress_004", "--total-steps": "4096000"},
@@ -186,6 +198,8 @@ def train_flags(row: Row, seeds: int, quick: bool, runs: Path) -> dict:
     return flags
 
 
+INIT_FROM = "seed k from parent seed k's kept policy, fresh optimiser"
+"""What a child row takes from its parent run (docs/training.md), part of its record's key."""
 KEY_RUNS = Path("RUNS")
 """Commands in a record's key name run directories under this placeholder, so a record made in one
 checkout holds in another."""
@@ -205,6 +219,8 @@ def run_train(row: Row, seeds: int, quick: bool, runs: Path, records: Path, fres
     argv = [f"train/{row.algorithm}.py", *argv_of(train_flags(row, seeds, quick, runs))]
     episodes = (QUICK_EPISODES if quick else FULL_EPISODES)["targets"] if row.kind == "targets" else 0
     key = {"argv": [argv[0], *argv_of(train_flags(row, seeds, quick, KEY_RUNS))], "per_target": episodes}
+    if row.parent:  # what --init-from carries (a record made before the transfer fix is stale)
+        key["init_from"] = INIT_FROM
     if row.parent:  # a retrained parent invalidates its children
         parent = records / f"{row.parent}.json"
         key["parent_seconds"] = json.loads(parent.read_text())["seconds"] if parent.exists() else None

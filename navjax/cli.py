@@ -12,7 +12,7 @@ from typing import Annotated
 
 import tyro
 
-from navjax import compile_cache
+from navjax import compile_cache, presets
 from navjax.training.rundir import RunError
 from navjax.spec import EnvSpec, RunOptions, RunSpec, learner_class
 
@@ -24,6 +24,9 @@ class ProcessArgs:
     config: str = ""
     """JSON or YAML file of run settings, laid out as a run's config.json (whose file re-runs that
     run); flags given beside it win."""
+    preset: str = ""
+    """A paper's own setting (navjax.presets.PRESETS, e.g. paper003-sac-r1-env1): its state, reward,
+    world, limits and hyperparameters; flags given beside it win."""
     run_dir: str = ""
     """Run directory; default runs/ALGO-SCENARIO-sSEED-TIME."""
     resume: bool = False
@@ -54,30 +57,7 @@ def main(name: str, argv: list[str] | None = None, run_defaults: dict | None = N
     from navjax.checkpoint import CheckpointError
     from navjax.training import train_spec
 
-    config_cls = learner_class(name)
-    Args = dataclasses.make_dataclass("Args", [
-        ("env", EnvSpec, dataclasses.field(default_factory=EnvSpec)),
-        ("run", RunOptions, dataclasses.field(default_factory=lambda: RunOptions(**(run_defaults or {})))),
-        ("agent", config_cls, dataclasses.field(default_factory=config_cls)),
-        ("process", ProcessArgs, dataclasses.field(default_factory=ProcessArgs)),
-    ])
-    default = None
-    config_file = _config_path(sys.argv[1:] if argv is None else list(argv))
-    if config_file:
-        try:
-            data = _read_config_file(config_file)
-        except ValueError as error:
-            fail(str(error))
-        if data.get("algorithm", name) != name:
-            fail(f"--config holds a {data['algorithm']!r} run; this script trains {name!r}")
-        try:
-            saved = RunSpec.from_json({"algorithm": name, **data}, keep_env_config=False, run_defaults=run_defaults)
-        except (ValueError, TypeError) as error:
-            fail(f"--config {config_file}: {str(error).splitlines()[0]}")
-        default = Args(env=saved.env, run=saved.run, agent=saved.learner, process=ProcessArgs(config=config_file))
-
-    args = tyro.cli(Annotated[Args, tyro.conf.OmitArgPrefixes], args=argv, default=default,
-                    description=f"Train {name.upper()} on a navjax scenario.")
+    args = parse(name, argv, run_defaults)
     process = args.process
     if process.coordinator:
         start_distributed(process)
@@ -93,12 +73,48 @@ def main(name: str, argv: list[str] | None = None, run_defaults: dict | None = N
             if spec.algorithm != name:
                 raise RunError(f"run dir {run_dir} holds a {spec.algorithm!r} run, not {name!r}; choose another --run-dir")
         else:
-            spec = RunSpec(algorithm=name, env=args.env, run=args.run, learner=args.agent)
+            spec = args.spec(name)
         return train_spec(spec, run_dir, resume=process.resume, progress=process.progress)
     except (ValueError, CheckpointError, json.JSONDecodeError) as error:
         if os.environ.get("NAVJAX_DEBUG"):
             raise
         fail(str(error).splitlines()[0])
+
+
+def parse(name: str, argv: list[str] | None = None, run_defaults: dict | None = None):
+    """The flags of algorithm `name`'s script (argv; default sys.argv) as parsed arguments: `env`,
+    `run`, `agent`, `process` and `spec(name)`, the `RunSpec` they give. A --config file or a
+    --preset sets the defaults the other flags change."""
+    config_cls = learner_class(name)
+    Args = dataclasses.make_dataclass("Args", [
+        ("env", EnvSpec, dataclasses.field(default_factory=EnvSpec)),
+        ("run", RunOptions, dataclasses.field(default_factory=lambda: RunOptions(**(run_defaults or {})))),
+        ("agent", config_cls, dataclasses.field(default_factory=config_cls)),
+        ("process", ProcessArgs, dataclasses.field(default_factory=ProcessArgs)),
+    ], namespace={"spec": lambda self, algorithm: RunSpec(algorithm=algorithm, env=self.env, run=self.run,
+                                                            learner=self.agent)})
+    default = None
+    given = sys.argv[1:] if argv is None else list(argv)
+    config_file, preset_name = _flag_value(given, "--config"), _flag_value(given, "--preset")
+    if config_file and preset_name:
+        fail("--config and --preset both set the run's defaults; give one of them")
+    if config_file or preset_name:
+        try:
+            data = _read_config_file(config_file) if config_file else presets.get(preset_name, name).settings
+        except ValueError as error:
+            fail(str(error))
+        if data.get("algorithm", name) != name:
+            fail(f"--config holds a {data['algorithm']!r} run; this script trains {name!r}")
+        source = f"--config {config_file}" if config_file else f"--preset {preset_name}"
+        try:
+            saved = RunSpec.from_json({"algorithm": name, **data}, keep_env_config=False, run_defaults=run_defaults)
+        except (ValueError, TypeError) as error:
+            fail(f"{source}: {str(error).splitlines()[0]}")
+        default = Args(env=saved.env, run=saved.run, agent=saved.learner,
+                       process=ProcessArgs(config=config_file, preset=preset_name))
+
+    return tyro.cli(Annotated[Args, tyro.conf.OmitArgPrefixes], args=argv, default=default,
+                    description=f"Train {name.upper()} on a navjax scenario.")
 
 
 def start_distributed(run: ProcessArgs) -> None:
@@ -137,12 +153,13 @@ def _read_config_file(path: str) -> dict:
     return data
 
 
-def _config_path(argv: list[str]) -> str:
-    """The value of --config in argv (read before the other flags, whose defaults it sets)."""
+def _flag_value(argv: list[str], flag: str) -> str:
+    """The value of `flag` (--config, --preset) in argv, read before the other flags, whose
+    defaults it sets."""
     for i, arg in enumerate(argv):
-        if arg == "--config" and i + 1 < len(argv):
+        if arg == flag and i + 1 < len(argv):
             return argv[i + 1]
-        if arg.startswith("--config="):
+        if arg.startswith(f"{flag}="):
             return arg.split("=", 1)[1]
     return ""
 

@@ -69,6 +69,14 @@ CROWD_REWARD = (("proximity_threshold", 0.5), ("proximity_weight", 0.4), ("colli
 SCENARIOS["crowd"] = EnvConfig(reward_overrides=CROWD_REWARD, world=WorldConfig(
     half_extent=3.0, grid=5, passage=0.4, motion="social", goal_speed=0.05, start_goal_distance=(1.5, 4.5),
     obstacles=(_box(0.30, 0.12), _box(0.25, 0.15), _box(0.20, 0.20), _box(0.30, 0.10)) + CROWD_PEOPLE))
+# Paper 003's two worlds, in the paper's order: env1 is the larger, empty walled arena (5 x 5 m here),
+# env2 a smaller one (4 x 4 m) whose four cylinders (radius 0.15 m, TurtleBot3's stage 2) make the
+# robot choose a way around them. Both have the paper's 10 cm goal threshold. The paper gives
+# neither size; these are navjax's choice, placed at random per world.
+SCENARIOS["paper003_env1"] = EnvConfig(goal_radius=0.1, world=WorldConfig(
+    half_extent=2.5, obstacles=(), grid=1, start_goal_distance=(1.0, 5.0)))
+SCENARIOS["paper003_env2"] = EnvConfig(goal_radius=0.1, world=WorldConfig(
+    half_extent=2.0, grid=2, passage=0.6, obstacles=(_round(0.15),) * 4, start_goal_distance=(1.0, 4.0)))
 
 # Fixed goal sets for `python -m navjax.evaluate RUN --targets NAME` (per-target tables).
 TARGET_SETS: dict[str, tuple[tuple[float, float], ...]] = {

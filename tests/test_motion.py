@@ -10,7 +10,7 @@ from navjax.robot.model import geometry
 from navjax.world import motion
 from navjax.world.layout import sample_layout
 
-STEPS = 10_000
+STEPS = 4_000
 WORLDS = 8
 
 

@@ -1,0 +1,79 @@
+"""Named paper settings for the train scripts: `python train/sac.py --preset paper003-sac-r1-env1`.
+
+A preset is a partial run in `config.json`'s layout (`env`, `learner`, `run`: see `navjax.spec`)
+holding a paper's own state, reward, world, limits and hyperparameters; the flags given beside
+it win, as with `--config`. Each preset also says, in `chosen`, every place where its paper is
+silent and navjax picked a value: the results rows quote it.
+
+Paper 003 (SAC against DDPG): both learners get the paper's one set of hyperparameters (batch 256,
+learning rate 1e-3, discount 0.99, target update 0.001, replay 2e5, three layers of 512), its 14
+inputs (10 rays over 180 degrees, previous v and omega, goal distance and angle), its rewards R1
+and R2 and its 10 cm goal threshold, in env1 (the larger, empty arena) and env2 (cylinders).
+The env2 presets are the transfer's second stage: give them `--init-from` an env1 run.
+
+Paper 004 (DDPG with the progress reward): its speed limits (0.7 m/s, 1.5 rad/s) and learning rate
+1e-4, among static (`cylinders`) or moving (`dynamic`) obstacles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    algorithm: str
+    paper: str
+    settings: dict
+    """A partial config.json: {"env": {...}, "learner": {...}, "run": {...}}."""
+    chosen: str
+    """Where the paper is silent: what navjax chose."""
+
+
+_003_SHARED = {"batch_size": 256, "actor_lr": 1e-3, "critic_lr": 1e-3, "gamma": 0.99, "tau": 0.001,
+               "buffer_capacity": 200_000, "actor_hidden": [512, 512, 512], "critic_hidden": [512, 512, 512],
+               # the paper's one-step updates at a constant rate, and navjax's budget, the same for both
+               "n_step": 1, "lr_final_fraction": 1.0, "normalize_obs": True, "num_envs": 128, "updates_per_step": 1,
+               "warmup_steps": 10_240, "chunk_iterations": 250, "total_steps": 256_000}
+_003_LEARNER = {"sac": {**_003_SHARED, "alpha_lr": 1e-3, "target_update_every": 1}, "ddpg": _003_SHARED}
+_003_CHOSEN = ("arena sizes (env1 5 x 5 m empty, env2 4 x 4 m with four 0.15 m cylinders, placed at random per "
+               "world); 128 worlds, one update per env step, 10 240 warm-up steps, 256 000 env steps (512 000 "
+               "in env2); observation normalisation for both; DDPG's Ornstein-Uhlenbeck noise (theta 0.15, "
+               "sigma 0.2, not decayed); SAC's temperature tuned toward an entropy of -4 from 0.1; the 50 s "
+               "time limit; the kinematic robot")
+_004_CHOSEN = ("the number of rays (10 over 180 degrees, as paper 003's robot); the worlds (`cylinders` static, "
+               "`dynamic` with three moving obstacles); every DDPG hyperparameter but the learning rate "
+               "(navjax's DDPG defaults); 4 096 000 env steps; the kinematic robot")
+
+
+def _paper003(algorithm: str, reward: str, world: str) -> Preset:
+    steps = {"total_steps": 512_000} if world == "env2" else {}
+    return Preset(algorithm, "003", {
+        "env": {"scenario": f"paper003_{world}", "observation": "front14", "overrides": {"reward": f"sac_{reward}_003"}},
+        "learner": {**_003_LEARNER[algorithm], **steps},
+        "run": {"finetune_dynamics": "", "eval_dynamics": ["kinematic"]}}, _003_CHOSEN)
+
+
+def _paper004(world: str) -> Preset:
+    return Preset("ddpg", "004", {
+        "env": {"scenario": world, "observation": "front14",
+                "overrides": {"reward": "progress_004", "robot.v_max": 0.7, "robot.omega_max": 1.5}},
+        "learner": {"actor_lr": 1e-4, "critic_lr": 1e-4, "total_steps": 4_096_000},
+        "run": {"finetune_dynamics": "", "eval_dynamics": ["kinematic"]}}, _004_CHOSEN)
+
+
+PRESETS: dict[str, Preset] = {
+    **{f"paper003-{a}-{r}-{w}": _paper003(a, r, w) for a in ("sac", "ddpg") for r in ("r1", "r2") for w in ("env1", "env2")},
+    "paper004-ddpg-static": _paper004("cylinders"),
+    "paper004-ddpg-dynamic": _paper004("dynamic"),
+}
+
+
+def get(name: str, algorithm: str) -> Preset:
+    """The preset `name` for a script training `algorithm`; a one-line ValueError otherwise."""
+    if name not in PRESETS:
+        raise ValueError(f"--preset {name!r} is not a preset; allowed: {', '.join(PRESETS)}")
+    preset = PRESETS[name]
+    if preset.algorithm != algorithm:
+        raise ValueError(f"--preset {name} is a {preset.algorithm} setting; run it with train/{preset.algorithm}.py")
+    return preset
