@@ -219,10 +219,9 @@ def run_train(row: Row, seeds: int, quick: bool, runs: Path, records: Path, fres
     argv = [f"train/{row.algorithm}.py", *argv_of(train_flags(row, seeds, quick, runs))]
     episodes = (QUICK_EPISODES if quick else FULL_EPISODES)["targets"] if row.kind == "targets" else 0
     key = {"argv": [argv[0], *argv_of(train_flags(row, seeds, quick, KEY_RUNS))], "per_target": episodes}
-    if row.parent:  # what --init-from carries (a record made before the transfer fix is stale)
-        key["init_from"] = INIT_FROM
-    if row.parent:  # a retrained parent invalidates its children
+    if row.parent:  # a retrained parent invalidates its children, and so does a change of what --init-from carries
         parent = records / f"{row.parent}.json"
+        key["init_from"] = INIT_FROM
         key["parent_seconds"] = json.loads(parent.read_text())["seconds"] if parent.exists() else None
     record_path = records / f"{row.id}.json"
     record = None if fresh else cached(record_path, key)

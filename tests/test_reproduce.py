@@ -119,7 +119,9 @@ def test_a_transfer_row_starts_from_its_parent_and_is_rerun_when_the_parent_is(t
     parent = records / "003-empty-ddpg-r1.json"
     parent.write_text(json.dumps({"seconds": 60.0}))
     argv = [f"train/{row.algorithm}.py", *script.argv_of(script.train_flags(row, 3, False, Path("RUNS")))]
-    key = {"argv": argv, "per_target": 0, "parent_seconds": 60.0}
+    key = {"argv": argv, "per_target": 0, "init_from": script.INIT_FROM, "parent_seconds": 60.0}
+    (records / f"{row.id}.json").write_text(json.dumps({"key": {**key, "init_from": "seed 0's latest state"}}))
+    assert script.run_train(row, 3, False, runs, records, fresh=False, execute=False) is None  # made before the fix
     (records / f"{row.id}.json").write_text(json.dumps({"key": key, "seconds": 1.0}))
     assert script.run_train(row, 3, False, runs, records, fresh=False, execute=False)["seconds"] == 1.0
     # The record names no machine's paths, so it holds wherever the checkout is.
