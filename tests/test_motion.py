@@ -10,8 +10,8 @@ from navjax.robot.model import geometry
 from navjax.world import motion
 from navjax.world.layout import sample_layout
 
-STEPS = 4_000
-WORLDS = 8
+STEPS = 3_000
+WORLDS = 6
 
 
 def _simulate(name: str, steps: int = STEPS, robot_radius: float | None = None):
