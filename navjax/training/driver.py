@@ -107,8 +107,7 @@ def load_parent(parent: Agent, parent_dir: str | Path, seeds: int = 1) -> Parent
     if parent.replay is not None:
         state_like = parent.with_replay(state_like, None)
     step, state, _ = ckpt.restore_training(ckpt.manager(Path(parent_dir)), state_like, None)
-    policy_like = jax.eval_shape(lambda s: program._policy(parent, program.stacked, s), state_like)
-    kept = ckpt.restore_policy(parent_dir, policy_like, step)
+    kept = ckpt.restore_policy(parent_dir, program.abstract_policy(state_like), step)
     learned = jax.tree.map(np.asarray, parent.learned(state))
     kept = jax.tree.map(np.asarray, kept)
     if program.stacked:  # the first `seeds` of the parent's, stacked again only if the child has several
@@ -326,7 +325,8 @@ def train(agent: Agent, **options) -> dict:
     `finetune` is a second stage: the same learner on another env (same steps per chunk), trained
     for its own `total_chunks` after `agent`'s, starting from what `agent` learned and its replay.
     `init_from` is a parent run (`load_parent`) whose learned part and kept policy replace the
-    fresh networks at the start (its optimisers too with `keep_optimiser`). `eval_dynamics` adds dynamics the kept policy is also evaluated on at the end.
+    fresh networks at the start (its optimisers too with `keep_optimiser`). `eval_dynamics` adds
+    dynamics the kept policy is also evaluated on at the end.
 
     The run directory is locked while training (`navjax.training.rundir.lock`).
     """

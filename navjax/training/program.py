@@ -67,6 +67,10 @@ class Program:
         """Shapes and dtypes of `init`'s state, without computing it."""
         return jax.eval_shape(lambda: self.init(0))
 
+    def abstract_policy(self, state_like: Any) -> PolicyBundle:
+        """Shapes and dtypes of `policies`' bundle (all seeds, stacked as checkpoints store it)."""
+        return jax.eval_shape(lambda s: _policy(self.agent, self.stacked, s), state_like)
+
     def place(self, state: Any) -> Any:
         """A restored state, laid out like `init`'s."""
         return jax.device_put(state, self.sharding)
