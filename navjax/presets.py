@@ -3,7 +3,7 @@
 A preset is a partial run in `config.json`'s layout (`env`, `learner`, `run`: see `navjax.spec`)
 holding a paper's own state, reward, world, limits and hyperparameters; the flags given beside
 it win, as with `--config`. Each preset also says, in `chosen`, every place where its paper is
-silent and navjax picked a value: the results rows quote it.
+silent and navjax picked a value (`docs/results.md` quotes paper 003's beside its rows).
 
 Paper 003 (SAC against DDPG): both learners get the paper's one set of hyperparameters (batch 256,
 learning rate 1e-3, discount 0.99, target update 0.001, replay 2e5, three layers of 512), its 14
@@ -37,7 +37,7 @@ _003_SHARED = {"batch_size": 256, "actor_lr": 1e-3, "critic_lr": 1e-3, "gamma": 
                "warmup_steps": 10_240, "chunk_iterations": 250, "total_steps": 256_000}
 _003_LEARNER = {"sac": {**_003_SHARED, "alpha_lr": 1e-3, "target_update_every": 1}, "ddpg": _003_SHARED}
 _003_CHOSEN = ("arena sizes (env1 5 x 5 m empty, env2 4 x 4 m with four 0.15 m cylinders, placed at random per "
-               "world); 128 worlds, one update per env step, 10 240 warm-up steps, 256 000 env steps (512 000 "
+               "world); 128 worlds with one update per step of all of them, 10 240 warm-up steps, 256 000 env steps (512 000 "
                "in env2); observation normalisation for both; DDPG's Ornstein-Uhlenbeck noise (theta 0.15, "
                "sigma 0.2, not decayed); SAC's temperature tuned toward an entropy of -4 from 0.1; the 50 s "
                "time limit; the kinematic robot")
