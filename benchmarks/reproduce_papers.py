@@ -128,6 +128,24 @@ PAPER001 = {  # Table 3: successes of 25 per target, in paper001's target order;
     "ddpg": ((10, 25, 25, 12, 25, 25, 25, 25, 25, 25, 25), "88 %"),
     "td3": ((10, 25, 25, 25, 25, 1, 0, 25, 25, 25, 23), "92 %"),
 }
+PAPER001_TRIALS = (10,) + (25,) * 10
+"""Paper 001's Table 3 trials per target: 10 at [0.5, 0], 25 elsewhere (260 in all)."""
+PAPER001_OUTCOMES = {  # Table 3: (collision with an object, with a wall, timeout) per target
+    "dqn": ((0, 0, 0, 4, 11, 10, 0, 0, 17, 0, 20), (0, 0, 0, 1, 1, 1, 0, 0, 3, 0, 0), (0, 0, 0, 0, 1, 12, 25, 0, 1, 0, 4)),
+    "ddpg": ((0, 0, 0, 11, 0, 0, 0, 0, 0, 0, 0), (0, 0, 0, 2, 0, 0, 0, 0, 0, 0, 0), (0,) * 11),
+    "td3": ((0,) * 10 + (2,), (0,) * 11, (0, 0, 0, 0, 0, 24, 25, 0, 0, 0, 0)),
+}
+PAPER001_TABLE2 = {  # Table 2: (path length m, travel duration s) per target
+    "dqn": ((15.533, 0.963), (16.02, 5.567), (13.536, 4.698), (18.032, 5.394), (28.213, 5.929), (49.971, 10.791),
+            (0, 0), (5.731, 1.831), (5.188, 1.621), (36, 7.056), (39.537, 6.983)),
+    "ddpg": ((1.638, 0.142), (15.744, 5.488), (12.874, 4.522), (23.23, 4.017), (16.757, 4.405), (12.874, 4.522),
+             (20.472, 7.057), (5.036, 1.613), (11.074, 3.723), (4.877, 1.526), (6.998, 2.467)),
+    "td3": ((1.76, 0.162), (14.855, 5.511), (12.504, 4.545), (16.166, 5.503), (15.017, 4.101), (49.773, 10.867),
+            (12, 3), (5.335, 1.568), (48.199, 11.346), (4.658, 1.525), (25.832, 6.414)),
+}
+PAPER001_TEXT = {"dqn": ("79 %", "16 %"), "ddpg": ("88 %", "9 %"), "td3": ("92 %", "5 %")}
+"""Paper 001's text (success, collision rate 'in the dynamic simulation environment'), which its
+Table 3 contradicts: there the successes are 149, 247 and 209 of 260 (57.3, 95.0, 80.4 %)."""
 PAPER003 = {"ddpg": "learned to reach the goal in ~100 episodes (no success rate reported)",
             "sac": "learned to reach the goal in ~25 episodes (no success rate reported)"}
 PAPER003_TRANSFER = {"ddpg": "trained on from the empty-arena model (no success rate reported)",
@@ -147,6 +165,11 @@ def rows() -> list[Row]:
     for algorithm in ("dqn", "ddpg", "td3"):
         out.append(_train(f"001-crowd-{algorithm}", "001", "`crowd`", algorithm.upper(), algorithm, "crowd",
                           PAPER001[algorithm][1], kind="targets", quick=algorithm == "td3"))
+    for algorithm in ("dqn", "ddpg", "td3"):  # the paper's own setting (navjax.presets)
+        out.append(_train(f"001-paper-{algorithm}", "001", "paper's room (`paper001_room`)",
+                          f"{algorithm.upper()} (paper's setting: `--preset paper001-{algorithm}`)", algorithm,
+                          "paper001_room", PAPER001_TEXT[algorithm][0], {"--preset": f"paper001-{algorithm}"},
+                          kind="targets"))
     out.append(Row("002-table1", "002", "grid worlds", "Q-learning, SARSA, DQN", "grid", quick=True))
     for algorithm in ("sac", "ddpg"):
         for reward in ("r1", "r2"):
@@ -218,7 +241,9 @@ def run_train(row: Row, seeds: int, quick: bool, runs: Path, records: Path, fres
               execute: bool = True) -> dict | None:
     argv = [f"train/{row.algorithm}.py", *argv_of(train_flags(row, seeds, quick, runs))]
     episodes = (QUICK_EPISODES if quick else FULL_EPISODES)["targets"] if row.kind == "targets" else 0
-    key = {"argv": [argv[0], *argv_of(train_flags(row, seeds, quick, KEY_RUNS))], "per_target": episodes}
+    trials = paper_trials(row)
+    key = {"argv": [argv[0], *argv_of(train_flags(row, seeds, quick, KEY_RUNS))],
+           "per_target": list(trials) if trials else episodes}
     if row.parent:  # a retrained parent invalidates its children, and so does a change of what --init-from carries
         parent = records / f"{row.parent}.json"
         key["init_from"] = INIT_FROM
@@ -246,7 +271,7 @@ def run_train(row: Row, seeds: int, quick: bool, runs: Path, records: Path, fres
     evaluation = json.loads((run_dir / "eval.json").read_text())
     record = {"key": key, "seconds": time.perf_counter() - start, "eval": evaluation}
     if row.kind == "targets":
-        record["targets"] = per_target(run_dir, seeds, episodes)
+        record["targets"] = per_target(run_dir, seeds, trials or (episodes,) * len(TARGET_SETS["paper001"]))
         record["seconds"] = time.perf_counter() - start
     record_path.write_text(json.dumps(record, indent=1))
     return record
@@ -270,12 +295,28 @@ def run_script(argv: list[str], out) -> int:
         sys.argv = saved
 
 
-def per_target(run_dir: Path, seeds: int, episodes: int) -> list[list[dict]]:
-    """Paper 001's per-target rows for every seed's policy: [seed][target]."""
+def paper_trials(row: Row) -> tuple[int, ...] | None:
+    """Episodes per target of a paper-setting row of paper 001 (its Table 3's 260); None otherwise."""
+    return PAPER001_TRIALS if row.id.startswith("001-paper-") else None
+
+
+def per_target(run_dir: Path, seeds: int, trials: tuple[int, ...]) -> list[list[dict]]:
+    """Paper 001's per-target rows for every seed's policy, `trials[i]` episodes at target i: [seed][target]."""
     from navjax.evaluate.run_dirs import evaluate_run
 
-    return [evaluate_run(run_dir, targets=TARGET_SETS["paper001"], per_target=episodes, spl=False,
-                         policy_seed=k).per_target for k in range(seeds)]
+    targets = TARGET_SETS["paper001"]
+    groups = {}  # one rollout per episode count
+    for i, count in enumerate(trials):
+        groups.setdefault(count, []).append(i)
+    out = []
+    for k in range(seeds):
+        rows = {}
+        for count, indices in groups.items():
+            result = evaluate_run(run_dir, targets=[targets[i] for i in indices], per_target=count, spl=False,
+                                  policy_seed=k)
+            rows.update(zip(indices, result.per_target))
+        out.append([rows[i] for i in range(len(targets))])
+    return out
 
 
 def run_planner(row: Row, seeds: int, quick: bool, runs: Path, records: Path, fresh: bool,
@@ -384,32 +425,98 @@ def learner_table(selected: list[tuple[Row, dict]], seeds: int, quick: bool, run
 
 
 def targets_table(selected: list[tuple[Row, dict]]) -> list[str]:
+    """Paper 001's Table 3 (successes per target) for navjax-setting rows, then their overall success."""
     names = [row.algorithm for row, _ in selected]
     head = "| # | target | " + " | ".join(f"{n.upper()} ours | {n.upper()} paper" for n in names) + " |"
     lines = [head, "|" + "---|" * (2 + 2 * len(names))]
-    totals = {n: [0.0, 0] for n in names}
+    totals = {n: 0.0 for n in names}
     for i, target in enumerate(TARGET_SETS["paper001"]):
         cells = []
         for row, record in selected:
             counts = [seed[i]["success"] for seed in record["targets"]]
             episodes = record["targets"][0][i]["episodes"]
-            paper = PAPER001[row.algorithm][0][i]
-            totals[row.algorithm][0] += sum(counts) / len(counts)
-            totals[row.algorithm][1] += paper
+            totals[row.algorithm] += sum(counts) / len(counts)
             cells.append(f"{sum(counts) / len(counts):.1f} of {episodes} ({'/'.join(str(c) for c in counts)}) | "
-                         f"{paper} of 25")
+                         f"{PAPER001[row.algorithm][0][i]} of {PAPER001_TRIALS[i]}")
         lines.append(f"| {i + 1} | [{target[0]:g}, {target[1]:g}] | " + " | ".join(cells) + " |")
     total_cells = []
     for row, record in selected:
         episodes = sum(t["episodes"] for t in record["targets"][0])
-        total_cells.append(f"{totals[row.algorithm][0]:.1f} of {episodes} | {totals[row.algorithm][1]} of 275")
+        total_cells.append(f"{totals[row.algorithm]:.1f} of {episodes} | "
+                           f"{sum(PAPER001[row.algorithm][0])} of {sum(PAPER001_TRIALS)}")
     lines.append("| | all targets | " + " | ".join(total_cells) + " |")
     lines += ["", "Per target: mean successes over the seeds (each seed's count in brackets). Overall held-out "
-              "success on random crowd worlds:", "",
+              "success on random worlds of the row's scenario (the paper's column is its text's figure):", "",
               "| method | ours (95 % CI of the mean over seeds) | paper | wall time |", "|---|---|---|---|"]
     for row, record in selected:
         lines.append(f"| {row.method} | {percent(success_of(row, record))} | {row.paper_value} | "
                      f"{minutes(record['seconds'])} |")
+    return lines
+
+
+def _mean(values) -> float:
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    return sum(values) / len(values) if values else float("nan")
+
+
+def paper001_setting_tables(selected: list[tuple[Row, dict]], seeds: int, runs: Path) -> list[str]:
+    """Paper 001's Tables 3 and 2 at the paper's setting: outcomes of 260 trials per seed, then the
+    path length and travel time of the successful ones, beside the paper's."""
+    outcomes = (("success", "success"), ("collision_obstacle", "object"), ("collision_wall", "wall"),
+                ("timeout", "timeout"))
+    lines = ["Table 3 at the paper's setting: outcomes per target, mean over seeds, ours / paper "
+             "(success, collision with an object or pedestrian, with a wall, timeout):", "",
+             "| # | target | trials | " + " | ".join(f"{row.algorithm.upper()} ours | paper" for row, _ in selected) + " |",
+             "|" + "---|" * (3 + 2 * len(selected))]
+    totals = {row.id: [0.0] * 4 for row, _ in selected}
+    for i, target in enumerate(TARGET_SETS["paper001"]):
+        cells = []
+        for row, record in selected:
+            ours = [sum(seed[i][key] for seed in record["targets"]) / len(record["targets"]) for key, _ in outcomes]
+            success = PAPER001[row.algorithm][0][i]
+            paper = (success,) + tuple(column[i] for column in PAPER001_OUTCOMES[row.algorithm])
+            totals[row.id] = [t + o for t, o in zip(totals[row.id], ours)]
+            cells.append(" / ".join(f"{o:.1f}" for o in ours) + " | " + " / ".join(str(x) for x in paper))
+        lines.append(f"| {i + 1} | [{target[0]:g}, {target[1]:g}] | {PAPER001_TRIALS[i]} | " + " | ".join(cells) + " |")
+    cells = []
+    for row, record in selected:
+        paper = (sum(PAPER001[row.algorithm][0]),) + tuple(sum(c) for c in PAPER001_OUTCOMES[row.algorithm])
+        cells.append(" / ".join(f"{t:.1f}" for t in totals[row.id]) + " | " + " / ".join(str(x) for x in paper))
+    lines.append(f"| | all targets | {sum(PAPER001_TRIALS)} | " + " | ".join(cells) + " |")
+    lines += ["", "Table 2 at the paper's setting: path length (m) and travel time (s) of the successful trials, mean "
+              "over seeds, ours / paper. The paper's pairs imply speeds up to 16 m/s (15.5 m in 0.96 s) for a "
+              "0.22 m/s robot, so its units or clock are not those of the robot; ours are metres and simulated seconds.", "",
+              "| # | target | " + " | ".join(f"{row.algorithm.upper()} ours | paper" for row, _ in selected) + " |",
+              "|" + "---|" * (2 + 2 * len(selected))]
+    for i, target in enumerate(TARGET_SETS["paper001"]):
+        cells = []
+        for row, record in selected:
+            length = _mean(seed[i]["path_length_success"] for seed in record["targets"])
+            duration = _mean(seed[i]["travel_time_success"] for seed in record["targets"])
+            ours = "-" if not math.isfinite(length) else f"{length:.2f} m, {duration:.1f} s"
+            paper_length, paper_time = PAPER001_TABLE2[row.algorithm][i]
+            cells.append(f"{ours} | {paper_length:g} m, {paper_time:g} s")
+        lines.append(f"| {i + 1} | [{target[0]:g}, {target[1]:g}] | " + " | ".join(cells) + " |")
+    lines += ["", "Overall at the paper's setting. The paper's text gives 92 / 88 / 79 % success and 5 / 9 / 16 % "
+              "collisions for TD3 / DDPG / DQN, while its own Table 3 gives 209 / 247 / 149 successes of 260 "
+              "(80.4 / 95.0 / 57.3 %); both are shown, neither chosen. Ours: held-out episodes in the room (random "
+              "target of the eleven, pedestrians' draws unseen in training), mean over seeds (95 % CI):", "",
+              "| method | ours: success | ours: collisions | ours: Table 3 success of 260 | paper text: success, collisions "
+              "| paper Table 3 | wall time |", "|---|---|---|---|---|---|---|"]
+    for row, record in selected:
+        mean = record["eval"]["mean"]
+        collision = mean["collision_rate"]
+        ours_260 = totals[row.id][0]
+        text_success, text_collision = PAPER001_TEXT[row.algorithm]
+        paper_260 = sum(PAPER001[row.algorithm][0])
+        lines.append(f"| {row.method} | {percent(success_of(row, record))} | {100 * collision:.1f} % | "
+                     f"{ours_260:.1f} ({100 * ours_260 / sum(PAPER001_TRIALS):.1f} %) | {text_success}, {text_collision} "
+                     f"| {paper_260} ({100 * paper_260 / sum(PAPER001_TRIALS):.1f} %) | {minutes(record['seconds'])} |")
+    lines += ["", "Commands (each also gets the common flags above):", ""]
+    lines += [f"- {row.method}: {command_of(row, seeds, False, runs)}" for row, _ in selected]
+    from navjax.presets import PRESETS
+
+    lines += ["", f"Where the paper is silent, navjax chose: {PRESETS['paper001-td3'].chosen}."]
     return lines
 
 
@@ -455,7 +562,15 @@ def write_paper(paper: str, done: list[tuple[Row, dict]], missing: list[Row], ar
     if "grid" in kinds:
         lines += grid_lines(done[0][1])
     elif "targets" in kinds:
-        lines += targets_table(done)
+        navjax_rows = [(row, record) for row, record in done if paper_trials(row) is None]
+        paper_rows = [(row, record) for row, record in done if paper_trials(row) is not None]
+        if navjax_rows:
+            lines += ["## navjax's setting (`crowd`: navjax's reward and defaults, pedestrians that step aside)", ""]
+            lines += targets_table(navjax_rows)
+        if paper_rows:
+            lines += ["", "## The paper's setting (reward A, Table 1's hyperparameters, one room, pedestrians that "
+                      "walk into the robot)", ""]
+            lines += paper001_setting_tables(paper_rows, args.seeds, runs)
     elif done:
         lines += learner_table(done, args.seeds, args.quick, runs)
     if missing:

@@ -18,6 +18,16 @@ ObstacleKind = Literal["box", "capsule"]
 ObservationKind = Literal["lidar", "grid40"]
 
 
+ACTION_TABLES: dict[str, tuple[tuple[float, float], ...]] = {
+    # turtlebot3_drlnav's five DQN actions.
+    "drlnav5": ((0.3, -1.0), (0.3, -0.5), (1.0, 0.0), (0.3, 0.5), (0.3, 1.0)),
+    # Paper 001's DQN: four actions with backward enabled (its Table 1). Forward and backward at
+    # full speed, turning in place at half the yaw-rate limit (the paper gives no speeds).
+    "paper001": ((1.0, 0.0), (-1.0, 0.0), (0.0, 0.5), (0.0, -0.5)),
+}
+"""The discrete learners' action tables by name (`EnvConfig.action_set`): rows of (fraction of
+v_max, fraction of omega_max)."""
+
 ROBOT_OVERRIDES = ("wheel_radius", "wheel_separation", "footprint_offset")
 """Robot geometry that a config may override: the MJCF is edited (`navjax.robot.model`), so both
 dynamics see the changed robot."""
@@ -133,6 +143,20 @@ class WorldConfig:
     goal_speed: float = 0.0
     """Speed (m/s) at which the robot's goal drifts during an episode, bouncing off walls and
     obstacles (paper 001's shifting targets); 0 keeps it fixed."""
+    pedestrians_yield: bool = True
+    """`social` motion: pedestrians feel the robot and keep clear of it (True), or walk their own
+    paths blind to it (False, paper 001's setting), so that one can walk into the robot; any
+    touch is then a collision with an obstacle, whoever moved."""
+    layout_seed: int = -1
+    """>= 0: every world has the same room. The static obstacles are placed from this seed, not
+    the world's key; the moving ones start at random in the placement cells the room leaves
+    free (paper 001 trained and tested in one fixed world). -1: everything drawn per world."""
+    start_point: tuple[float, ...] = ()
+    """(x, y): the robot's footprint centre starts here in every world, at a random heading;
+    (): drawn per world."""
+    goal_set: tuple[tuple[float, float], ...] = ()
+    """Goals drawn uniformly from these points (paper 001's eleven targets); (): drawn anywhere.
+    Either way a goal lies `start_goal_distance` from the start."""
 
     @property
     def maze_cell(self) -> float:
@@ -328,6 +352,10 @@ class EnvConfig:
     """(field, value) pairs overriding the reward's paper constants."""
     goal_distance_scale: float = 0.0
     """Goal distance is divided by this in the observation; 0 means the arena diagonal."""
+    action_set: str = "drlnav5"
+    """The table of (v, omega) a discrete learner (DQN) plays, by name in
+    `navjax.robot.actions.ACTION_SETS`: turtlebot3_drlnav's five, or paper 001's four (forward,
+    backward, turn left, turn right; backward needs robot.v_min <= -v_max)."""
     waypoints: bool = False
     """Replace the goal in the observation (and in the reward's progress terms) by a look-ahead
     point on the shortest path through the maze to the goal (`navjax.world.maze.waypoint`): a
@@ -389,7 +417,16 @@ class EnvConfig:
         checks += [
             (w.motion in ("bounce", "social"), f"motion={w.motion!r}; allowed: 'bounce', 'social'"),
             (w.goal_speed >= 0, f"goal_speed={w.goal_speed}; must be >= 0"),
+            (w.layout_seed >= -1, f"layout_seed={w.layout_seed}; must be -1 (a room per world) or >= 0"),
+            (len(w.start_point) in (0, 2), f"start_point={list(w.start_point)}; must be [] or [x, y]"),
+            (all(max(abs(c) for c in p) <= w.half_extent - w.goal_clearance for p in w.goal_set),
+             f"goal_set={[list(p) for p in w.goal_set]}; every goal must lie within "
+             f"{w.half_extent - w.goal_clearance:g} m of the centre on both axes (half_extent - goal_clearance)"),
+            (not w.maze_cells or not (w.layout_seed >= 0 or w.start_point or w.goal_set),
+             "layout_seed, start_point and goal_set are for open rooms; a maze draws its own (maze_cells > 0)"),
             (not self.waypoints or w.maze_cells, "waypoints=True needs a maze (maze_cells > 0)"),
+            (self.action_set in ACTION_TABLES,
+             f"action_set={self.action_set!r}; allowed: {', '.join(map(repr, ACTION_TABLES))}"),
         ]
         if w.maze_cells:
             lo, hi = w.maze_path_cells
@@ -409,6 +446,11 @@ class EnvConfig:
             checks.append((2 * o.footprint_radius() + w.passage <= cell,
                            f"obstacle {i} (radius {o.footprint_radius():.3f} m) does not fit a {cell:.3f} m "
                            f"{'corridor' if w.maze_cells else 'cell'} with passage {w.passage} m"))
+        if self.action_set in ACTION_TABLES:
+            slowest = min(row[0] for row in ACTION_TABLES[self.action_set]) * r.v_max
+            checks.append((slowest >= r.v_min - 1e-9,
+                           f"action_set={self.action_set!r} drives at {slowest:g} m/s; needs robot.v_min <= {slowest:g} "
+                           f"(it is {r.v_min:g})"))
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)

@@ -25,13 +25,13 @@ from flax import struct
 from navjax import randomization
 from navjax.config import EnvConfig
 from navjax.rewards import RewardInput, make_reward
-from navjax.robot.actions import DISCRETE_ACTIONS, discrete_to_continuous, to_velocity, to_wheel_speeds
+from navjax.robot.actions import ACTION_SETS, discrete_to_continuous, to_velocity, to_wheel_speeds
 from navjax.robot.dynamics import make_dynamics
 from navjax.robot.model import check_fits, geometry
 from navjax.scenarios import DEFAULT_SCENARIO, configure
 from navjax.sensors import lidar, occupancy
 from navjax.world import maze, motion
-from navjax.world.layout import Layout, Obstacles, clearance, sample_layout
+from navjax.world.layout import Layout, Obstacles, check_room, clearance, sample_layout
 
 
 class Outcome(enum.IntEnum):
@@ -109,6 +109,7 @@ class NavEnv(Env):
 
     def __init__(self, config: EnvConfig):
         self.config = check_fits(config.validate())
+        check_room(self.config)
         self.dynamics = make_dynamics(self.config)
         self.reward_fn = make_reward(self.config.reward, **dict(self.config.reward_overrides))
         self.beams = lidar.beam_directions(self.config.lidar)
@@ -138,9 +139,10 @@ class NavEnv(Env):
 
     @property
     def discrete_actions(self) -> np.ndarray:
-        """turtlebot3_drlnav's five discrete actions (`DISCRETE_ACTIONS`) as rows of continuous
-        actions in [-1, 1]^2 for this robot's limits: what a DQN policy plays."""
-        return np.asarray(discrete_to_continuous(np.arange(len(DISCRETE_ACTIONS)), self.config.robot), np.float32)
+        """The discrete actions of `config.action_set` (turtlebot3_drlnav's five by default) as rows
+        of continuous actions in [-1, 1]^2 for this robot's limits: what a DQN policy plays."""
+        count = len(ACTION_SETS[self.config.action_set])
+        return np.asarray(discrete_to_continuous(np.arange(count), self.config.robot, self.config.action_set), np.float32)
 
     def reset(self, rng: jax.Array) -> State:
         layout_key, noise_key, world_key = jax.random.split(rng, 3)

@@ -11,6 +11,13 @@ inputs (10 rays over 180 degrees, previous v and omega, goal distance and angle)
 and R2 and its 10 cm goal threshold, in env1 (the larger, empty arena) and env2 (cylinders).
 The env2 presets are the transfer's second stage: give them `--init-from` an env1 run.
 
+Paper 001 (DQN, DDPG and TD3 among pedestrians): reward A, the 44 inputs (40 rays over a full turn,
+goal distance and angle, previous v and omega), the 50 s timeout and 0.22 m/s, 2 rad/s limits; Table
+1's networks (hidden size 512), AdamW, smooth-L1 critic loss, a 10^6 replay with priorities, batch
+1024 and learning rate / tau 3e-4 for DDPG and TD3, batch 128 and 3e-3 for DQN with its four
+actions (backward enabled) and epsilon from 1 to 0.05; in one fixed room (`paper001_room`) whose
+pedestrians walk into the robot.
+
 Paper 004 (DDPG with the progress reward): its speed limits (0.7 m/s, 1.5 rad/s) and learning rate
 1e-4, among static (`cylinders`) or moving (`dynamic`) obstacles.
 """
@@ -46,6 +53,39 @@ _004_CHOSEN = ("the number of rays (10 over 180 degrees, as paper 003's robot); 
                "(navjax's DDPG defaults); 4 096 000 env steps; the kinematic robot")
 
 
+_001_SHARED = {"gamma": 0.99, "optimizer": "adamw", "weight_decay": 0.01, "critic_loss": "huber",
+               "buffer_capacity": 1_000_000, "prioritized": True, "critic_hidden": [512, 512], "n_step": 1,
+               "normalize_obs": False, "lr_final_fraction": 1.0,
+               # navjax's budget: 2000 updates, what 3 seeds of these networks do in about 25 minutes here
+               "num_envs": 256, "updates_per_step": 1, "warmup_steps": 10_240, "chunk_iterations": 250,
+               "total_steps": 512_000}
+_001_ACTOR_CRITIC = {**_001_SHARED, "batch_size": 1024, "actor_lr": 3e-4, "critic_lr": 3e-4, "tau": 3e-4,
+                     "actor_hidden": [512, 512]}
+_001_LEARNER = {"td3": _001_ACTOR_CRITIC, "ddpg": _001_ACTOR_CRITIC,
+                "dqn": {**_001_SHARED, "batch_size": 128, "critic_lr": 3e-3, "tau": 3e-3, "epsilon_start": 1.0,
+                        "epsilon_final": 0.05, "exploration_fraction": 0.25}}
+_001_CHOSEN = ("the room (6 x 6 m, `crowd`'s four pieces of furniture placed once, start at the origin, random "
+               "heading), its twelve pedestrians (0.10-0.30 m/s, social forces among themselves, blind to the robot) "
+               "and the targets' 5 cm/s drift; two hidden layers of 512 (the paper gives the width only); AdamW's "
+               "weight decay 0.01 (PyTorch's default); priorities for all three learners (the text: 'each algorithm "
+               "is trained with a prioritized experience replay'); the DQN's four actions (forward and backward at "
+               "0.22 m/s, turning in place at 1 rad/s) and a linear epsilon decay over the first quarter of the run "
+               "(the paper: x 0.9995 per step); Table 1's batch sizes (its text says 128 / 64 elsewhere); "
+               "1-step returns; no observation normalisation; TD3's Gaussian and DDPG's Ornstein-Uhlenbeck "
+               "exploration at navjax's defaults; reward A's k = 10; 256 worlds and one update per step of "
+               "all of them for 512 000 env steps (2000 updates at batch 1024; the paper trained for 8000 episodes); the kinematic robot")
+
+
+def _paper001(algorithm: str) -> Preset:
+    overrides = {"reward": "drlnav_a_001"}
+    if algorithm == "dqn":
+        overrides.update({"action_set": "paper001", "robot.v_min": -0.22})
+    return Preset(algorithm, "001", {
+        "env": {"scenario": "paper001_room", "observation": "drlnav44", "overrides": overrides},
+        "learner": _001_LEARNER[algorithm],
+        "run": {"finetune_dynamics": "", "eval_dynamics": ["kinematic"]}}, _001_CHOSEN)
+
+
 def _paper003(algorithm: str, reward: str, world: str) -> Preset:
     steps = {"total_steps": 512_000} if world == "env2" else {}
     return Preset(algorithm, "003", {
@@ -63,6 +103,7 @@ def _paper004(world: str) -> Preset:
 
 
 PRESETS: dict[str, Preset] = {
+    **{f"paper001-{a}": _paper001(a) for a in ("td3", "ddpg", "dqn")},
     **{f"paper003-{a}-{r}-{w}": _paper003(a, r, w) for a in ("sac", "ddpg") for r in ("r1", "r2") for w in ("env1", "env2")},
     "paper004-ddpg-static": _paper004("cylinders"),
     "paper004-ddpg-dynamic": _paper004("dynamic"),

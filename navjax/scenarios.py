@@ -64,11 +64,27 @@ SCENARIOS["maze_dynamic"] = dataclasses.replace(SCENARIOS["maze"], world=datacla
 # reward keeps a wider berth from people than the default: its proximity penalty starts at 0.5 m
 # (not 0.25 m) at twice the weight, and a collision costs 20 (chosen by tuning TD3 on the crowd;
 # docs/results.md has the before and after).
+PAPER001_ROOM_SEED = 9
+"""The fixed room of `paper001_room`: of the first 40 seeds whose furniture keeps clear of the start
+and of every target, the one whose furniture stands across the most straight start-target lines (3
+of 11), so that reaching them takes a way round."""
 CROWD_PEOPLE = tuple(_round(0.15, 0.10 + 0.20 * i / 11) for i in range(12))
 CROWD_REWARD = (("proximity_threshold", 0.5), ("proximity_weight", 0.4), ("collision_reward", -20.0))
 SCENARIOS["crowd"] = EnvConfig(reward_overrides=CROWD_REWARD, world=WorldConfig(
     half_extent=3.0, grid=5, passage=0.4, motion="social", goal_speed=0.05, start_goal_distance=(1.5, 4.5),
     obstacles=(_box(0.30, 0.12), _box(0.25, 0.15), _box(0.20, 0.20), _box(0.30, 0.10)) + CROWD_PEOPLE))
+# Paper 001's own setting: one fixed room (the crowd's furniture placed once, from `layout_seed`)
+# in which the robot starts at the origin and drives to one of the paper's eleven targets; the
+# crowd's twelve pedestrians start at random in the free cells and walk their own paths, blind to
+# the robot, so that one can walk into it (a collision). The room's size and furniture, the number
+# and speeds of the pedestrians and the start are navjax's choice: the paper shows its Gazebo
+# world in a figure only.
+PAPER001_TARGETS = ((0.5, 0.0), (2.0, 2.0), (2.0, 1.5), (2.0, -2.0), (-1.0, -1.2), (-2.0, 1.0), (-2.4, 2.4),
+                    (0.3, -1.0), (0.0, -1.0), (0.0, 2.0), (-1.0, 1.0))
+"""Paper 001's eleven target locations (its Tables 2 and 3), in its order."""
+SCENARIOS["paper001_room"] = dataclasses.replace(SCENARIOS["crowd"], reward_overrides=(), world=dataclasses.replace(
+    SCENARIOS["crowd"].world, pedestrians_yield=False, layout_seed=PAPER001_ROOM_SEED, start_point=(0.0, 0.0),
+    goal_set=PAPER001_TARGETS, start_goal_distance=(0.4, 6.0)))
 # Paper 003's two worlds, in the paper's order: env1 is the larger, empty walled arena (5 x 5 m here),
 # env2 a smaller one (4 x 4 m) whose four cylinders (radius 0.15 m, TurtleBot3's stage 2) make the
 # robot choose a way around them. Both have the paper's 10 cm goal threshold. The paper gives
@@ -81,8 +97,7 @@ SCENARIOS["paper003_env2"] = EnvConfig(goal_radius=0.1, world=WorldConfig(
 # Fixed goal sets for `python -m navjax.evaluate RUN --targets NAME` (per-target tables).
 TARGET_SETS: dict[str, tuple[tuple[float, float], ...]] = {
     # Paper 001's eleven target locations (its Tables 2 and 3), 25 trials each in the paper.
-    "paper001": ((0.5, 0.0), (2.0, 2.0), (2.0, 1.5), (2.0, -2.0), (-1.0, -1.2), (-2.0, 1.0), (-2.4, 2.4),
-                 (0.3, -1.0), (0.0, -1.0), (0.0, 2.0), (-1.0, 1.0)),
+    "paper001": PAPER001_TARGETS,
 }
 
 DEFAULT_SCENARIO = "arena"

@@ -59,7 +59,7 @@ def test_flags_beside_a_preset_win():
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--preset", "paper999"], "--preset 'paper999' is not a preset; allowed: paper003-sac-r1-env1"),
+    (["--preset", "paper999"], "--preset 'paper999' is not a preset; allowed: paper001-td3"),
     (["--preset", "paper004-ddpg-static"], "--preset paper004-ddpg-static is a ddpg setting; run it with train/ddpg.py"),
     (["--preset", "paper003-sac-r1-env1", "--config", "x.json"], "--config and --preset both"),
 ])

@@ -7,10 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from navjax.arrays import array_namespace
-from navjax.config import RobotConfig
+from navjax.config import ACTION_TABLES, RobotConfig
 from navjax.robot.model import geometry
 
-DISCRETE_ACTIONS = np.array([[0.3, -1.0], [0.3, -0.5], [1.0, 0.0], [0.3, 0.5], [0.3, 1.0]], np.float32)
+ACTION_SETS: dict[str, np.ndarray] = {name: np.array(rows, np.float32) for name, rows in ACTION_TABLES.items()}
+"""`navjax.config.ACTION_TABLES` as arrays: the DQN action tables by name (`EnvConfig.action_set`)."""
+DISCRETE_ACTIONS = ACTION_SETS["drlnav5"]
 """turtlebot3_drlnav's five DQN actions as (fraction of v_max, fraction of omega_max)."""
 
 
@@ -32,9 +34,10 @@ def from_velocity(v, omega, robot: RobotConfig):
     return xp.clip(xp.stack([forward, xp.asarray(omega) / robot.omega_max], axis=-1), -1.0, 1.0)
 
 
-def discrete_to_continuous(index: jax.Array, robot: RobotConfig) -> jax.Array:
-    """The continuous action in [-1, 1]^2 that produces discrete action `index`'s (v, omega)."""
-    fraction = jnp.asarray(DISCRETE_ACTIONS)[index]
+def discrete_to_continuous(index: jax.Array, robot: RobotConfig, action_set: str = "drlnav5") -> jax.Array:
+    """The continuous action in [-1, 1]^2 that produces discrete action `index`'s (v, omega) of
+    the table `action_set` (ACTION_SETS)."""
+    fraction = jnp.asarray(ACTION_SETS[action_set])[index]
     return from_velocity(fraction[..., 0] * robot.v_max, fraction[..., 1] * robot.omega_max, robot)
 
 

@@ -7,6 +7,7 @@ the start and the goal are both valid, so no world starts inside or too close to
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax
@@ -68,23 +69,45 @@ def clearance(points: jax.Array, obstacles: Obstacles, world: WorldConfig) -> tu
 
 
 def _place_obstacles(key: jax.Array, world: WorldConfig) -> Obstacles:
+    """Every slot in a cell of its own, jittered in it. With `layout_seed` the static slots' cells,
+    offsets and yaws come from that seed (one room for every world) and only the moving slots'
+    cells among the rest, offsets and headings from `key`."""
     k = world.num_obstacles
     if k == 0:
         z = jnp.zeros((0, 2))
         return Obstacles(pos=z, yaw=jnp.zeros((0,)), vel=z, target=z)
     cell_key, offset_key, yaw_key, dir_key = jax.random.split(key, 4)
+    cells = jax.random.permutation(cell_key, world.grid**2)[:k]
+    offset = jax.random.uniform(offset_key, (k, 2), minval=-1.0, maxval=1.0)
+    yaw = jax.random.uniform(yaw_key, (k,), minval=-math.pi, maxval=math.pi)
+    if world.layout_seed >= 0:
+        moving = np.array(world.moving, bool)
+        room_cell, room_offset, room_yaw = jax.random.split(jax.random.PRNGKey(world.layout_seed), 3)
+        room = jax.random.permutation(room_cell, world.grid**2)  # the static slots' cells lead it
+        static_order, moving_order = np.cumsum(~moving) - 1, np.cumsum(moving) - 1
+        rest = room[int((~moving).sum()):][jax.random.permutation(cell_key, world.grid**2 - int((~moving).sum()))]
+        cells = jnp.where(moving, rest[moving_order], room[static_order])
+        offset = jnp.where(moving[:, None], offset, jax.random.uniform(room_offset, (k, 2), minval=-1.0, maxval=1.0))
+        yaw = jnp.where(moving, yaw, jax.random.uniform(room_yaw, (k,), minval=-math.pi, maxval=math.pi))
     inner = world.half_extent - world.passage / 2
     cell = 2 * inner / world.grid
-    cells = jax.random.permutation(cell_key, world.grid**2)[:k]
     centre = jnp.stack([cells % world.grid, cells // world.grid], axis=-1) * cell - inner + cell / 2
     radius = np.array([o.footprint_radius() for o in world.obstacles], dtype=np.float32)
     slack = (cell / 2 - radius - world.passage / 2)[:, None]
-    pos = centre + jax.random.uniform(offset_key, (k, 2), minval=-1.0, maxval=1.0) * slack
-    yaw = jax.random.uniform(yaw_key, (k,), minval=-math.pi, maxval=math.pi)
+    pos = centre + offset * slack
     heading = jax.random.uniform(dir_key, (k,), minval=-math.pi, maxval=math.pi)
     speed = np.array([o.speed for o in world.obstacles], dtype=np.float32)
     vel = jnp.stack([jnp.cos(heading), jnp.sin(heading)], axis=-1) * speed[:, None]
     return Obstacles(pos=pos, yaw=yaw, vel=vel, target=pos)
+
+
+def _points(key: jax.Array, world: WorldConfig, fixed: tuple) -> jax.Array:
+    """(CANDIDATES, 2) candidate points: uniform in the arena; all `fixed` (x, y) if given; drawn
+    from the tuple of points `fixed` if that holds several."""
+    if not fixed:
+        return jax.random.uniform(key, (CANDIDATES, 2), minval=-world.half_extent, maxval=world.half_extent)
+    table = jnp.asarray(fixed, jnp.float32).reshape(-1, 2)
+    return table[jax.random.randint(key, (CANDIDATES,), 0, table.shape[0])]
 
 
 def _first_valid(valid: jax.Array, values: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -99,12 +122,11 @@ def _attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
     obstacle_key, start_key, goal_key, heading_key = jax.random.split(key, 4)
     obstacles = _place_obstacles(obstacle_key, world)
     margin = robot_model.geometry(config.robot).radius + world.start_clearance
-    lo, hi = -world.half_extent, world.half_extent
-    starts = jax.random.uniform(start_key, (CANDIDATES, 2), minval=lo, maxval=hi)
+    starts = _points(start_key, world, world.start_point)
     wall, obs = clearance(starts, obstacles, world)
     start, start_ok = _first_valid(jnp.minimum(wall, obs) >= margin, starts)
 
-    goals = jax.random.uniform(goal_key, (CANDIDATES, 2), minval=lo, maxval=hi)
+    goals = _points(goal_key, world, world.goal_set)
     wall, obs = clearance(goals, obstacles, world)
     distance = jnp.linalg.norm(goals - start, axis=-1)
     dmin, dmax = world.start_goal_distance
@@ -159,6 +181,31 @@ def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]
     return Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=route), reachable.any()
 
 
+def check_room(config: EnvConfig) -> None:
+    """A one-line ValueError where a fixed room (`layout_seed`) blocks the fixed start or a goal of
+    `goal_set`: no world could ever be drawn (host-side check, run when an env is built)."""
+    world = config.world
+    if world.layout_seed < 0 or not (world.start_point or world.goal_set):
+        return
+    obstacles = _place_obstacles(jax.random.PRNGKey(0), world)
+    static = ~np.array(world.moving, bool)
+    room = Obstacles(*(jnp.asarray(x)[static] for x in (obstacles.pos, obstacles.yaw, obstacles.vel, obstacles.target)))
+    furniture = dataclasses.replace(world, obstacles=tuple(o for o in world.obstacles if o.speed == 0))
+
+    def gap(points):
+        wall, obs = clearance(jnp.asarray(points, jnp.float32).reshape(-1, 2), room, furniture)
+        return np.asarray(jnp.minimum(wall, obs))
+
+    margin = robot_model.geometry(config.robot).radius + world.start_clearance
+    if world.start_point and gap(world.start_point)[0] < margin:
+        raise ValueError(f"start_point={list(world.start_point)} is within {margin:.3f} m of the room of "
+                         f"layout_seed={world.layout_seed}; choose another seed or start")
+    for point, g in zip(world.goal_set, gap(world.goal_set) if world.goal_set else ()):
+        if g < world.goal_clearance:
+            raise ValueError(f"goal {list(point)} of goal_set is within goal_clearance={world.goal_clearance} m "
+                             f"of the room of layout_seed={world.layout_seed}; choose another seed or goal")
+
+
 def sample_layout(key: jax.Array, config: EnvConfig) -> Layout:
     """A random valid world for `config`: the same key always gives the same layout.
 
@@ -198,7 +245,6 @@ def sample_layout_with_goal(key: jax.Array, config: EnvConfig, goal: jax.Array) 
     world = config.world
     goal = jnp.asarray(goal, jnp.float32)
     margin = robot_model.geometry(config.robot).radius + world.start_clearance
-    lo, hi = -world.half_extent, world.half_extent
     dmin, dmax = world.start_goal_distance
 
     def attempt(k):
@@ -206,7 +252,7 @@ def sample_layout_with_goal(key: jax.Array, config: EnvConfig, goal: jax.Array) 
         obstacles = _place_obstacles(obstacle_key, world)
         wall, obs = clearance(goal, obstacles, world)
         goal_ok = jnp.minimum(wall, obs) >= world.goal_clearance
-        starts = jax.random.uniform(start_key, (CANDIDATES, 2), minval=lo, maxval=hi)
+        starts = _points(start_key, world, world.start_point)
         wall, obs = clearance(starts, obstacles, world)
         distance = jnp.linalg.norm(starts - goal, axis=-1)
         start, start_ok = _first_valid((jnp.minimum(wall, obs) >= margin) & (distance >= dmin) & (distance <= dmax),

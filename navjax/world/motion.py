@@ -12,7 +12,8 @@ passes through anything (`tests/test_motion.py` checks this over 10 000 steps).
 - `social`: pedestrians (paper 001's crowd) walk toward their own random goal at their slot's
   speed, pushed away from each other, the robot, the obstacles and the walls by exponential social
   forces (Helbing and Molnar's model), and draw a new goal on arrival. They also keep clear of the
-  robot's footprint, so only the robot's own motion can bring it into contact with one.
+  robot's footprint, so only the robot's own motion can bring it into contact with one; with
+  `pedestrians_yield=False` (paper 001) they are blind to the robot and walk into it.
 """
 
 from __future__ import annotations
@@ -100,12 +101,12 @@ def move_obstacles(obstacles, dt, world: WorldConfig, key: jax.Array | None = No
     """`obstacles` one step of `dt` seconds later (`world.motion` picks the model).
 
     `robot` is (footprint centre (2,), radius) for the social model, which keeps pedestrians off
-    the robot; `key` draws pedestrians' new goals."""
+    the robot unless `world.pedestrians_yield` is False; `key` draws pedestrians' new goals."""
     moving = np.flatnonzero(world.moving)
     if len(moving) == 0:
         return obstacles
     if world.motion == "social":
-        return _social_step(obstacles, dt, world, key, robot)
+        return _social_step(obstacles, dt, world, key, robot if world.pedestrians_yield else None)
     vel = obstacles.vel[moving]
     clear, pos, normal = _resolve(obstacles, obstacles.pos[moving] + vel * dt, world, None)
     return obstacles.replace(pos=obstacles.pos.at[moving].set(pos),
