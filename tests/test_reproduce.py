@@ -73,7 +73,7 @@ def test_tables_put_the_paper_beside_ours(quick):
     paper001 = (results / "paper001.md").read_text()
     target_rows = [line for line in paper001.splitlines() if re.match(r"\| \d+ \| \[", line)]
     assert len(target_rows) == 11  # paper 001's eleven targets
-    assert "| 209 of 275" in paper001  # TD3's total in the paper's Table 3
+    assert "| 209 of 260" in paper001  # TD3's total in the paper's Table 3 (10 trials at [0.5, 0], 25 elsewhere)
     paper002 = (results / "paper002.md").read_text()
     grid_rows = [line for line in paper002.splitlines() if line.startswith("| T1 |")]
     assert len(grid_rows) == 3
