@@ -611,9 +611,11 @@ def main(argv: list[str] | None = None) -> dict:
               and any(fnmatch.fnmatch(r.id, pattern) for pattern in args.rows)]
     if not chosen:
         parser.error(f"--rows {' '.join(args.rows)}: no row of papers {' '.join(args.papers)} matches (see --list)")
-    if args.list:
+    if args.list:  # with the wall time of each row's record, where one holds this command
         for row in chosen:
-            print(f"{row.id:28} {command_of(row, args.seeds, args.quick, runs)}")
+            record = RUNNERS[row.kind](row, args.seeds, args.quick, runs, out / "rows", False, False)
+            took = minutes(record["seconds"]) if record else "not run"
+            print(f"{row.id:28} {took:>9}  {command_of(row, args.seeds, args.quick, runs)}")
         return {}
     out.mkdir(parents=True, exist_ok=True)
     records = out / "rows"

@@ -124,6 +124,10 @@ def test_a_transfer_row_starts_from_its_parent_and_is_rerun_when_the_parent_is(t
     assert script.run_train(row, 3, False, runs, records, fresh=False, execute=False) is None  # made before the fix
     (records / f"{row.id}.json").write_text(json.dumps({"key": key, "seconds": 1.0}))
     assert script.run_train(row, 3, False, runs, records, fresh=False, execute=False)["seconds"] == 1.0
+    capsys.readouterr()
+    script.main(["--papers", "003", "--rows", "003-*-ddpg-r1", "--list", *out])  # with the record's wall time
+    listed = {line.split()[0]: line.split()[1:3] for line in capsys.readouterr().out.splitlines()}
+    assert listed["003-transfer-ddpg-r1"] == ["1", "s"] and listed["003-paper-env1-ddpg-r1"] == ["not", "run"]
     # The record names no machine's paths, so it holds wherever the checkout is.
     assert script.run_train(row, 3, False, tmp_path / "elsewhere", records, fresh=False,
                             execute=False)["seconds"] == 1.0
