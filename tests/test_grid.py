@@ -1,5 +1,6 @@
-"""navjax.grid: BFS optima, solvable instances, the no-swap motion rules, tabular updates by hand,
-and Q-learning, SARSA and DQN finding the optimal path."""
+"""navjax.grid: BFS optima, solvable instances, start and goal placed at a Manhattan distance or
+aimed at an optimum, the no-swap motion rules, tabular updates by hand (SARSA with epsilon > 0 on
+its sampled next action), and Q-learning, SARSA, the linear and the neural DQN finding the optimal path."""
 
 import dataclasses
 
@@ -10,8 +11,10 @@ import pytest
 
 from navjax.grid import learn, tabular
 from navjax.grid.env import GridEnv
-from navjax.grid.world import (UNREACHABLE, GridConfig, GridInstance, bfs_distances, random_instance,
-                               shortest_path_length, step_dynamic)
+from navjax.agents import dqn
+from navjax.grid.world import (UNREACHABLE, GridConfig, GridInstance, aimed_instance, bfs_distances,
+                               candidate_distances, check_target, draw_instance, random_instance, shortest_path_length,
+                               step_dynamic)
 
 # Compiled without most of XLA's optimisations (conftest): compiling dominates these small runs.
 pytestmark = pytest.mark.usefixtures("fast_compiles")
@@ -69,6 +72,49 @@ def test_bad_grid_configs_are_refused():
         GridConfig(connectivity=6).validate()
     with pytest.raises(ValueError, match="algorithm='td'"):
         tabular.TabularConfig(algorithm="td").validate()
+    with pytest.raises(ValueError, match=r"distance=-1 on a 10 x 10 grid; allowed: 1..18"):
+        GridConfig(distance=-1).validate()
+    with pytest.raises(ValueError, match=r"distance=19 on a 10 x 10 grid; allowed: 1..18"):
+        GridConfig(distance=19).validate()
+    with pytest.raises(ValueError, match="epsilon_start=0.1, epsilon_final=0.2"):
+        tabular.TabularConfig(epsilon_start=0.1, epsilon_final=0.2).validate()
+    with pytest.raises(ValueError, match="target=0"):
+        check_target(0, 64)
+    with pytest.raises(ValueError, match="step_reward=1.0"):
+        GridEnv(instance_of(MAP), step_reward=1.0)
+
+
+def test_start_and_goal_sit_at_the_requested_manhattan_distance():
+    assert GridConfig(distance=18).validate().distance == 18  # the largest on 10 x 10 is allowed
+    config = GridConfig(shape=(10, 10))
+    draw = jax.jit(jax.vmap(lambda k, d: draw_instance(k, 10, 10, 20, config, d)))
+    distances = np.repeat([1, 7, 18], 16)  # 18: only opposite corners of 10 x 10
+    batch = draw(jax.random.split(jax.random.PRNGKey(1), len(distances)), distances)
+    start, goal = np.asarray(batch.start), np.asarray(batch.goal)
+    np.testing.assert_array_equal(np.abs(start - goal).sum(-1), distances)
+    assert np.all((start >= 0) & (start < 10) & (goal >= 0) & (goal < 10))
+    optimum = np.asarray(jax.jit(jax.vmap(shortest_path_length))(batch))
+    # Solvable, never shorter than the distance, and of its parity (each move changes row + col by 1).
+    assert np.all(optimum >= distances) and np.all(optimum < UNREACHABLE)
+    assert np.all((optimum - distances) % 2 == 0)
+    assert len({tuple(c) for c in start[16:32]}) > 4  # placed around the grid, not in one spot
+    assert {tuple(c) for c in start[32:]} | {tuple(c) for c in goal[32:]} <= {(0, 0), (9, 9), (0, 9), (9, 0)}
+
+
+def test_aimed_instances_hit_the_target_optimum_or_come_nearest():
+    np.testing.assert_array_equal(candidate_distances(19, 10, 10, 5), [17, 15, 13, 11, 17])  # 19 > 18: a detour
+    np.testing.assert_array_equal(candidate_distances(12, 10, 10, 4), [12, 10, 8, 6])
+    config = GridConfig(shape=(10, 10))
+    aim = jax.jit(jax.vmap(lambda k, count, t: aimed_instance(k, 10, 10, count, t, config, 32)))
+    keys = jax.random.split(jax.random.PRNGKey(4), 3)
+    batch = aim(keys, np.array([14, 14, 29]), np.array([9, 18, 21]))
+    optimum = np.asarray(jax.jit(jax.vmap(shortest_path_length))(batch))
+    np.testing.assert_array_equal(optimum[:2], [9, 18])
+    np.testing.assert_array_equal(np.asarray(batch.free).sum(axis=(1, 2)), [100 - 14, 100 - 14, 100 - 29])
+    # 21 is above the largest distance (18) and needs a detour; the kept one is the nearest of the 32 drawn.
+    pool = jax.jit(jax.vmap(lambda k, d: shortest_path_length(draw_instance(k, 10, 10, 29, config, d))))(
+        jax.random.split(keys[2], 32), candidate_distances(21, 10, 10, 32))
+    assert abs(optimum[2] - 21) == np.min(np.abs(np.asarray(pool) - 21))
 
 
 def test_dynamic_obstacles_follow_the_no_swap_rules():
@@ -119,6 +165,41 @@ def test_tabular_updates_equal_hand_computed_values_on_a_3x3_grid():
         assert float(got[7, right]) == pytest.approx(-0.5)
 
 
+def test_sarsa_with_epsilon_bootstraps_on_its_sampled_next_action():
+    inst = instance_of(["...", ".#.", "..."])
+    q = jnp.zeros((9, 4)).at[1].set(jnp.array([-2.0, -1.0, -3.0, -4.0]))
+    s, a, s_next = jnp.array([0]), jnp.array([1]), jnp.array([1])  # right from 0 lands on 1
+    assert int(tabular.successors(inst)[0, 1]) == 1
+    # epsilon 0.5 and an explore draw of 0.3 < 0.5: the random action floor(0.3 / 0.5 * 4) = 2 (down, -3);
+    # a draw of 0.9 >= 0.5: the greedy action 1 (right, -1).
+    explored = tabular.epsilon_greedy(q[s_next], jnp.array([0.0]), jnp.array([0.3]), jnp.array(0.5))
+    greedy = tabular.epsilon_greedy(q[s_next], jnp.array([0.0]), jnp.array([0.9]), jnp.array(0.5))
+    assert int(explored[0]) == 2 and int(greedy[0]) == 1
+    update = lambda next_action, sarsa: float(tabular.td_update(q, s, a, -1.0, s_next, next_action, jnp.array([False]),
+                                                                0.5, 0.9, sarsa)[0, 1])
+    # SARSA on the explored a': 0.5 * (-1 + 0.9 * -3) = -1.85; Q-learning: 0.5 * (-1 + 0.9 * -1) = -0.95.
+    assert update(explored, True) == pytest.approx(-1.85) and update(explored, False) == pytest.approx(-0.95)
+    assert update(greedy, True) == pytest.approx(-0.95)  # on a greedy a' the two agree
+
+
+def test_one_exploration_config_drives_both_learners_and_sarsa_values_its_epsilon_greedy_policy():
+    inst = instance_of(["....", ".##.", "....", "...."])
+    key = jax.random.PRNGKey(2)
+    paper = dataclasses.replace(tabular.PAPER, steps=1500)
+    assert paper.epsilon_final > 0 and paper.algorithm == "q_learning"  # one config; `sarsa` picks the update
+    q_learning, _ = tabular.train(inst, key, paper, False)
+    sarsa, _ = tabular.train(inst, key, paper, True)
+    np.testing.assert_array_equal(sarsa, tabular.train(inst, key, dataclasses.replace(paper, algorithm="sarsa"))[0])
+    # Q-learning learns the optimal values: 6 moves from the start, -(1 - 0.99^6) / 0.01 = -5.852.
+    assert int(shortest_path_length(inst)) == 6
+    assert float(jnp.max(q_learning[0])) == pytest.approx(-(1 - 0.99 ** 6) / 0.01, abs=0.05)
+    # SARSA learns the values of the epsilon-greedy policy it follows: lower (an exploring move costs).
+    assert float(jnp.max(sarsa[0])) < float(jnp.max(q_learning[0])) - 0.1
+    # With epsilon 0 its a' is greedy and its table equals Q-learning's, draw for draw.
+    greedy = dataclasses.replace(paper, epsilon_start=0.0, epsilon_final=0.0)
+    np.testing.assert_array_equal(tabular.train(inst, key, greedy, True)[0], tabular.train(inst, key, greedy, False)[0])
+
+
 def test_q_learning_and_sarsa_find_the_bfs_optimum():
     config = GridConfig(12, 12, 40, shape=(12, 12))
     batch = jax.vmap(lambda k: random_instance(k, config))(jax.random.split(jax.random.PRNGKey(7), 3))
@@ -160,3 +241,17 @@ def test_exploring_starts_cover_the_free_cells_and_nothing_else():
     assert seen == {(0, 0), (0, 1), (1, 0), (1, 2), (2, 1)}
     fixed = GridEnv(inst).reset(jax.random.PRNGKey(3)).pipeline_state.cell
     np.testing.assert_array_equal(fixed, inst.start)
+
+
+def test_the_neural_dqn_is_an_mlp_and_finds_the_optimal_path():
+    config = GridConfig(8, 8, 16, shape=(8, 8), distance=11)
+    batch = jax.vmap(lambda k: random_instance(k, config))(jax.random.split(jax.random.PRNGKey(11), 1))
+    short = dataclasses.replace(learn.PAPER_DQN, total_steps=learn.PAPER_DQN.num_envs * 250)
+    inst = jax.tree.map(lambda x: x[0], batch)
+    state = dqn.make_agent(GridEnv(inst), dataclasses.replace(short, cells=64)).init(jax.random.PRNGKey(0))
+    kernels = [p.shape for p in jax.tree.leaves(state.learner.q) if p.ndim == 2]
+    assert (64, 64) in kernels and (64, 4) in kernels  # one-hot (embedding) -> 64 -> 64 -> 4 moves
+    lengths = np.asarray(learn.dqn_lengths(batch, jax.random.split(jax.random.PRNGKey(0), 2), short,
+                                           step_reward=learn.PAPER_DQN_REWARD))
+    optimum = np.asarray(jax.vmap(shortest_path_length)(batch))
+    np.testing.assert_array_equal(lengths, np.broadcast_to(optimum[:, None], lengths.shape))

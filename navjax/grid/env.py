@@ -1,7 +1,8 @@
 """A `navjax.grid` instance as a brax `Env`, so DQN (or any learner on the agent contract) trains on it.
 
 The action is a move (d_row, d_col); `discrete_actions` lists the 4 (or 8) moves, which is what
-DQN picks among. Rewards follow `navjax.grid.tabular`: -1 per step, a blocked move stays put,
+DQN picks among. Rewards follow `navjax.grid.tabular`: -1 per step (`step_reward`; only the
+scale of the values changes with it), a blocked move stays put,
 reaching the goal ends the episode; `max_steps` moves end it as a time-out. With dynamic
 obstacles they move first (`step_dynamic`); stepping onto one, or swapping cells with one, is a
 collision that ends the episode with `collision_reward`. Episodes start at the instance's start,
@@ -35,14 +36,17 @@ class GridState:
 
 class GridEnv(Env):
     def __init__(self, instance: GridInstance, observation: str = "cell", connectivity: int = 4,
-                 max_steps: int = 400, collision_reward: float = -10.0, exploring_starts: bool = False):
+                 max_steps: int = 400, collision_reward: float = -10.0, exploring_starts: bool = False,
+                 step_reward: float = -1.0):
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation={observation!r}; allowed: {', '.join(OBSERVATIONS)}")
         if max_steps < 1:
             raise ValueError(f"max_steps={max_steps}; must be >= 1")
+        if not step_reward < 0.0:
+            raise ValueError(f"step_reward={step_reward}; must be < 0 (a cost per move)")
         self.instance, self.observation, self.connectivity = instance, observation, connectivity
         self.max_steps, self.collision_reward = max_steps, collision_reward
-        self.exploring_starts = exploring_starts
+        self.exploring_starts, self.step_reward = exploring_starts, step_reward
         self.moves = moves(connectivity)
 
     @property
@@ -105,7 +109,7 @@ class GridEnv(Env):
         goal = jnp.all(new == self.instance.goal) & ~collision
         steps = state.info["moves"] + 1
         timeout = (steps >= self.max_steps) & ~goal & ~collision
-        reward = jnp.where(collision, self.collision_reward, -1.0)
+        reward = jnp.where(collision, self.collision_reward, self.step_reward)
         done = (goal | collision | timeout).astype(jnp.float32)
         info = {**state.info, "success": goal.astype(jnp.float32), "truncation": timeout.astype(jnp.float32),
                 "moves": steps}

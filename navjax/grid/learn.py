@@ -50,16 +50,30 @@ largest grids (measured in docs/results.md):
 """
 DQN_EPISODE = 20
 """Moves per DQN training episode on the grids (then a new random start)."""
+PAPER_DQN = dataclasses.replace(
+    GRID_DQN, critic_hidden=(64, 64), initial_q=0.0, optimizer="adam", critic_lr=1e-3, lr_final_fraction=0.01,
+    tau=0.05)
+"""A neural-network DQN for Table I's paper setting: the one-hot cell (an embedding lookup, the
+same as a Dense layer on the one-hot code) -> 64 -> 64 (ReLU) -> 4 moves, Adam at 1e-3 falling
+linearly to 1e-5, replay (16 384), a Polyak target network (0.05 per update), double-DQN 1-step
+targets, trained on `PAPER_DQN_REWARD` per move; the behaviour and the exploring 20-move
+episodes are `GRID_DQN`'s."""
+PAPER_DQN_REWARD = -0.1
+"""Reward per move for `PAPER_DQN`: -1 scaled by 0.1 (values within [-10, 0], which an
+MLP's initial outputs reach sooner; the greedy path does not change with the scale)."""
 
 
 def dqn_lengths(instances: GridInstance, keys: jax.Array, config: dqn.DQNConfig = GRID_DQN,
-                max_steps: int = DQN_EPISODE, connectivity: int = 4, exploring_starts: bool = True) -> jax.Array:
+                max_steps: int = DQN_EPISODE, connectivity: int = 4, exploring_starts: bool = True,
+                step_reward: float = -1.0) -> jax.Array:
     """(instances, seeds) greedy path lengths (from the start) of DQN trained on the `cell` observation."""
     cells = instances.free.shape[-2] * instances.free.shape[-1]
     config = dataclasses.replace(config, cells=cells, chunk_iterations=config.iterations)
 
     def one(instance, key):
-        agent = dqn.make_agent(GridEnv(instance, "cell", connectivity, max_steps, exploring_starts=exploring_starts), config)
+        env = GridEnv(instance, "cell", connectivity, max_steps, exploring_starts=exploring_starts,
+                      step_reward=step_reward)
+        agent = dqn.make_agent(env, config)
         state, _ = agent.train_chunk(agent.init(key))
         bundle = agent.policy(state)
         values = build_module(bundle.network).apply(bundle.params, jnp.arange(cells, dtype=jnp.float32)[:, None])

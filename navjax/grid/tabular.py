@@ -6,10 +6,11 @@
 The state is the robot's cell. Each step costs -1; a move into an obstacle or off the grid
 leaves the robot in place (and costs its -1); reaching the goal ends the episode (the goal's
 values stay 0). An episode also ends after `max_episode_steps` moves, which bootstraps as any
-other step. Epsilon falls linearly from `epsilon_start` to 0 over the first `explore_fraction`
-of the steps (ties between equal Q-values broken at random); by default it is 0 and exploration
-comes from the optimistic zero start values (see `TabularConfig.epsilon_start`). `train` is one
-learner on one instance; jit and vmap it over instances and seeds (`navjax.grid.learn`).
+other step. Epsilon falls linearly from `epsilon_start` to `epsilon_final` over the first
+`explore_fraction` of the steps (ties between equal Q-values broken at random); by default it is
+0 and exploration comes from the optimistic zero start values (see `TabularConfig.epsilon_start`);
+`PAPER` is the epsilon-greedy setting of Table I's paper rows. `train` is one learner on one
+instance; jit and vmap it over instances and seeds (`navjax.grid.learn`).
 """
 
 from __future__ import annotations
@@ -37,8 +38,10 @@ class TabularConfig:
     step (each untried action looks best until tried). SARSA's a' is then the greedy action and its
     update equals Q-learning's; with epsilon > 0 SARSA learns the epsilon-greedy policy's values and
     its greedy path can be longer (on Table I's grids, 63 of 80 runs optimal at 0.01)."""
+    epsilon_final: float = 0.0
+    """Epsilon after the decay (a floor > 0 keeps exploring to the end)."""
     explore_fraction: float = 1.0
-    """Fraction of `steps` over which epsilon falls to 0."""
+    """Fraction of `steps` over which epsilon falls to `epsilon_final`."""
     steps: int = 8_000
     """Steps of training (every walker moves once per step)."""
     walkers: int = 32
@@ -55,6 +58,9 @@ class TabularConfig:
             raise ValueError(f"algorithm={self.algorithm!r}; allowed: {', '.join(ALGORITHMS)}")
         if not 0.0 < self.beta <= 1.0:
             raise ValueError(f"beta={self.beta}; must be in (0, 1]")
+        if not 0.0 <= self.epsilon_final <= self.epsilon_start <= 1.0:
+            raise ValueError(f"epsilon_start={self.epsilon_start}, epsilon_final={self.epsilon_final}; "
+                             f"need 0 <= final <= start <= 1")
         if not 0.0 <= self.gamma <= 1.0:
             raise ValueError(f"gamma={self.gamma}; must be in [0, 1]")
         if min(self.steps, self.walkers) < 1 or self.max_episode_steps < 0:
@@ -62,6 +68,19 @@ class TabularConfig:
                              f"walkers={self.walkers}; need steps, walkers >= 1 and max_episode_steps >= 0")
         moves(self.connectivity)
         return self
+
+
+PAPER = TabularConfig(beta=0.5, gamma=0.99, epsilon_start=0.1, epsilon_final=0.1, steps=16_000)
+"""Table I's paper setting, for Q-learning and SARSA alike (`algorithm` aside): epsilon-greedy
+with a constant epsilon 0.1 and step size 0.5 (the paper's Algorithm 1 asks for epsilon > 0 and
+beta in (0, 1] and gives neither; 0.1 and 0.5 are Sutton and Barto's grid-world examples'), gamma
+0.99, zero start values, 32 walkers x 16 000 steps per run."""
+
+
+def epsilon(config: TabularConfig, t: jax.Array, decay: int) -> jax.Array:
+    """Epsilon at step `t`: linear from `epsilon_start` to `epsilon_final` over `decay` steps."""
+    progress = jnp.minimum(t / decay, 1.0)
+    return config.epsilon_start + (config.epsilon_final - config.epsilon_start) * progress
 
 
 def successors(instance: GridInstance, connectivity: int = 4) -> jax.Array:
@@ -148,7 +167,7 @@ def train(instance: GridInstance, key: jax.Array, config: TabularConfig, sarsa: 
                    steps=jnp.zeros(count, jnp.int32), episodes=jnp.zeros((), jnp.int32), rng=rng)
 
     def step(w: Walkers, t):
-        eps = config.epsilon_start * jnp.maximum(0.0, 1.0 - t / decay)
+        eps = epsilon(config, t, decay)
         rng, u = uniforms(w.rng, (5, count))
         s_next = succ[w.state, w.action]
         at_goal = s_next == goal

@@ -54,6 +54,9 @@ class GridConfig:
     corners: bool = True
     """Start in the top-left cell and goal in the bottom-right one; False: both drawn among the
     cells, at least (height + width) / 2 moves apart in Manhattan distance."""
+    distance: int = 0
+    """> 0: start and goal drawn exactly this Manhattan distance apart (in 1 .. height + width - 2;
+    it overrides `corners`), so the BFS optimum is at least this and has its parity."""
     walk_bias: float = 0.6
     """Probability that a step of the reserved random walk moves toward the goal."""
     shape: tuple[int, int] | None = None
@@ -74,11 +77,21 @@ class GridConfig:
         if not 0 <= self.obstacles <= room:
             raise ValueError(f"obstacles={self.obstacles} on a {self.height} x {self.width} grid with "
                              f"{self.dynamic} dynamic obstacles; allowed: 0..{room} (a start-goal path stays free)")
+        check_distance(self.distance, self.height, self.width)
         if self.dynamic < 0:
             raise ValueError(f"dynamic={self.dynamic}; must be >= 0")
         if not 0.0 <= self.walk_bias <= 1.0:
             raise ValueError(f"walk_bias={self.walk_bias}; must be in [0, 1]")
         return self
+
+
+def check_distance(distance: int, height: int, width: int) -> int:
+    """`distance` if 0 (no exact distance) or a Manhattan distance the grid holds, else a ValueError."""
+    largest = height + width - 2
+    if not 0 <= distance <= largest:
+        raise ValueError(f"distance={distance} on a {height} x {width} grid; allowed: 1..{largest} "
+                         f"(the largest Manhattan distance), or 0 for none")
+    return distance
 
 
 @struct.dataclass
@@ -173,16 +186,20 @@ def random_instance(key: jax.Array, config: GridConfig) -> GridInstance:
 
 
 def draw_instance(key: jax.Array, height: jax.Array | int, width: jax.Array | int, obstacles: jax.Array | int,
-                  config: GridConfig) -> GridInstance:
-    """`random_instance` with the size and obstacle count as (possibly traced) arrays, so one
-    program draws grids of several sizes (all padded to `config.array_shape`); the rest of
-    `config` (shape, dynamic count, corners, connectivity) is static."""
+                  config: GridConfig, distance: jax.Array | int | None = None) -> GridInstance:
+    """`random_instance` with the size, obstacle count and (optional) start-goal Manhattan
+    distance as (possibly traced) arrays, so one program draws grids of several sizes (all padded
+    to `config.array_shape`); the rest of `config` (shape, dynamic count, corners, connectivity) is
+    static. `distance` None: `config.distance`; a traced one is not checked (see `check_distance`)."""
     rows, cols = config.array_shape
     size = jnp.array([height, width], jnp.int32)
     cells = jnp.stack(jnp.meshgrid(jnp.arange(rows), jnp.arange(cols), indexing="ij"), axis=-1)
     inside = _in_grid(cells, size)
     endpoint_key, walk_key, obstacle_key, dynamic_key = jax.random.split(key, 4)
-    if config.corners:
+    distance = config.distance if distance is None else distance
+    if not isinstance(distance, int) or distance > 0:
+        start, goal = endpoints_at(endpoint_key, size, distance)
+    elif config.corners:
         start, goal = jnp.array([0, 0], jnp.int32), size - 1
     else:
         start, goal = _random_endpoints(endpoint_key, size, (size[0] + size[1]) // 2)
@@ -211,6 +228,23 @@ def draw_instance(key: jax.Array, height: jax.Array | int, width: jax.Array | in
                         size=size)
 
 
+def endpoints_at(key: jax.Array, size: jax.Array, distance: jax.Array | int) -> tuple[jax.Array, jax.Array]:
+    """(start, goal) cells exactly `distance` apart in Manhattan distance inside a grid of `size`
+    (the distance in 1 .. sum(size) - 2): its row part a is uniform among the splits the grid
+    holds, the column part is distance - a, then the start is uniform among the cells where that
+    offset fits and each part's sign is a coin flip."""
+    split_key, row_key, col_key, sign_key = jax.random.split(key, 4)
+    low, high = jnp.maximum(0, distance - (size[1] - 1)), jnp.minimum(size[0] - 1, distance)
+    offset = jax.random.randint(split_key, (), low, high + 1)
+    offset = jnp.stack([offset, distance - offset])
+    first = jnp.stack([jax.random.randint(row_key, (), 0, size[0] - offset[0]),
+                       jax.random.randint(col_key, (), 0, size[1] - offset[1])])
+    second = first + offset
+    flip = jax.random.bernoulli(sign_key, 0.5, (2,))
+    start, goal = jnp.where(flip, second, first), jnp.where(flip, first, second)
+    return start.astype(jnp.int32), goal.astype(jnp.int32)
+
+
 def _random_endpoints(key: jax.Array, size: jax.Array, min_distance: int) -> tuple[jax.Array, jax.Array]:
     def draw(k):
         a, b = jax.random.split(k)
@@ -227,6 +261,38 @@ def _random_endpoints(key: jax.Array, size: jax.Array, min_distance: int) -> tup
 
     _, pair = jax.lax.while_loop(lambda s: ~far(s[1]), body, (key, draw(key)))
     return pair
+
+
+DISTANCE_STEPS = 4
+"""`aimed_instance`'s candidates cycle through this many start-goal distances."""
+
+
+def candidate_distances(target: jax.Array | int, height: jax.Array | int, width: jax.Array | int,
+                        count: int) -> jax.Array:
+    """(count,) start-goal Manhattan distances for instances aimed at a BFS optimum `target`: the
+    target, or above the grid's largest distance the largest of the target's parity (a 4-connected
+    optimum has its distance's parity and is at least it, so more needs a detour), then the
+    `DISTANCE_STEPS` - 1 below it of the same parity, in turn."""
+    largest = height + width - 2
+    top = jnp.where(target <= largest, target, largest - (largest - target) % 2)
+    return jnp.maximum(top - 2 * (jnp.arange(count) % DISTANCE_STEPS), 2 - top % 2)
+
+
+def aimed_instance(key: jax.Array, height: jax.Array | int, width: jax.Array | int, obstacles: jax.Array | int,
+                   target: jax.Array | int, config: GridConfig, candidates: int = 64) -> GridInstance:
+    """Of `candidates` instances drawn at `candidate_distances`, the first whose BFS optimum is
+    nearest `target` (jit- and vmap-able; `check_target` checks a concrete target)."""
+    distances = candidate_distances(target, height, width, candidates)
+    keys = jax.random.split(key, candidates)
+    pool = jax.vmap(lambda k, d: draw_instance(k, height, width, obstacles, config, d))(keys, distances)
+    optima = jax.vmap(lambda inst: shortest_path_length(inst, config.connectivity))(pool)
+    best = jnp.argmin(jnp.abs(optima - target))
+    return jax.tree.map(lambda x: x[best], pool)
+
+
+def check_target(target: int, candidates: int) -> None:
+    if target < 1 or candidates < 1:
+        raise ValueError(f"target={target}, candidates={candidates}; both must be >= 1")
 
 
 def shortest_path_length(instance: GridInstance, connectivity: int = 4) -> jax.Array:
