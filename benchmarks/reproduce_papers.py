@@ -147,7 +147,10 @@ def rows() -> list[Row]:
     for algorithm in ("dqn", "ddpg", "td3"):
         out.append(_train(f"001-crowd-{algorithm}", "001", "`crowd`", algorithm.upper(), algorithm, "crowd",
                           PAPER001[algorithm][1], kind="targets", quick=algorithm == "td3"))
-    out.append(Row("002-table1", "002", "grid worlds", "Q-learning, SARSA, DQN", "grid", quick=True))
+    out.append(Row("002-table1", "002", "grid worlds, navjax setting (`--setting navjax`)", "Q-learning, SARSA, DQN",
+                   "grid", quick=True))
+    out.append(Row("002-table1-paper", "002", "grid worlds, paper setting (`--setting paper`)",
+                   "Q-learning, SARSA, DQN", "grid", flags=(("--setting", "paper"),)))
     for algorithm in ("sac", "ddpg"):
         for reward in ("r1", "r2"):
             flags = {**PAPER003_NET, **PAPER003_BUDGET, "--env": f"reward=sac_{reward}_003"}
@@ -302,22 +305,33 @@ def run_planner(row: Row, seeds: int, quick: bool, runs: Path, records: Path, fr
     return record
 
 
+def grid_setting(row: Row) -> str:
+    return dict(row.flags).get("--setting", "navjax")
+
+
 def run_grid(row: Row, seeds: int, quick: bool, runs: Path, records: Path, fresh: bool,
              execute: bool = True) -> dict | None:
     import grid_table
 
+    setting = grid_table.SETTINGS[grid_setting(row)]
     table = [r for r in grid_table.PAPER if r[0] == "T1"] if quick else grid_table.PAPER
-    key = {"seeds": seeds, "rows": [list(r[:3]) for r in table], "instances": 1 if quick else 3,
-           "dqn_iterations": 300 if quick else grid_table.learn.GRID_DQN.iterations,
-           "dqn": json.loads(json.dumps(dataclasses.asdict(grid_table.learn.GRID_DQN)))}
+    instances = 1 if quick or setting.placement == "paper" else 3
+    key = {"seeds": seeds, "rows": [list(r[:3]) for r in table], "instances": instances,
+           "dqn_iterations": 300 if quick else setting.dqn.iterations,
+           "dqn": json.loads(json.dumps(dataclasses.asdict(setting.dqn)))}
+    key["per_run"] = True  # one run of each algorithm timed alone (a record made before has none)
+    if setting.placement == "paper":
+        key.update(setting="paper", tabular=dataclasses.asdict(setting.tabular), dqn_reward=setting.dqn_reward,
+                   candidates=grid_table.CANDIDATES, walk_bias=setting.walk_bias)
     record_path = records / f"{row.id}.json"
     record = None if fresh else cached(record_path, key)
     if record is not None or not execute:
         return record
-    print(f"[{row.id}] python benchmarks/grid_table.py --seeds {seeds} --instances {key['instances']}", flush=True)
+    print(f"[{row.id}] python benchmarks/grid_table.py --setting {grid_setting(row)} --seeds {seeds} "
+          f"--instances {instances}", flush=True)
     start = time.perf_counter()
-    result = grid_table.compute(seeds=seeds, instances=key["instances"], dqn_iterations=key["dqn_iterations"],
-                                rows=table)
+    result = grid_table.compute(seeds=seeds, instances=instances, dqn_iterations=key["dqn_iterations"], rows=table,
+                                setting=grid_setting(row))
     record = {"key": key, "seconds": time.perf_counter() - start, "table": result}
     record_path.write_text(json.dumps(record, indent=1, default=str))
     return record
@@ -356,7 +370,7 @@ def minutes(seconds: float) -> str:
 
 def command_of(row: Row, seeds: int, quick: bool, runs: Path) -> str:
     if row.kind == "grid":
-        return "`python benchmarks/grid_table.py --seeds N --instances M`"
+        return f"`python benchmarks/grid_table.py --setting {grid_setting(row)} --seeds N --instances M`"
     if row.kind == "planner":
         episodes = (QUICK_EPISODES if quick else FULL_EPISODES)["planner"]
         return (f"`python benchmarks/compare_planners.py --no-policy --scenario {row.scenario} --methods "
@@ -413,31 +427,59 @@ def targets_table(selected: list[tuple[Row, dict]]) -> list[str]:
     return lines
 
 
-def grid_lines(record: dict) -> list[str]:
+def grid_lines(row: Row, record: dict) -> list[str]:
+    import grid_table
+
     table = record["table"]
-    lines = ["| row | grid | obstacles | instance | BFS optimum | " + " | ".join(
+    paper = table.get("setting") == "paper"
+    lines = [f"## {row.group[0].upper()}{row.group[1:]}", "",
+             f"`python benchmarks/grid_table.py --setting {grid_setting(row)} --seeds {table['seeds']} --instances "
+             f"{table['instances_per_row']}`.", ""]
+    if paper:
+        lines += ["Where the paper is silent, this setting chose: " + grid_table.PAPER_SILENT + ".", ""]
+    else:
+        lines += ["navjax's setting: start top-left and goal bottom-right; Q-learning and SARSA with epsilon 0 "
+                  "(exploring from optimistic zero values, so SARSA's update equals Q-learning's); \"DQN\" a linear "
+                  "Q-function of the one-hot cell (`navjax.grid.learn.GRID_DQN`).", ""]
+    extra = " target (paper's smallest Len) | start-goal Manhattan |" if paper else ""
+    lines += ["| row | grid | obstacles | instance |" + extra + " BFS optimum | " + " | ".join(
         f"{a} ours (optimal seeds) | {a} paper Len" for a in ("SARSA", "Q-learning", "DQN")) + " |",
-        "|" + "---|" * 11]
+        "|" + "---|" * (11 + 2 * paper)]
     for r in table["rows"]:
         cells = []
         for algorithm in ("sarsa", "q_learning", "dqn"):
             entry = r[algorithm]
             values = sorted({x for x in entry["lengths"] if x is not None})
             text = "-".join(str(v) for v in values) if values else "not reached"
+            if None in entry["lengths"] and values:
+                text += ", not reached"
             cells.append(f"{text} ({entry['optimal_seeds']}/{table['seeds']}) | {entry['paper_len']}")
-        lines.append(f"| {r['name']} | {r['grid']} | {r['obstacles']} | {r['instance']} | {r['bfs']} | "
+        placed = f" {r['target']} | {r['distance']} |" if paper else ""
+        lines.append(f"| {r['name']} | {r['grid']} | {r['obstacles']} | {r['instance']} |{placed} {r['bfs']} | "
                      + " | ".join(cells) + " |")
+    names = (("sarsa", "SARSA"), ("q_learning", "Q-learning"), ("dqn", "DQN"))
+    timed_rows = [r for r in table["rows"] if "one_run_seconds" in r["sarsa"]]
+    if timed_rows:
+        compile_text = (f"Q-learning and SARSA, one program, {table['compile_seconds']['tabular']:.1f} s; "
+                        f"DQN {table['compile_seconds']['dqn']:.1f} s")
+        lines += ["", f"Time of one run (the row's instance 0, seed 0, one algorithm) alone, compile excluded "
+                  f"(compile: {compile_text}), beside the paper's Time(s) per run:", "",
+                  "| row | grid | obstacles | " + " | ".join(f"{n} ours | {n} paper" for _, n in names) + " |",
+                  "|" + "---|" * 9]
+        for r in timed_rows:
+            lines.append(f"| {r['name']} | {r['grid']} | {r['obstacles']} | " + " | ".join(
+                f"{r[a]['one_run_seconds']:.2f} s | {r[a]['paper_seconds']:.2f} s" for a, _ in names) + " |")
     runs = len(table["rows"]) * table["seeds"]
-    lines += ["", "| algorithm | optimal runs | wall time, all runs (compile included) | paper, one run |",
+    lines += ["", "| algorithm | optimal runs | wall time, all runs batched (compile included) | paper, one run |",
               "|---|---|---|---|"]
-    for algorithm, name in (("sarsa", "SARSA"), ("q_learning", "Q-learning"), ("dqn", "DQN")):
+    for algorithm, name in names:
         optimal = sum(r[algorithm]["optimal_seeds"] for r in table["rows"])
-        paper = [r[algorithm]["paper_seconds"] for r in table["rows"]]
+        paper_seconds = [r[algorithm]["paper_seconds"] for r in table["rows"]]
         lines.append(f"| {name} | {optimal} of {runs} | {table['seconds'][algorithm]:.1f} s | "
-                     f"{min(paper):.1f}–{max(paper):.1f} s |")
+                     f"{min(paper_seconds):.1f}–{max(paper_seconds):.1f} s |")
     lines += ["", f"Whole table: {minutes(record['seconds'])}. The paper's maps are not published: its Len is for "
               "other maps of the same size and obstacle count, so the comparison is each run's length against "
-              "its own map's BFS optimum."]
+              "its own map's BFS optimum.", ""]
     return lines
 
 
@@ -453,7 +495,8 @@ def write_paper(paper: str, done: list[tuple[Row, dict]], missing: list[Row], ar
              ""]
     kinds = {row.kind for row, _ in done}
     if "grid" in kinds:
-        lines += grid_lines(done[0][1])
+        for row, record in done:
+            lines += grid_lines(row, record)
     elif "targets" in kinds:
         lines += targets_table(done)
     elif done:
