@@ -75,8 +75,16 @@ def test_tables_put_the_paper_beside_ours(quick):
     assert len(target_rows) == 11  # paper 001's eleven targets
     assert "| 209 of 275" in paper001  # TD3's total in the paper's Table 3
     paper002 = (results / "paper002.md").read_text()
-    grid_rows = [line for line in paper002.splitlines() if line.startswith("| T1 |")]
-    assert len(grid_rows) == 3
+    t1 = [line for line in paper002.splitlines() if line.startswith("| T1 |")]
+    grid_rows = [line for line in t1 if line.count("|") == 12]  # path lengths
+    timing_rows = [line for line in t1 if line.count("|") == 10]  # one run timed alone beside the paper's
+    assert len(grid_rows) == 3 and len(timing_rows) == 3
+    import grid_table  # on the path the script put benchmarks/ on
+
+    for line, paper in zip(timing_rows, [r for r in grid_table.PAPER if r[0] == "T1"]):
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert all(re.fullmatch(r"\d+\.\d\d s", c) for c in cells[3:])
+        assert float(cells[7][:-2]) > 0 and cells[8] == f"{paper[3]['dqn'][1]:.2f} s"  # DQN ours, paper 002's
     for line in grid_rows:
         cells = [c.strip() for c in line.strip("|").split("|")]
         bfs = int(cells[4])
