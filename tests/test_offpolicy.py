@@ -1,6 +1,7 @@
 """The off-policy learners' update rules and loop, checked against hand-computed values: TD3's
 target smoothing, policy delay and Polyak order, SAC's temperature, time-outs in the replay,
-logged losses, and what a resume keeps (OU noise, the best policy, warm-up without a buffer)."""
+logged losses, and what a resume keeps (the best policy, warm-up without a buffer; DDPG's OU noise:
+tests/test_td3.py, beside the other DDPG run it shares its program with)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from learner_checks import check_resume_is_exact, metrics_rows, trainer
+from learner_checks import metrics_rows
 
 import navjax
 from navjax.agents import ddpg, sac, td3
@@ -135,15 +136,6 @@ def test_time_outs_are_stored_with_discount_one_and_the_true_last_observation():
     np.testing.assert_array_equal(next_obs[:-1][~ends[:-1]], obs[1:][~ends[:-1]])
 
 
-def test_ornstein_uhlenbeck_noise_continues_through_a_resume(tmp_path):
-    config = dataclasses.replace(ddpg.DDPGConfig(), **{f.name: getattr(SMALL, f.name)
-                                                        for f in dataclasses.fields(td3.TD3Config)
-                                                        if f.name not in ("exploration", "policy_delay", "target_noise",
-                                                                          "target_noise_clip", "num_critics")})
-    assert config.exploration == "ou"
-    assert len(check_resume_is_exact(trainer(ddpg), config, tmp_path)) == 4
-
-
 def test_best_policy_selection_survives_a_resume(tmp_path):
     env = navjax.make_env("empty")
     config = dataclasses.replace(SMALL, total_steps=32 * 40 * 4)
@@ -185,11 +177,12 @@ def test_validation_compiles_its_rollout_once():
     first = program.policies(state)[0]
     state, _ = program.train_chunk(state)
     second = program.policies(state)[0]
-    evaluate(env, first, 16, 0, spl=False, timing=False, record=False, validation=True)
+    # (20 worlds: the validation size of the best-policy test above, whose rollout this one is)
+    evaluate(env, first, 20, 0, spl=False, timing=False, record=False, validation=True)
     compiled = episodes._scan._cache_size()
-    score = evaluate(env, second, 16, 0, spl=False, timing=False, record=False, validation=True)
+    score = evaluate(env, second, 20, 0, spl=False, timing=False, record=False, validation=True)
     assert episodes._scan._cache_size() == compiled  # a new policy of the same network: no recompile
-    again = evaluate(env, second, 16, 0, spl=False, timing=False, record=False, validation=True)
+    again = evaluate(env, second, 20, 0, spl=False, timing=False, record=False, validation=True)
     untimed = lambda summary: {k: v for k, v in summary.items() if not k.endswith("_seconds")}  # noqa: E731
     np.testing.assert_equal(untimed(again.summary), untimed(score.summary))  # same worlds and policy: same score
 
@@ -222,11 +215,11 @@ def test_a_second_run_of_an_equal_agent_compiles_nothing():
     assert hash(td3.make_agent(again, SMALL)) == hash(td3.make_agent(env, SMALL))
     assert td3.make_agent(env, dataclasses.replace(SMALL, batch_size=32)) != td3.make_agent(env, SMALL)
     assert ddpg.make_agent(env, ddpg.DDPGConfig()) != td3.make_agent(env, ddpg.DDPGConfig())  # another name
-    config = dataclasses.replace(SMALL, total_steps=32 * 40)
-    train(td3.make_agent(env, config), eval_episodes=16, progress=False)
+    # SMALL and 40 held-out worlds, as the best-policy test above: in the whole file, its programs
+    train(td3.make_agent(env, SMALL), eval_episodes=40, progress=False)
     rollouts = episodes._scan._cache_size()
     with compiles() as compiled:
-        train(td3.make_agent(navjax.make_env("empty"), config), seed=3, eval_episodes=16, progress=False)
+        train(td3.make_agent(navjax.make_env("empty"), SMALL), seed=3, eval_episodes=40, progress=False)
     # init, the chunk, the policy and the held-out rollout of a rebuilt env compile nothing again; only
     # the evaluation's latency timing jits the policy's `act` afresh, with its parameters baked in as
     # deployment would (`navjax.evaluate.timing`: one batched, one single-observation program)
@@ -318,10 +311,15 @@ def test_td3_critic_target_and_gradient_match_a_hand_computation():
     # SGD at learning rate 1: the update moves the critic by exactly minus its gradient.
     config = dataclasses.replace(td3.TD3Config(), actor_hidden=(4,), critic_hidden=(5,), gamma=0.9, target_noise=0.3,
                                  target_noise_clip=0.4, optimizer="sgd", critic_lr=1.0, critic_loss="mse")
-    state = td3.init(jax.random.PRNGKey(0), config, 3, 2)
     shift = lambda tree, by: jax.tree.map(lambda x: x + by, tree)  # noqa: E731  (targets apart from the networks)
-    state = state.replace(target_actor=shift(state.target_actor, 0.1), target_critic=shift(state.target_critic, -0.05))
-    batch, key = _small_batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2)
+
+    @jax.jit  # one program, not one per operation
+    def start(key):
+        state = td3.init(key, config, 3, 2)
+        return state.replace(target_actor=shift(state.target_actor, 0.1), target_critic=shift(state.target_critic, -0.05))
+
+    state = start(jax.random.PRNGKey(0))
+    batch, key = jax.jit(_small_batch)(jax.random.PRNGKey(1)), jax.random.PRNGKey(2)
 
     b = _numpy(batch)
     eps = np.asarray(jax.random.normal(key, (6, 2)), np.float64)  # the smoothing draw update makes from its key
@@ -329,7 +327,7 @@ def test_td3_critic_target_and_gradient_match_a_hand_computation():
     next_action = np.clip(next_pi + np.clip(0.3 * eps, -0.4, 0.4), -1.0, 1.0)
     next_q = np.min(_critics(_numpy(state.target_critic), b.next_obs, next_action), axis=0)
     target = b.reward + 0.9 * b.discount * next_q
-    np.testing.assert_allclose(td3.critic_target(state, batch, key), target, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(jax.jit(td3.critic_target)(state, batch, key), target, rtol=1e-5, atol=1e-5)
 
     q = _critics(_numpy(state.critic), b.obs, b.action)
     new, metrics, td_error = jax.jit(td3.update)(state, batch, key)
@@ -339,7 +337,7 @@ def test_td3_critic_target_and_gradient_match_a_hand_computation():
     # d loss / d (last bias of critic i) = mean_j (Q_i(s_j, a_j) - target_j)
     bias = lambda s: np.asarray(s.critic["params"]["VmapMLP_0"]["Dense_1"]["bias"])[:, 0]  # noqa: E731
     np.testing.assert_allclose(bias(state) - bias(new), np.mean(q - target, axis=1), rtol=1e-4, atol=1e-6)
-    (_, _), grads = td3.critic_gradient(state, batch, key)  # the same gradient, read directly
+    (_, _), grads = jax.jit(td3.critic_gradient)(state, batch, key)  # the same gradient, read directly
     np.testing.assert_allclose(np.asarray(grads["params"]["VmapMLP_0"]["Dense_1"]["bias"])[:, 0],
                                np.mean(q - target, axis=1), rtol=1e-4, atol=1e-6)
 
@@ -359,19 +357,23 @@ def _sac_soft_value(state, next_obs: np.ndarray, key) -> np.ndarray:
 def _small_sac(**overrides):
     config = dataclasses.replace(sac.SACConfig(), actor_hidden=(4,), critic_hidden=(5,), gamma=0.8, init_alpha=0.3,
                                  critic_loss="mse", **overrides)
-    state = sac.init(jax.random.PRNGKey(3), config, 3, 2)
-    return state.replace(target_critic=jax.tree.map(lambda x: x * 1.5, state.target_critic))
+    @jax.jit  # one program, not one per operation
+    def start(key):
+        state = sac.init(key, config, 3, 2)
+        return state.replace(target_critic=jax.tree.map(lambda x: x * 1.5, state.target_critic))
+
+    return start(jax.random.PRNGKey(3))
 
 
 def test_sac_critic_target_matches_a_hand_computation():
     state = _small_sac()
-    batch, key = _small_batch(jax.random.PRNGKey(4)), jax.random.PRNGKey(5)
+    batch, key = jax.jit(_small_batch)(jax.random.PRNGKey(4)), jax.random.PRNGKey(5)
     b = _numpy(batch)
 
     def target_from(k):
         return b.reward + 0.8 * b.discount * _sac_soft_value(state, b.next_obs, k)
 
-    np.testing.assert_allclose(sac.critic_target(state, batch, key), target_from(key), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(jax.jit(sac.critic_target)(state, batch, key), target_from(key), rtol=1e-4, atol=1e-4)
     # update draws the next action with the first half of its key
     q = _critics(_numpy(state.critic), b.obs, b.action)
     _, metrics, td_error = jax.jit(sac.update)(state, batch, key)
@@ -403,4 +405,4 @@ def test_sac_n_step_target_has_the_entropy_bonus_at_the_bootstrap_step_only():
             reward[1, 0] + g * reward[1, 1],  # terminated at its second step: no bootstrap
             reward[2, 0] + g * reward[2, 1] + g ** 2 * reward[2, 2] + g ** 3 * bonus[2],
             reward[3, 0]]
-    np.testing.assert_allclose(sac.critic_target(state, transition, key), hand, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(jax.jit(sac.critic_target)(state, transition, key), hand, rtol=1e-4, atol=1e-4)

@@ -1,4 +1,4 @@
-"""TD3 / DDPG: learning, determinism, checkpoint round trip, exact resume, CLI errors."""
+"""TD3 / DDPG: learning, determinism, checkpoint round trip, exact resume (DDPG's OU noise included), CLI errors."""
 
 import dataclasses
 
@@ -15,10 +15,19 @@ pytestmark = pytest.mark.usefixtures("fast_compiles")
 
 SMALL = td3.TD3Config(num_envs=32, total_steps=32 * 40 * 4, warmup_steps=640, chunk_iterations=40,
                       batch_size=64, buffer_capacity=8192, actor_hidden=(32, 32), critic_hidden=(32, 32))
+# DDPG with SMALL's shared settings: the OU-noise resume and the other-algorithm refusal below train it, so
+# one compiled DDPG program serves both.
+SMALL_DDPG = dataclasses.replace(ddpg.DDPGConfig(), **{f.name: getattr(SMALL, f.name)
+                                                        for f in dataclasses.fields(offpolicy.ActorCriticConfig)})
 
 
 def test_resume_reproduces_uninterrupted_run_and_seed_is_deterministic(tmp_path):
     assert len(check_resume_is_exact(trainer(td3), SMALL, tmp_path)) == 4
+
+
+def test_ornstein_uhlenbeck_noise_continues_through_a_resume(tmp_path):
+    assert SMALL_DDPG.exploration == "ou"
+    assert len(check_resume_is_exact(trainer(ddpg), SMALL_DDPG, tmp_path)) == 4
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path):
@@ -54,9 +63,7 @@ def test_bad_flags_fail_with_one_line(tmp_path, args, needle):
 def test_run_dir_of_another_algorithm_is_refused(tmp_path):
     env = navjax.make_env("empty")
     run = tmp_path / "run"
-    shared = {f.name: getattr(SMALL, f.name) for f in dataclasses.fields(offpolicy.ActorCriticConfig)}
-    trainer(ddpg)(env, dataclasses.replace(ddpg.DDPGConfig(), **{**shared, "total_steps": 32 * 40}),
-               run_dir=run, eval_episodes=0, progress=False)
+    trainer(ddpg)(env, SMALL_DDPG, run_dir=run, eval_episodes=0, progress=False)  # the OU test's program
     before = sorted(p.name for p in (run / "checkpoints").iterdir())
     for extra in ([], ["--resume"]):
         # one in this process, the resume in a real interpreter
