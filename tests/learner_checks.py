@@ -99,16 +99,24 @@ def random_success(env, episodes: int = 200) -> float:
     return float(jnp.mean(final.info["outcome"] == navjax.Outcome.SUCCESS))
 
 
-def check_beats_random(train, config, margin: float) -> None:
-    """A short run on `empty` succeeds in at least `margin` more held-out episodes than random actions.
+def learned_and_random_success(train, config, run_dir: Path | None = None) -> tuple[float, float]:
+    """(held-out success of a short run on `empty`, held-out success of random actions). With
+    `run_dir` the run is written there (checkpoints, metrics), for other checks to read the trained
+    run instead of training one of their own.
 
     Compiled with XLA's optimisations whatever the module's setting: the run is long enough for
     them to pay."""
     env = navjax.make_env("empty")
     with most_optimizations_disabled(False):
-        summary = train(env, config, seed=0, run_dir=None, eval_episodes=200, progress=False)
+        summary = train(env, config, seed=0, run_dir=run_dir, eval_episodes=200, progress=False)
         random = random_success(env)
-    assert summary["success_rate"] >= random + margin, (summary["success_rate"], random)
+    return summary["success_rate"], random
+
+
+def check_beats_random(train, config, margin: float) -> None:
+    """A short run on `empty` succeeds in at least `margin` more held-out episodes than random actions."""
+    learned, random = learned_and_random_success(train, config)
+    assert learned >= random + margin, (learned, random)
 
 
 def check_checkpoint_round_trip(agent, directory: Path) -> None:

@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from learner_checks import check_beats_random, trainer
+from learner_checks import learned_and_random_success, trainer
 
 import navjax
 from navjax import checkpoint as ckpt
@@ -124,11 +124,22 @@ def test_an_env_without_discrete_actions_is_refused():
         dqn.make_agent(brax_envs.get_environment("fast"), SMALL)
 
 
-def test_short_training_with_prioritized_replay_and_a_dueling_head_beats_random_policy():
-    config = dataclasses.replace(dqn.DQNConfig(), num_envs=64, total_steps=64 * 1200, warmup_steps=3200,
-                                 chunk_iterations=600, critic_hidden=(64, 64), buffer_capacity=65536,
-                                 prioritized=True, dueling=True)
-    check_beats_random(trainer(dqn), config, margin=0.4)
+LEARNING = dataclasses.replace(dqn.DQNConfig(), num_envs=64, total_steps=64 * 1200, warmup_steps=3200,
+                               chunk_iterations=600, critic_hidden=(64, 64), buffer_capacity=65536,
+                               prioritized=True, dueling=True)
+
+
+@pytest.fixture(scope="module")
+def learned(tmp_path_factory):
+    """The learning check's run (directory, held-out success, random's), which the checkpoint test
+    reads instead of training a run of its own."""
+    run_dir = tmp_path_factory.mktemp("dqn") / "run"
+    return (run_dir, *learned_and_random_success(trainer(dqn), LEARNING, run_dir=run_dir))
+
+
+def test_short_training_with_prioritized_replay_and_a_dueling_head_beats_random_policy(learned):
+    _, success, random = learned
+    assert success >= random + 0.4, (success, random)
 
 
 def test_prioritized_replay_serves_td3_too():
@@ -161,12 +172,12 @@ def test_bad_epsilon_range_is_refused_with_one_line():
         dqn.make_agent(navjax.make_env("empty"), dataclasses.replace(SMALL, epsilon_start=0.1, epsilon_final=0.5))
 
 
-def test_checkpointed_policy_plays_only_the_drlnav_actions(tmp_path):
+def test_checkpointed_policy_plays_only_the_drlnav_actions(learned):
+    run_dir, _, _ = learned  # the learning check's run: a dueling head over the same action table
     env = navjax.make_env("empty")
-    trainer(dqn)(env, SMALL, seed=0, run_dir=tmp_path / "run", eval_episodes=0, validation_episodes=0, progress=False)
-    _, meta = ckpt.read_meta(tmp_path / "run")
+    _, meta = ckpt.read_meta(run_dir)
     assert meta["algorithm"] == "dqn" and meta["network"]["kind"] == "discrete_q_mlp"
-    actions = np.asarray(load_policy(tmp_path / "run")(jax.random.normal(jax.random.PRNGKey(0), (64, 44))))
+    actions = np.asarray(load_policy(run_dir)(jax.random.normal(jax.random.PRNGKey(0), (64, 44))))
     table = env.discrete_actions
     assert all(np.any(np.all(np.abs(table - a) < 1e-6, axis=1)) for a in actions)
     assert len({tuple(a) for a in actions}) >= 2  # not one constant action
