@@ -4,9 +4,11 @@ learner replicated, and a num_envs the devices do not divide fails with one line
 
 JAX fixes the device count when it starts and this pytest process has one CPU device, so every
 check runs in a child Python under XLA_FLAGS=--xla_force_host_platform_device_count=2: this file
-doubles as the child (`python tests/test_multidevice.py gradients|training`), which prints one
-`RESULT {json}` line that the tests below judge. The slow training children are started first (module
-fixture) and run while the quick checks run; they are killed if still running at the end.
+doubles as the child (`python tests/test_multidevice.py quick|training td3`), which prints one
+`RESULT {json}` line that the tests below judge. Two children, each paying one interpreter start
+and jax import: the TD3 learning run (optimised XLA, started first by a module fixture, killed if
+still running at the end) and one for the rest (the gradients, the one-line errors of the library
+and of the CLI, run as `python train/td3.py` would run, and PPO's short sharded run).
 """
 
 from __future__ import annotations
@@ -23,8 +25,7 @@ from learner_checks import error_lines, random_actions
 ROOT = Path(__file__).resolve().parents[1]
 DEVICES = 2
 FLAG = f"--xla_force_host_platform_device_count={DEVICES}"
-TRAINING_TESTS = {"td3": "test_two_device_td3_learns_with_worlds_and_replay_sharded",
-                  "ppo": "test_two_device_ppo_keeps_its_worlds_sharded"}
+TRAINING_TESTS = {"td3": "test_two_device_td3_learns_with_worlds_and_replay_sharded"}
 
 # tests/test_td3.py's learning config with 4 updates per step: 25.6k env steps, ~1.6k updates (held-out
 # success 1.0 and 0.965 on one device for seeds 0 and 1, random 0.075), in two chunks.
@@ -77,8 +78,14 @@ def training_children(request):
 
 
 @pytest.fixture(scope="module")
-def gradients():
-    return _result(_spawn("gradients"))
+def quick():
+    """The gradients, the one-line errors and PPO's 2-device run, from one child."""
+    return _result(_spawn("quick"), timeout=600)
+
+
+@pytest.fixture(scope="module")
+def gradients(quick):
+    return quick
 
 
 def test_sharded_batch_gives_the_one_device_td3_gradients(gradients):
@@ -100,15 +107,12 @@ def test_indivisible_num_envs_is_one_line_value_error(gradients):
     assert "\n" not in message["text"] and "num-envs=3" in message["text"] and "2 devices" in message["text"], message
 
 
-def test_cli_indivisible_num_envs_exits_2_with_one_line(tmp_path):
-    run = tmp_path / "run"
-    result = subprocess.run([sys.executable, "train/td3.py", "--num-envs", "3", "--run-dir", str(run),
-                             "--total-steps", "1000"], cwd=ROOT, env=_env(), capture_output=True, text=True,
-                            timeout=300)
-    lines = error_lines(result.stderr)
-    assert result.returncode == 2, result.stderr
-    assert len(lines) == 1 and "num-envs=3" in lines[0] and "2 devices" in lines[0], result.stderr
-    assert not run.exists()
+def test_cli_indivisible_num_envs_exits_2_with_one_line(quick):
+    result = quick["cli"]  # `train/td3.py --num-envs 3 ...` run in the 2-device child (learner_checks.run_cli)
+    lines = error_lines(result["stderr"])
+    assert result["returncode"] == 2, result["stderr"]
+    assert len(lines) == 1 and "num-envs=3" in lines[0] and "2 devices" in lines[0], result["stderr"]
+    assert not result["run_dir_exists"]
 
 
 def test_two_device_td3_learns_with_worlds_and_replay_sharded(training_children):
@@ -124,8 +128,8 @@ def test_two_device_td3_learns_with_worlds_and_replay_sharded(training_children)
     assert r["learner_replicated"] and r["layout_unchanged"] == [], r
 
 
-def test_two_device_ppo_keeps_its_worlds_sharded(training_children):
-    r = _result(training_children["ppo"], timeout=600)
+def test_two_device_ppo_keeps_its_worlds_sharded(quick):
+    r = quick["ppo"]
     assert r["devices"] == DEVICES
     assert r["env_steps"] == TRAIN_PPO["total_steps"]
     assert r["split_env_leaves"] > 10 and r["unsplit_env_leaves"] == [], r
@@ -257,6 +261,21 @@ def child_training(algo: str) -> dict:
     }
 
 
+def child_cli() -> dict:
+    """`python train/td3.py --num-envs 3 ...` as the interpreter would run it, on the 2 devices."""
+    import tempfile
+
+    from learner_checks import run_cli
+
+    run = Path(tempfile.mkdtemp(prefix="navjax-multidevice-")) / "run"
+    result = run_cli("td3", "--num-envs", "3", "--run-dir", str(run), "--total-steps", "1000")
+    return {"returncode": result.returncode, "stderr": result.stderr, "run_dir_exists": run.exists()}
+
+
+def child_quick() -> dict:
+    return {**child_gradients(), "ppo": child_training("ppo"), "cli": child_cli()}
+
+
 if __name__ == "__main__":
-    result = {"gradients": child_gradients, "training": child_training}[sys.argv[1]](*sys.argv[2:])
+    result = {"quick": child_quick, "training": child_training}[sys.argv[1]](*sys.argv[2:])
     print("RESULT " + json.dumps(result))
