@@ -65,7 +65,8 @@ def test_resume_restores_the_full_saved_env_config(tmp_path):
 
 def test_yaml_config_file_with_flags_beside_it(tmp_path):
     """A hand-written file in config.json's first layout (seed and finetune at the top level) is
-    read through the migration; the run writes the current one."""
+    read through the migration; the run writes the current one. (FLAGS' learner and env: the
+    programs the tests above compiled serve this run too.)"""
     yaml_file = tmp_path / "run.yaml"
     yaml_file.write_text(
         "algorithm: td3\n"
@@ -75,7 +76,7 @@ def test_yaml_config_file_with_flags_beside_it(tmp_path):
         "  overrides: {time_limit: 2, goal_radius: 0.25, world.start_goal_distance: [1.0, 2.5]}\n"
         "run: {eval_episodes: 0, validation_episodes: 0}\n"
         "finetune: null\n"
-        "learner: {num_envs: 16, total_steps: 320, warmup_steps: 160, chunk_iterations: 20, batch_size: 32,\n"
+        "learner: {num_envs: 16, total_steps: 640, warmup_steps: 160, chunk_iterations: 20, batch_size: 32,\n"
         "          buffer_capacity: 1024, actor_hidden: [16, 16], critic_hidden: [16, 16]}\n")
     result = run_cli("td3", "--config", str(yaml_file), "--run-dir", str(tmp_path / "run"), "--seed", "5",
                      "--no-progress")
