@@ -156,16 +156,27 @@ def test_best_policy_selection_survives_a_resume(tmp_path):
 
 
 def test_resume_without_a_saved_buffer_warms_up_again(tmp_path):
+    from navjax.training.driver import load_parent
+
     env = navjax.make_env("empty")
-    config = dataclasses.replace(SMALL, warmup_steps=32 * 40)  # exactly the first chunk
     run = tmp_path / "run"
-    half = dataclasses.replace(config, total_steps=config.total_steps // 2)
+    half = dataclasses.replace(SMALL, total_steps=SMALL.total_steps // 2)
+
+    def updates() -> int:  # the learner's update count in the run's latest checkpoint
+        return int(load_parent(td3.make_agent(env, SMALL), run).learned["learner"]["updates"])
+
+    # SMALL (the programs of the tests above): 40 iterations of 32 worlds per chunk, one update per
+    # iteration once the buffer holds its 640 warm-up transitions (20 iterations of transitions; the
+    # first n_step - 1 iterations only fill the n-step windows, which checkpoints keep).
     train(td3.make_agent(env, half), run_dir=run, eval_episodes=0, progress=False, save_buffer=False)
-    train(td3.make_agent(env, config), run_dir=run, resume=True, eval_episodes=0, progress=False, save_buffer=False)
+    assert updates() == 2 * 40 - (SMALL.n_step - 1) - 20
+    first = updates()
+    train(td3.make_agent(env, SMALL), run_dir=run, resume=True, eval_episodes=0, progress=False, save_buffer=False)
     losses = [float(r["critic_loss"]) for r in metrics_rows(run)]
-    # chunk 1 warms up, chunk 2 trains; the resume starts with an empty buffer, so chunk 3 warms
-    # up again instead of sampling empty rows, and chunk 4 trains.
-    assert np.isnan(losses[0]) and np.isfinite(losses[1]) and np.isnan(losses[2]) and np.isfinite(losses[3]), losses
+    assert len(losses) == 4 and all(np.isfinite(losses)), losses
+    # The resume starts with an empty buffer, so it warms up again for 20 iterations instead of
+    # sampling empty rows: 60 updates in its two chunks, not 80.
+    assert updates() == first + 2 * 40 - 20
 
 
 def test_validation_compiles_its_rollout_once():
