@@ -170,6 +170,9 @@ def rows() -> list[Row]:
                           f"{algorithm.upper()} (paper's setting: `--preset paper001-{algorithm}`)", algorithm,
                           "paper001_room", PAPER001_TEXT[algorithm][0], {"--preset": f"paper001-{algorithm}"},
                           kind="targets"))
+    out.append(_train("001-paper-dqn-16k", "001", "paper's room (`paper001_room`)",
+                      "DQN (paper's setting, 8 updates per step: 16 000 updates)", "dqn", "paper001_room",
+                      PAPER001_TEXT["dqn"][0], {"--preset": "paper001-dqn", "--updates-per-step": "8"}, kind="targets"))
     out.append(Row("002-table1", "002", "grid worlds, navjax setting (`--setting navjax`)", "Q-learning, SARSA, DQN",
                    "grid", quick=True))
     out.append(Row("002-table1-paper", "002", "grid worlds, paper setting (`--setting paper`)",
@@ -473,6 +476,10 @@ def _mean(values) -> float:
     return sum(values) / len(values) if values else float("nan")
 
 
+def _label(row: Row) -> str:
+    return row.algorithm.upper() + (" x8 updates" if row.id.endswith("-16k") else "")
+
+
 def paper001_setting_tables(selected: list[tuple[Row, dict]], seeds: int, runs: Path) -> list[str]:
     """Paper 001's Tables 3 and 2 at the paper's setting: outcomes of 260 trials per seed, then the
     path length and travel time of the successful ones, beside the paper's."""
@@ -480,7 +487,7 @@ def paper001_setting_tables(selected: list[tuple[Row, dict]], seeds: int, runs: 
                 ("timeout", "timeout"))
     lines = ["Table 3 at the paper's setting: outcomes per target, mean over seeds, ours / paper "
              "(success, collision with an object or pedestrian, with a wall, timeout):", "",
-             "| # | target | trials | " + " | ".join(f"{row.algorithm.upper()} ours | paper" for row, _ in selected) + " |",
+             "| # | target | trials | " + " | ".join(f"{_label(row)} ours | paper" for row, _ in selected) + " |",
              "|" + "---|" * (3 + 2 * len(selected))]
     totals = {row.id: [0.0] * 4 for row, _ in selected}
     for i, target in enumerate(TARGET_SETS["paper001"]):
@@ -500,7 +507,7 @@ def paper001_setting_tables(selected: list[tuple[Row, dict]], seeds: int, runs: 
     lines += ["", "Table 2 at the paper's setting: path length (m) and travel time (s) of the successful trials, mean "
               "over seeds, ours / paper. The paper's pairs imply speeds up to 16 m/s (15.5 m in 0.96 s) for a "
               "0.22 m/s robot, so its units or clock are not those of the robot; ours are metres and simulated seconds.", "",
-              "| # | target | " + " | ".join(f"{row.algorithm.upper()} ours | paper" for row, _ in selected) + " |",
+              "| # | target | " + " | ".join(f"{_label(row)} ours | paper" for row, _ in selected) + " |",
               "|" + "---|" * (2 + 2 * len(selected))]
     for i, target in enumerate(TARGET_SETS["paper001"]):
         cells = []
