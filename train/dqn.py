@@ -1,6 +1,7 @@
 """Train DQN on a navjax scenario: `python train/dqn.py --num-envs 512`. `--help` lists every flag.
 
-The policy picks one of turtlebot3_drlnav's five (v, omega) actions (`navjax.robot.DISCRETE_ACTIONS`).
+The policy picks one row of the env's action table: turtlebot3_drlnav's five (v, omega) actions by
+default, or paper 001's four with `--env action_set=paper001` (`navjax.config.ACTION_TABLES`).
 """
 
 from navjax.cli import main
