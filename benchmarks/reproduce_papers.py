@@ -477,14 +477,14 @@ def _mean(values) -> float:
 
 
 def _label(row: Row) -> str:
-    return row.algorithm.upper() + (" x8 updates" if row.id.endswith("-16k") else "")
+    """A paper-setting row's column name: its id after `001-paper-` (DQN, TD3, DQN-16K)."""
+    return row.id.removeprefix("001-paper-").upper()
 
 
 def paper001_setting_tables(selected: list[tuple[Row, dict]], seeds: int, runs: Path) -> list[str]:
     """Paper 001's Tables 3 and 2 at the paper's setting: outcomes of 260 trials per seed, then the
     path length and travel time of the successful ones, beside the paper's."""
-    outcomes = (("success", "success"), ("collision_obstacle", "object"), ("collision_wall", "wall"),
-                ("timeout", "timeout"))
+    outcomes = ("success", "collision_obstacle", "collision_wall", "timeout")
     lines = ["Table 3 at the paper's setting: outcomes per target, mean over seeds, ours / paper "
              "(success, collision with an object or pedestrian, with a wall, timeout):", "",
              "| # | target | trials | " + " | ".join(f"{_label(row)} ours | paper" for row, _ in selected) + " |",
@@ -493,7 +493,7 @@ def paper001_setting_tables(selected: list[tuple[Row, dict]], seeds: int, runs: 
     for i, target in enumerate(TARGET_SETS["paper001"]):
         cells = []
         for row, record in selected:
-            ours = [sum(seed[i][key] for seed in record["targets"]) / len(record["targets"]) for key, _ in outcomes]
+            ours = [sum(seed[i][key] for seed in record["targets"]) / len(record["targets"]) for key in outcomes]
             success = PAPER001[row.algorithm][0][i]
             paper = (success,) + tuple(column[i] for column in PAPER001_OUTCOMES[row.algorithm])
             totals[row.id] = [t + o for t, o in zip(totals[row.id], ours)]

@@ -353,8 +353,8 @@ class EnvConfig:
     goal_distance_scale: float = 0.0
     """Goal distance is divided by this in the observation; 0 means the arena diagonal."""
     action_set: str = "drlnav5"
-    """The table of (v, omega) a discrete learner (DQN) plays, by name in
-    `navjax.robot.actions.ACTION_SETS`: turtlebot3_drlnav's five, or paper 001's four (forward,
+    """The table of (v, omega) a discrete learner (DQN) plays, by name in `ACTION_TABLES`:
+    turtlebot3_drlnav's five, or paper 001's four (forward,
     backward, turn left, turn right; backward needs robot.v_min <= -v_max)."""
     waypoints: bool = False
     """Replace the goal in the observation (and in the reward's progress terms) by a look-ahead

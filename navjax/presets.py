@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from navjax.config import RobotConfig
+
 
 @dataclasses.dataclass(frozen=True)
 class Preset:
@@ -56,7 +58,7 @@ _004_CHOSEN = ("the number of rays (10 over 180 degrees, as paper 003's robot); 
 _001_SHARED = {"gamma": 0.99, "optimizer": "adamw", "weight_decay": 0.01, "critic_loss": "huber",
                "buffer_capacity": 1_000_000, "prioritized": True, "critic_hidden": [512, 512], "n_step": 1,
                "normalize_obs": False, "lr_final_fraction": 1.0,
-               # navjax's budget: 2000 updates, what 3 seeds of these networks do in about 25 minutes here
+               # navjax's budget: 2000 updates (3 seeds on 2 shared cores: TD3 60 min, DDPG 20, DQN 8)
                "num_envs": 256, "updates_per_step": 1, "warmup_steps": 10_240, "chunk_iterations": 250,
                "total_steps": 512_000}
 _001_ACTOR_CRITIC = {**_001_SHARED, "batch_size": 1024, "actor_lr": 3e-4, "critic_lr": 3e-4, "tau": 3e-4,
@@ -79,7 +81,7 @@ _001_CHOSEN = ("the room (6 x 6 m, `crowd`'s four pieces of furniture placed onc
 def _paper001(algorithm: str) -> Preset:
     overrides = {"reward": "drlnav_a_001"}
     if algorithm == "dqn":
-        overrides.update({"action_set": "paper001", "robot.v_min": -0.22})
+        overrides.update({"action_set": "paper001", "robot.v_min": -RobotConfig.v_max})  # backward at full speed
     return Preset(algorithm, "001", {
         "env": {"scenario": "paper001_room", "observation": "drlnav44", "overrides": overrides},
         "learner": _001_LEARNER[algorithm],

@@ -84,8 +84,8 @@ def _place_obstacles(key: jax.Array, world: WorldConfig) -> Obstacles:
         moving = np.array(world.moving, bool)
         room_cell, room_offset, room_yaw = jax.random.split(jax.random.PRNGKey(world.layout_seed), 3)
         room = jax.random.permutation(room_cell, world.grid**2)  # the static slots' cells lead it
-        static_order, moving_order = np.cumsum(~moving) - 1, np.cumsum(moving) - 1
-        rest = room[int((~moving).sum()):][jax.random.permutation(cell_key, world.grid**2 - int((~moving).sum()))]
+        static_order, moving_order, statics = np.cumsum(~moving) - 1, np.cumsum(moving) - 1, int((~moving).sum())
+        rest = room[statics:][jax.random.permutation(cell_key, world.grid**2 - statics)]
         cells = jnp.where(moving, rest[moving_order], room[static_order])
         offset = jnp.where(moving[:, None], offset, jax.random.uniform(room_offset, (k, 2), minval=-1.0, maxval=1.0))
         yaw = jnp.where(moving, yaw, jax.random.uniform(room_yaw, (k,), minval=-math.pi, maxval=math.pi))
@@ -189,7 +189,7 @@ def check_room(config: EnvConfig) -> None:
         return
     obstacles = _place_obstacles(jax.random.PRNGKey(0), world)
     static = ~np.array(world.moving, bool)
-    room = Obstacles(*(jnp.asarray(x)[static] for x in (obstacles.pos, obstacles.yaw, obstacles.vel, obstacles.target)))
+    room = jax.tree.map(lambda x: x[static], obstacles)
     furniture = dataclasses.replace(world, obstacles=tuple(o for o in world.obstacles if o.speed == 0))
 
     def gap(points):
