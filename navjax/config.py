@@ -135,6 +135,12 @@ class WorldConfig:
     """Probability that each wall the spanning tree keeps is opened as well, giving the maze loops."""
     maze_path_cells: tuple[int, int] = (2, 10)
     """Range of the start-to-goal path length through the maze, in cells."""
+    maze_door: float = 0.0
+    """Width (m) of the doorway through each open maze edge. 0: open edges are fully open, so the
+    corridors are one cell minus the wall thickness wide (`maze`). > 0: an open edge keeps a wall
+    with a gap this wide at one of its ends (which end is drawn per edge with the maze), so the
+    cells are rooms joined by doors of exactly this width where a wall meets the door's far side
+    (paper 000's Env2: a minimum passage of 0.6 m)."""
     motion: Literal["bounce", "social"] = "bounce"
     """How moving obstacles move (`navjax.world.motion`). `bounce`: straight lines at constant
     speed, reflected off walls, static obstacles and each other, never passing through them.
@@ -148,9 +154,10 @@ class WorldConfig:
     paths blind to it (False, paper 001's setting), so that one can walk into the robot; any
     touch is then a collision with an obstacle, whoever moved."""
     layout_seed: int = -1
-    """>= 0: every world has the same room. The static obstacles are placed from this seed, not
-    the world's key; the moving ones start at random in the placement cells the room leaves
-    free (paper 001 trained and tested in one fixed world). -1: everything drawn per world."""
+    """>= 0: every world has the same room. The static obstacles (or the maze's walls and doors)
+    are placed from this seed, not the world's key; the moving ones start at random in the
+    placement cells (maze cells) the room leaves free (paper 001 trained and tested in one fixed
+    world, paper 000 in one fixed maze). -1: everything drawn per world."""
     start_point: tuple[float, ...] = ()
     """(x, y): the robot's footprint centre starts here in every world, at a random heading;
     (): drawn per world."""
@@ -169,12 +176,20 @@ class WorldConfig:
         return (self.maze_cells - 1) ** 2 if self.maze_cells else 0
 
     @property
+    def num_door_walls(self) -> int:
+        """Door-wall slots (`maze_door` > 0): one per internal edge, 2 cells (cells - 1), since
+        any edge may be open; 0 without doors."""
+        return 2 * self.maze_cells * (self.maze_cells - 1) if self.maze_cells and self.maze_door > 0 else 0
+
+    @property
     def slots(self) -> tuple[ObstacleConfig, ...]:
         """Every obstacle slot of a world: the maze's wall segments first (boxes one cell long,
-        overlapping at the corners), then the configured obstacles."""
-        half_length = (self.maze_cell + self.maze_wall_thickness) / 2
-        wall = ObstacleConfig(kind="box", size=(half_length, self.maze_wall_thickness / 2))
-        return (wall,) * self.num_maze_walls + tuple(self.obstacles)
+        overlapping at the corners), then its door walls (one cell less the door long), then the
+        configured obstacles."""
+        half_length, half_thickness = (self.maze_cell + self.maze_wall_thickness) / 2, self.maze_wall_thickness / 2
+        wall = ObstacleConfig(kind="box", size=(half_length, half_thickness))
+        door_wall = ObstacleConfig(kind="box", size=((self.maze_cell - self.maze_door) / 2, half_thickness))
+        return (wall,) * self.num_maze_walls + (door_wall,) * self.num_door_walls + tuple(self.obstacles)
 
     @property
     def num_obstacles(self) -> int:
@@ -266,6 +281,10 @@ class RandomizationConfig:
         return out
 
 
+OBSERVATION_TAILS = {"navjax": 4, "paper000": 7}
+"""`EnvConfig.observation_tail` names and how many entries each adds."""
+
+
 @dataclasses.dataclass(frozen=True)
 class OccupancyConfig:
     """Paper 000's egocentric occupancy grid (`EnvConfig.observation_kind="grid40"`, built by
@@ -290,11 +309,22 @@ class OccupancyConfig:
     relative to the robot, the same in every step (paper 000). `masked`: the same values times the
     cell's occupancy probability, so they vary with what is seen (a per-feature observation
     normaliser maps constant inputs to 0)."""
+    memory: Literal["scans", "episode"] = "scans"
+    """`scans`: the grid holds the returns of the last `scans` scans (paper 000's variant; what the
+    robot turned away from drops out). `episode`: every return of the episode accumulates in a
+    world-frame map of the arena at `resolution`, and a fourth channel, after the occupancy, marks
+    the map cells the robot's footprint has covered: the grid remembers dead ends and where the
+    robot has been (`navjax.sensors.occupancy`)."""
 
     @property
     def extent(self) -> float:
         """Side of the grid (m)."""
         return self.cells * self.resolution
+
+    @property
+    def channels(self) -> int:
+        """Channels per cell: occupancy, (visited, with episode memory,) distance, angle."""
+        return 4 if self.memory == "episode" else 3
 
     def problems(self) -> list[str]:
         """One line per invalid setting (empty when the config is valid)."""
@@ -305,6 +335,7 @@ class OccupancyConfig:
             (0 < self.hit_probability <= 1, f"occupancy.hit_probability={self.hit_probability}; must be in (0, 1]"),
             (self.polar_channels in ("fixed", "masked"),
              f"occupancy.polar_channels={self.polar_channels!r}; allowed: 'fixed', 'masked'"),
+            (self.memory in ("scans", "episode"), f"occupancy.memory={self.memory!r}; allowed: 'scans', 'episode'"),
         ]
         return [message for ok, message in checks if not ok]
 
@@ -325,6 +356,11 @@ class EnvConfig:
     000's egocentric occupancy grid (`occupancy`, cells^2 * 3 entries, flattened row-major
     (x ahead, y left, channel)) takes the ranges' place; the four goal and motion entries follow
     either (`navjax.env`)."""
+    observation_tail: Literal["navjax", "paper000"] = "navjax"
+    """The entries after the lidar ranges or the grid. `navjax` (4): goal distance / scale, heading
+    error / pi, previous v / v_max, previous omega / omega_max. `paper000` (7, paper 000 sec. 4.2):
+    goal distance / scale, sin and cos of the heading error, then the last two commands, each as
+    v / v_max, omega / omega_max (the newest first)."""
     dynamics: Dynamics = "kinematic"
     """`kinematic`: exact differential-drive kinematics, no contacts (the TurtleBot3 fake node).
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction."""
@@ -370,10 +406,15 @@ class EnvConfig:
         return int(round(self.control_dt / self.physics_dt))
 
     @property
+    def tail_size(self) -> int:
+        """Entries after the ranges or the grid (`observation_tail`)."""
+        return OBSERVATION_TAILS.get(self.observation_tail, 4)
+
+    @property
     def observation_size(self) -> int:
         if self.observation_kind == "grid40":
-            return 3 * self.occupancy.cells**2 + 4
-        return self.lidar.num_rays + 4
+            return self.occupancy.channels * self.occupancy.cells**2 + self.tail_size
+        return self.lidar.num_rays + self.tail_size
 
     @property
     def distance_scale(self) -> float:
@@ -413,6 +454,9 @@ class EnvConfig:
         checks += [(False, problem) for problem in self.randomization.problems()]
         checks.append((self.observation_kind in ("lidar", "grid40"),
                        f"observation_kind={self.observation_kind!r}; allowed: 'lidar', 'grid40'"))
+        checks.append((self.observation_tail in OBSERVATION_TAILS,
+                       f"observation_tail={self.observation_tail!r}; allowed: "
+                       f"{', '.join(map(repr, OBSERVATION_TAILS))}"))
         checks += [(False, problem) for problem in self.occupancy.problems()]
         checks += [
             (w.motion in ("bounce", "social"), f"motion={w.motion!r}; allowed: 'bounce', 'social'"),
@@ -422,9 +466,12 @@ class EnvConfig:
             (all(max(abs(c) for c in p) <= w.half_extent - w.goal_clearance for p in w.goal_set),
              f"goal_set={[list(p) for p in w.goal_set]}; every goal must lie within "
              f"{w.half_extent - w.goal_clearance:g} m of the centre on both axes (half_extent - goal_clearance)"),
-            (not w.maze_cells or not (w.layout_seed >= 0 or w.start_point or w.goal_set),
-             "layout_seed, start_point and goal_set are for open rooms; a maze draws its own (maze_cells > 0)"),
+            (not w.maze_cells or not (w.start_point or w.goal_set),
+             "start_point and goal_set are for open rooms; a maze draws its own (maze_cells > 0)"),
             (not self.waypoints or w.maze_cells, "waypoints=True needs a maze (maze_cells > 0)"),
+            (not self.waypoints or not w.maze_door,
+             f"waypoints=True steers through cell centres, not through doors; it needs maze_door=0 "
+             f"(it is {w.maze_door})"),
             (self.action_set in ACTION_TABLES,
              f"action_set={self.action_set!r}; allowed: {', '.join(map(repr, ACTION_TABLES))}"),
         ]
@@ -436,6 +483,9 @@ class EnvConfig:
                  f"maze_wall_thickness={w.maze_wall_thickness}; must be in (0, {w.maze_cell / 2:.3f}) for "
                  f"{w.maze_cells} cells"),
                 (0 <= w.maze_loops <= 1, f"maze_loops={w.maze_loops}; must be in [0, 1]"),
+                (0 <= w.maze_door <= w.maze_cell - 2 * w.maze_wall_thickness,
+                 f"maze_door={w.maze_door}; must be in [0, {w.maze_cell - 2 * w.maze_wall_thickness:.3f}] m "
+                 f"(a cell of {w.maze_cell:.3f} m less two wall thicknesses)"),
                 (1 <= lo <= hi, f"maze_path_cells={w.maze_path_cells}; need 1 <= min <= max"),
                 (len(w.obstacles) <= w.maze_cells**2 - 2,
                  f"{len(w.obstacles)} obstacles need as many free maze cells; the maze has {w.maze_cells**2 - 2}"),

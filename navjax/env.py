@@ -8,8 +8,11 @@ num_envs)` gives N worlds in one batched, auto-resetting env (see `navjax.wrappe
 Observation (all in [-1, 1] or [0, 1]):
     [lidar ranges / range_max (num_rays), goal distance / scale, heading error / pi,
      previous v / v_max, previous omega / omega_max]
-With `observation_kind="grid40"` the flattened egocentric occupancy grid (cells x cells x 3,
-`navjax.sensors.occupancy`) built from the observed scans takes the ranges' place.
+With `observation_kind="grid40"` the flattened egocentric occupancy grid (cells x cells x 3, or 4
+with episode memory; `navjax.sensors.occupancy`) built from the observed scans takes the ranges'
+place. With `observation_tail="paper000"` the entries after them are paper 000's: goal distance /
+scale, sin and cos of the heading error, and the last two commands (v / v_max, omega / omega_max,
+the newest first).
 """
 
 from __future__ import annotations
@@ -67,6 +70,8 @@ class NavState:
     route: jax.Array  # (cells^2,) next maze cell toward the goal from each cell; (0,) without a maze
     waypoint: jax.Array  # (2,) the point the observation steers to: the goal, or a maze waypoint
     scan_points: jax.Array  # (scans, R, 3) world-frame lidar returns of the occupancy grid, newest first; (0, R, 3) without it
+    memory: jax.Array  # (2, M, M) uint8 episode map of the grid's `memory="episode"` (return counts, visited); (0, 0, 0) without it
+    earlier_command: jax.Array  # (2,) the command before `command`
 
 
 # fold_in constant of the key a world's perturbation is drawn from (the other streams stay unchanged)
@@ -86,10 +91,12 @@ def goal_geometry(centre: jax.Array, heading: jax.Array, goal: jax.Array) -> tup
 
 
 def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_error: jax.Array, command: jax.Array,
-                       config: EnvConfig, distance_scale: float, grid: jax.Array | None = None) -> jax.Array:
+                       config: EnvConfig, distance_scale: float, grid: jax.Array | None = None,
+                       earlier_command: jax.Array | None = None) -> jax.Array:
     """The observation layout of the module docstring, from the scan (m) and the goal geometry;
     `navjax.deploy` builds real-robot observations with it too. With `observation_kind="grid40"`
-    `grid` is the occupancy grid (cells, cells, 3) that leads the vector instead of the ranges."""
+    `grid` is the occupancy grid (cells, cells, channels) that leads the vector instead of the
+    ranges; `observation_tail="paper000"` needs `earlier_command`, the command before `command`."""
     if config.observation_kind == "grid40":
         if grid is None:
             raise ValueError("observation_kind='grid40' builds its observation from the occupancy grid "
@@ -97,11 +104,16 @@ def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_erro
         leading = grid.reshape(-1)
     else:
         leading = ranges / config.lidar.range_max
-    return jnp.concatenate([
-        leading,
-        jnp.stack([jnp.minimum(goal_distance / distance_scale, 1.0), heading_error / jnp.pi,
-                   command[0] / config.robot.v_max, command[1] / config.robot.omega_max]),
-    ])
+    distance = jnp.minimum(goal_distance / distance_scale, 1.0)
+    scale = jnp.array([config.robot.v_max, config.robot.omega_max])
+    if config.observation_tail == "paper000":
+        if earlier_command is None:
+            raise ValueError("observation_tail='paper000' holds the last two commands; earlier_command was not given")
+        tail = [jnp.stack([distance, jnp.sin(heading_error), jnp.cos(heading_error)]), command / scale,
+                earlier_command / scale]
+    else:
+        tail = [jnp.stack([distance, heading_error / jnp.pi]), command / scale]
+    return jnp.concatenate([leading] + tail)
 
 
 class NavEnv(Env):
@@ -169,10 +181,14 @@ class NavEnv(Env):
             route=layout.route, waypoint=layout.goal,
             scan_points=occupancy.empty_points(self.config.occupancy, self.config.lidar.num_rays,
                                                self.config.observation_kind == "grid40"),
+            memory=occupancy.empty_map(self.config.occupancy, self.config.world.half_extent,
+                                       self.config.observation_kind == "grid40"),
+            earlier_command=jnp.zeros(2),
         )
         nav = nav.replace(waypoint=self.target(nav))
         sense = self._sense(nav, noise_key, fresh=True)
-        nav = nav.replace(min_clearance=sense["clearance"], scan_history=sense["history"], scan_points=sense["points"])
+        nav = nav.replace(min_clearance=sense["clearance"], scan_history=sense["history"], scan_points=sense["points"],
+                          memory=sense["memory"])
         zero = jnp.zeros(())
         info = {"truncation": zero, "outcome": jnp.zeros((), jnp.int32)}
         return State(pipeline_state=nav, obs=sense["obs"], reward=zero, done=zero, metrics={}, info=info)
@@ -200,7 +216,7 @@ class NavEnv(Env):
             goal, goal_velocity = motion.drift_goal(goal, goal_velocity, dt, obstacles, cfg.world)
         previous_waypoint = nav.waypoint
         nav = nav.replace(robot=robot, obstacles=obstacles, key=key, steps=nav.steps + 1, command=command,
-                          executed=executed, goal=goal, goal_velocity=goal_velocity)
+                          earlier_command=nav.command, executed=executed, goal=goal, goal_velocity=goal_velocity)
         nav = nav.replace(waypoint=self.target(nav))
         sense = self._sense(nav, noise_key)
         # Progress is scored toward the goal, or with waypoints toward the waypoint the robot was
@@ -232,6 +248,7 @@ class NavEnv(Env):
             path_length=nav.path_length + jnp.linalg.norm(self.footprint(nav) - before),
             min_clearance=jnp.minimum(nav.min_clearance, sense["clearance"]),
             episode_return=nav.episode_return + reward, scan_history=sense["history"], scan_points=sense["points"],
+            memory=sense["memory"],
         )
         done = outcome != Outcome.RUNNING
         info = {**state.info, "truncation": (outcome == Outcome.TIMEOUT).astype(jnp.float32), "outcome": outcome}
@@ -283,13 +300,20 @@ class NavEnv(Env):
             if fresh:
                 history = jnp.broadcast_to(observed, history.shape)
             history, observed = randomization.delay(history, observed, nav.perturbation.latency)
-        points, grid = nav.scan_points, None
-        if cfg.observation_kind == "grid40":  # the grid of the observed scan and the ones before it
+        points, memory, grid = nav.scan_points, nav.memory, None
+        if cfg.observation_kind == "grid40" and cfg.occupancy.memory == "episode":  # everything seen this episode
+            origin, rot = self.dynamics.lidar_frame(nav.robot)
+            memory, grid = occupancy.observe_memory(memory, origin, rot, self.beams, observed, cfg.lidar.range_max,
+                                                    centre, geometry(cfg.robot).radius, cfg.occupancy,
+                                                    cfg.world.half_extent)
+        elif cfg.observation_kind == "grid40":  # the grid of the observed scan and the ones before it
             origin, rot = self.dynamics.lidar_frame(nav.robot)
             points, grid = occupancy.observe(points, origin, rot, self.beams, observed, cfg.lidar.range_max,
                                              cfg.occupancy)
-        obs = observation_vector(observed, steer_distance, heading_error, nav.command, cfg, self.distance_scale, grid)
-        return {"obs": obs, "ranges": ranges, "history": history, "points": points, "goal_distance": distance,
+        obs = observation_vector(observed, steer_distance, heading_error, nav.command, cfg, self.distance_scale, grid,
+                                 nav.earlier_command)
+        return {"obs": obs, "ranges": ranges, "history": history, "points": points, "memory": memory,
+                "goal_distance": distance,
                 "heading_error": heading_error,
                 "wall_clearance": wall, "obstacle_clearance": obstacle, "clearance": jnp.minimum(wall, obstacle)}
 

@@ -13,7 +13,7 @@ import os
 import typing
 from pathlib import Path
 
-from navjax.config import ROBOT_OVERRIDES, EnvConfig, LidarConfig, ObstacleConfig, WorldConfig, field_value
+from navjax.config import OccupancyConfig, ROBOT_OVERRIDES, EnvConfig, LidarConfig, ObstacleConfig, WorldConfig, field_value
 from navjax.robot.model import check_fits
 
 
@@ -59,6 +59,24 @@ SCENARIOS["maze"] = EnvConfig(world=MAZE, time_limit=200.0, goal_distance_scale=
 # Paper 000's Env3: the maze with three round obstacles moving back and forth along corridors.
 SCENARIOS["maze_dynamic"] = dataclasses.replace(SCENARIOS["maze"], world=dataclasses.replace(
     MAZE, obstacles=(_round(0.2, 0.1), _round(0.2, 0.15), _round(0.2, 0.2))))
+# Paper 000's Env2 on the paper's terms: one fixed 20 x 20 m maze (the walls carved once, from
+# PAPER000_MAZE_SEED), whose 2.5 m cells are rooms joined by 0.6 m doors (`maze_door`: the paper's
+# minimum passage), random start and goal 2-10 cells apart along the maze, and paper 000's state
+# (the 40 x 40 occupancy grid of the last 10 scans, the goal as distance / arena diagonal, sin
+# and cos of its bearing, the last two commands) and reward (`ddpg_000`). No route is given. The
+# paper's layout is shown in a figure only: the cells, doors and loops are navjax's choice.
+PAPER000_MAZE_SEED = 0
+PAPER000_MAZE = dataclasses.replace(MAZE, maze_door=0.6, layout_seed=PAPER000_MAZE_SEED)
+SCENARIOS["maze000"] = EnvConfig(world=PAPER000_MAZE, time_limit=200.0, observation_kind="grid40",
+                                 observation_tail="paper000", reward="ddpg_000")
+# ... its Env3: the same maze with three round obstacles moving on straight lines (bouncing off walls).
+SCENARIOS["maze000_dynamic"] = dataclasses.replace(SCENARIOS["maze000"], world=dataclasses.replace(
+    PAPER000_MAZE, obstacles=SCENARIOS["maze_dynamic"].world.obstacles))
+# ... and navjax's generalisation: a new narrow maze drawn per world (held-out mazes in evaluation),
+# read through the episode-memory grid, which keeps every return and the robot's trail.
+SCENARIOS["maze000_random"] = dataclasses.replace(
+    SCENARIOS["maze000"], world=dataclasses.replace(PAPER000_MAZE, layout_seed=-1),
+    occupancy=OccupancyConfig(memory="episode"))
 # Paper 001's crowd: a 6 x 6 m room with four pieces of furniture and twelve pedestrians walking to
 # random goals at 0.10-0.30 m/s under social forces, while the robot's goal drifts at 5 cm/s. The
 # reward keeps a wider berth from people than the default: its proximity penalty starts at 0.5 m

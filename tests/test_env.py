@@ -476,8 +476,9 @@ def test_bad_inputs_raise_one_line_value_errors(build, match):
 
 
 def test_every_scenario_builds():
+    grids = {"maze000": 3 * 1600 + 7, "maze000_dynamic": 3 * 1600 + 7, "maze000_random": 4 * 1600 + 7}
     for name in SCENARIOS:
-        assert env_of(name).observation_size == 44
+        assert env_of(name).observation_size == grids.get(name, 44), name
 
 
 def test_go_to_goal_controller():

@@ -22,7 +22,7 @@ def _native_ranges(env, model, data, layout_obstacles, goal):
     return data.sensordata.copy()
 
 
-@pytest.mark.parametrize("scenario", ["arena", "cylinders"])
+@pytest.mark.parametrize("scenario", ["arena", "cylinders", "maze000"])
 def test_rangefinders_match_mujoco(scenario):
     env = make_env(scenario, num_rays=36)
     cfg = env.config

@@ -206,19 +206,27 @@ def layouts_of(env: Any) -> tuple[ObservationLayout, ActionLayout]:
     obs_size, action_size = int(env.observation_size), int(env.action_size)
     if lidar is None or getattr(config, "observation_size", None) != obs_size:
         return ObservationLayout(obs_size), ActionLayout(action_size)
-    robot, lead = config.robot, obs_size - 4
-    features = (("goal_distance", lead, lead + 1), ("heading_error", lead + 1, lead + 2),
-                ("previous_v", lead + 2, lead + 3), ("previous_omega", lead + 3, lead + 4))
-    scaling = ("goal distance / arena diagonal (clipped to 1), heading error / pi, previous v / v_max, "
-               "previous omega / omega_max")
+    robot, tail = config.robot, getattr(config, "tail_size", 4)
+    lead = obs_size - tail
+    if getattr(config, "observation_tail", "navjax") == "paper000":
+        names = ("goal_distance", "sin_heading_error", "cos_heading_error", "previous_v", "previous_omega",
+                 "earlier_v", "earlier_omega")
+        scaling = ("goal distance / scale (clipped to 1), sin and cos of the heading error, the last two commands "
+                   "(newest first) as v / v_max, omega / omega_max")
+    else:
+        names = ("goal_distance", "heading_error", "previous_v", "previous_omega")
+        scaling = ("goal distance / arena diagonal (clipped to 1), heading error / pi, previous v / v_max, "
+                   "previous omega / omega_max")
+    features = tuple((name, lead + i, lead + i + 1) for i, name in enumerate(names))
     if getattr(config, "observation_kind", "lidar") == "grid40":
-        cells = config.occupancy.cells
+        cells, grid = config.occupancy.cells, config.occupancy
+        channels = "occupancy probability, " + ("visited (0 / 1), " if grid.channels == 4 else "") + \
+            "cell distance / half diagonal, cell angle / pi"
         observation = ObservationLayout(
             size=obs_size, slices=(("occupancy_grid", 0, lead),) + features,
-            scaling=f"occupancy grid {cells} x {cells} x 3 (x ahead, y left, channel; row-major): occupancy "
-                    f"probability, cell distance / half diagonal, cell angle / pi (navjax.sensors.occupancy); "
-                    + scaling,
-            lidar_fov=float(lidar.fov), lidar_range_max=float(lidar.range_max), grid=(0, cells, cells, 3))
+            scaling=f"occupancy grid {cells} x {cells} x {grid.channels} (x ahead, y left, channel; row-major): "
+                    f"{channels} (navjax.sensors.occupancy); " + scaling,
+            lidar_fov=float(lidar.fov), lidar_range_max=float(lidar.range_max), grid=(0, cells, cells, grid.channels))
     else:
         observation = ObservationLayout(
             size=obs_size, slices=(("lidar", 0, lead),) + features, scaling="lidar / range_max, " + scaling,

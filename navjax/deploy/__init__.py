@@ -135,6 +135,7 @@ class Bridge:
         self.footprint_offset = geometry(config.robot).footprint_offset
         self.distance_scale = config.distance_scale
         self.last_command = np.zeros(2, np.float32)
+        self.earlier_command = np.zeros(2, np.float32)
         # one compiled call each, not dozens of eager JAX operations (~10 ms on a busy CPU)
         self._geometry = jax.jit(self._geometry_fn)
         self._observation = jax.jit(self._observation_fn)
@@ -152,15 +153,17 @@ class Bridge:
 
     def reset(self) -> None:
         self.last_command = np.zeros(2, np.float32)
+        self.earlier_command = np.zeros(2, np.float32)
 
     def _geometry_fn(self, pose, goal):
         x, y, yaw = pose[0], pose[1], pose[2]
         centre = jnp.stack([x + self.footprint_offset * jnp.cos(yaw), y + self.footprint_offset * jnp.sin(yaw)])
         return goal_geometry(centre, yaw, goal)
 
-    def _observation_fn(self, readings, pose, goal, command):
+    def _observation_fn(self, readings, pose, goal, command, earlier_command):
         distance, error = self._geometry_fn(pose, goal)
-        return observation_vector(readings, distance, error, command, self.config, self.distance_scale)
+        return observation_vector(readings, distance, error, command, self.config, self.distance_scale,
+                                  earlier_command=earlier_command)
 
     def goal_geometry(self, pose: Sequence[float], goal: Sequence[float]) -> tuple[float, float]:
         """(distance, heading error) from the footprint centre to the goal, as the env measures them."""
@@ -169,7 +172,8 @@ class Bridge:
 
     def observation(self, scan: Scan, pose: Sequence[float], goal: Sequence[float]) -> np.ndarray:
         obs = self._observation(np.asarray(self.resample(scan), np.float32), np.asarray(pose, np.float32),
-                                np.asarray(goal, np.float32), np.asarray(self.last_command, np.float32))
+                                np.asarray(goal, np.float32), np.asarray(self.last_command, np.float32),
+                                np.asarray(self.earlier_command, np.float32))
         return np.asarray(obs, np.float32)
 
     def command(self, action) -> tuple[float, float]:
@@ -180,7 +184,7 @@ class Bridge:
     def step(self, scan: Scan, pose: Sequence[float], goal: Sequence[float]) -> tuple[float, float]:
         """Observation, policy, command; the command is remembered for the next observation."""
         v, omega = self.command(self._act(self.observation(scan, pose, goal)[None])[0])
-        self.last_command = np.array([v, omega], np.float32)
+        self.last_command, self.earlier_command = np.array([v, omega], np.float32), self.last_command
         return v, omega
 
     def reached(self, pose: Sequence[float], goal: Sequence[float]) -> bool:

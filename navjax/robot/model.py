@@ -229,4 +229,6 @@ def check_fits(config: EnvConfig) -> EnvConfig:
     if w.maze_cells and 2 * g.radius + 2 * w.start_clearance >= corridor:
         raise ValueError(f"maze corridors of {corridor:.3f} m do not fit the robot (radius {g.radius:.3f} m, "
                          f"start_clearance {w.start_clearance} m)")
+    if w.maze_cells and w.maze_door and w.maze_door <= 2 * g.radius:
+        raise ValueError(f"maze_door={w.maze_door} m is too narrow for the robot (diameter {2 * g.radius:.3f} m)")
     return config

@@ -31,6 +31,14 @@ trail of that length. The points are placed with the pose the lidar has when the
 observed: a scan delayed by `randomization.latency` is placed at the current pose, as a robot
 that does not know its latency would place it.
 
+Episode memory (`memory="episode"`): instead of the last scans, the env keeps a world-frame map
+of the whole arena in `NavState.memory` ((2, M, M) uint8: the arena at `resolution` and a border):
+channel 0 counts every lidar return of the episode per map cell (capped at `MEMORY_CAP`), channel
+1 marks the cells the robot's footprint disc has covered. The egocentric grid then samples the map
+at each of its cell centres: occupancy from the count (as above), a fourth channel `visited` (0 or
+1) after it, then distance and angle. A policy reading it can tell a corridor it has explored, or
+a dead end it has seen, from one it has not.
+
 All functions are pure JAX on one world with static shapes (the env vmaps them).
 """
 
@@ -38,6 +46,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import jax
 import jax.numpy as jnp
@@ -47,12 +56,44 @@ from flax import struct
 from navjax.config import OccupancyConfig
 
 CHANNELS = ("occupancy", "distance", "angle")
+MEMORY_CHANNELS = ("occupancy", "visited", "distance", "angle")
+MEMORY_CAP = 255
+"""Returns an episode-memory map cell counts at most (uint8)."""
+
+
+def channel_names(config: OccupancyConfig) -> tuple[str, ...]:
+    return MEMORY_CHANNELS if config.memory == "episode" else CHANNELS
+
+
+def max_returns(config: OccupancyConfig, num_rays: int) -> int:
+    """The most lidar returns one grid cell can count: every beam of every kept scan, or the map's cap."""
+    return MEMORY_CAP if config.memory == "episode" else config.scans * num_rays
 
 
 def empty_points(config: OccupancyConfig, num_rays: int, used: bool = True) -> jax.Array:
     """The point history of a fresh episode: (scans, R, 3) zeros (no returns), or (0, R, 3) when
-    the grid is not used."""
-    return jnp.zeros((config.scans if used else 0, num_rays, 3))
+    the grid is not used or keeps an episode map instead."""
+    return jnp.zeros((config.scans if used and config.memory == "scans" else 0, num_rays, 3))
+
+
+MAP_BORDER = 2
+"""Cells the episode map reaches beyond the arena's walls on each side (returns from the walls'
+faces land on the wall line itself)."""
+
+
+def _map_reach(config: OccupancyConfig, half_extent: float) -> float:
+    return half_extent + MAP_BORDER * config.resolution
+
+
+def map_cells(config: OccupancyConfig, half_extent: float) -> int:
+    """Cells per side M of the episode map: the arena [-half_extent, half_extent]^2 and a border."""
+    return int(math.ceil(2 * _map_reach(config, half_extent) / config.resolution - 1e-9))
+
+
+def empty_map(config: OccupancyConfig, half_extent: float, used: bool = True) -> jax.Array:
+    """The episode map of a fresh episode, (2, M, M) uint8 zeros, or (0, 0, 0) without it."""
+    m = map_cells(config, half_extent) if used and config.memory == "episode" else 0
+    return jnp.zeros((2 if m else 0, m, m), jnp.uint8)
 
 
 def hit_points(origin: jax.Array, rot: jax.Array, beams: np.ndarray, ranges: jax.Array,
@@ -95,6 +136,13 @@ def levels(hit_probability: float, returns: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=None)
+def polar_centres(config: OccupancyConfig) -> np.ndarray:
+    """(cells, cells, 2) x, y of each grid cell's centre in the lidar's frame (m)."""
+    centres = (np.arange(config.cells) + 0.5) * config.resolution - config.extent / 2
+    return np.stack(np.meshgrid(centres, centres, indexing="ij"), -1).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=None)
 def polar(config: OccupancyConfig) -> np.ndarray:
     """(cells, cells, 2) fixed channels: each cell centre's distance / (E / sqrt 2) and angle / pi."""
     centres = (np.arange(config.cells) + 0.5) * config.resolution - config.extent / 2
@@ -123,6 +171,72 @@ def observe(points: jax.Array, origin: jax.Array, rot: jax.Array, beams: np.ndar
     return points, grid(points, origin, yaw, config)
 
 
+# -- episode memory ---------------------------------------------------------------------------------
+
+
+def _map_index(xy: jax.Array, m: int, config: OccupancyConfig, half_extent: float) -> tuple[jax.Array, jax.Array]:
+    """Flat map index (...,) of points (..., 2) and whether each lies on the map."""
+    ab = jnp.floor((xy + _map_reach(config, half_extent)) / config.resolution).astype(jnp.int32)
+    inside = jnp.all((ab >= 0) & (ab < m), axis=-1)
+    return ab[..., 0] * m + ab[..., 1], inside
+
+
+@functools.lru_cache(maxsize=None)
+def _footprint_offsets(radius: float, resolution: float) -> np.ndarray:
+    """(K, 2) offsets (m) of the map cells a footprint disc of `radius` touches around its centre's
+    cell: every cell within one cell's reach of the disc, so the marked trail has no holes."""
+    reach = int(math.ceil(radius / resolution))
+    k = np.arange(-reach, reach + 1)
+    grid_ = np.stack(np.meshgrid(k, k, indexing="ij"), -1).reshape(-1, 2)
+    keep = np.hypot(*grid_.T) * resolution <= radius + resolution / 2
+    return (grid_[keep] * resolution).astype(np.float32)
+
+
+def remember(memory: jax.Array, hits: jax.Array, centre: jax.Array, radius: float, config: OccupancyConfig,
+             half_extent: float) -> jax.Array:
+    """The episode map with this scan's returns `hits` ((R, 3), `hit_points`) counted and the cells
+    of the footprint disc at `centre` (2,) marked visited."""
+    m = memory.shape[-1]
+    index, inside = _map_index(hits[:, :2], m, config, half_extent)
+    index = jnp.where(inside & (hits[:, 2] > 0), index, m * m)
+    count = memory[0].reshape(-1).astype(jnp.int32).at[index].add(1, mode="drop")
+    count = jnp.minimum(count, MEMORY_CAP).astype(jnp.uint8)
+    cells, on_map = _map_index(centre + jnp.asarray(_footprint_offsets(radius, config.resolution)), m, config,
+                               half_extent)
+    visited = memory[1].reshape(-1).at[jnp.where(on_map, cells, m * m)].set(1, mode="drop")
+    return jnp.stack([count, visited]).reshape(memory.shape)
+
+
+def recall(memory: jax.Array, origin: jax.Array, yaw: jax.Array, config: OccupancyConfig,
+           half_extent: float) -> jax.Array:
+    """(cells, cells, 4) grid of the episode map seen from a lidar at `origin` (xy) facing `yaw`:
+    each grid cell takes the map cell under its centre (nothing off the map)."""
+    m = memory.shape[-1]
+    centres = jnp.asarray(polar_centres(config))  # (cells, cells, 2) in the lidar's frame
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    world = origin[:2] + jnp.stack([c * centres[..., 0] - s * centres[..., 1],
+                                    s * centres[..., 0] + c * centres[..., 1]], -1)
+    index, inside = _map_index(world, m, config, half_extent)
+    flat = memory.reshape(2, -1)[:, jnp.where(inside, index, 0)]
+    count = jnp.where(inside, flat[0], 0).astype(jnp.int32)
+    visited = jnp.where(inside, flat[1], 0).astype(jnp.float32)
+    occupancy = jnp.asarray(levels(config.hit_probability, MEMORY_CAP))[count]
+    fixed = jnp.asarray(polar(config))
+    if config.polar_channels == "masked":
+        fixed = fixed * occupancy[..., None]
+    return jnp.concatenate([occupancy[..., None], visited[..., None], fixed], axis=-1)
+
+
+def observe_memory(memory: jax.Array, origin: jax.Array, rot: jax.Array, beams: np.ndarray, ranges: jax.Array,
+                   range_max: float, centre: jax.Array, radius: float, config: OccupancyConfig,
+                   half_extent: float) -> tuple[jax.Array, jax.Array]:
+    """`observe` with episode memory: the map with this scan and the footprint at `centre` added,
+    and the grid recalled from it at the lidar's current pose."""
+    memory = remember(memory, hit_points(origin, rot, beams, ranges, range_max), centre, radius, config,
+                      half_extent)
+    return memory, recall(memory, origin, jnp.arctan2(rot[1, 0], rot[0, 0]), config, half_extent)
+
+
 # -- compact replay storage -----------------------------------------------------------------------
 
 
@@ -130,18 +244,18 @@ def observe(points: jax.Array, origin: jax.Array, rot: jax.Array, beams: np.ndar
 class GridCodec:
     """Lossless compact storage of `grid40` observations for replay buffers.
 
-    Of a grid observation's 3 cells^2 + 4 float32 entries only the occupancy channel varies, and
-    it takes one of the few values `levels` lists (1 - (1 - hit_probability)^n: 26 distinct
-    float32 values for hit_probability 0.5, where n >= 25 rounds to 1). `pack` stores each cell's
-    level index (uint8; uint16 if there are more than 256 levels) and the entries outside the grid
-    as float32; `unpack` rebuilds the observation bit for bit: the level's value, and the distance
-    and angle channels from `polar` (times the occupancy for `polar_channels="masked"`), as `grid`
-    computes them. A value that is no level (an observation `grid` did not build) would be
-    rounded up to the next level."""
+    Of a grid observation's channels only the occupancy (and, with episode memory, the visited
+    mark) vary, and the occupancy takes one of the few values `levels` lists (1 - (1 -
+    hit_probability)^n: 26 distinct float32 values for hit_probability 0.5, where n >= 25 rounds to
+    1). `pack` stores each cell's level index (uint8; uint16 if there are more than 256 levels),
+    its visited mark (uint8) and the entries outside the grid as float32; `unpack` rebuilds the
+    observation bit for bit: the level's value, the mark, and the distance and angle channels from
+    `polar` (times the occupancy for `polar_channels="masked"`), as `grid` computes them. A value
+    that is no level (an observation `grid` did not build) would be rounded up to the next level."""
 
     config: OccupancyConfig
     returns: int
-    """Lidar returns the grid counts at most (scans x rays): the length of the level table - 1."""
+    """Lidar returns the grid counts at most (`max_returns`): the length of the level table - 1."""
     start: int
     """Where the grid starts in the observation vector."""
     size: int
@@ -158,19 +272,25 @@ class GridCodec:
         return jnp.uint8 if len(self.values) <= 256 else jnp.uint16
 
     @property
+    def memory(self) -> bool:
+        return self.config.memory == "episode"
+
+    @property
     def stop(self) -> int:
-        return self.start + 3 * self.config.cells ** 2
+        return self.start + self.config.channels * self.config.cells ** 2
 
     def bytes_per_observation(self) -> int:
-        return self.config.cells ** 2 * np.dtype(self.dtype).itemsize + 4 * (self.size - self.stop + self.start)
+        cells = self.config.cells ** 2
+        return cells * np.dtype(self.dtype).itemsize + cells * self.memory + 4 * (self.size - self.stop + self.start)
 
     def pack(self, obs: jax.Array) -> "PackedGrid":
         """(..., size) float observations -> their compact form."""
-        cells = self.config.cells
-        occupancy = obs[..., self.start:self.stop].reshape(obs.shape[:-1] + (cells * cells, 3))[..., 0]
-        level = jnp.searchsorted(jnp.asarray(self.values), occupancy).astype(self.dtype)
+        cells, channels = self.config.cells, self.config.channels
+        image = obs[..., self.start:self.stop].reshape(obs.shape[:-1] + (cells * cells, channels))
+        level = jnp.searchsorted(jnp.asarray(self.values), image[..., 0]).astype(self.dtype)
+        visited = image[..., 1].astype(jnp.uint8) if self.memory else None
         rest = jnp.concatenate([obs[..., :self.start], obs[..., self.stop:]], axis=-1)
-        return PackedGrid(level=level, rest=rest, codec=self)
+        return PackedGrid(level=level, visited=visited, rest=rest, codec=self)
 
     def unpack(self, packed: "PackedGrid") -> jax.Array:
         """The float observations (..., size) `pack` was given."""
@@ -180,17 +300,20 @@ class GridCodec:
         if self.config.polar_channels == "masked":
             fixed = fixed * occupancy[..., None]
         fixed = jnp.broadcast_to(fixed, occupancy.shape + (2,))
-        image = jnp.concatenate([occupancy[..., None], fixed], axis=-1).reshape(occupancy.shape[:-1] + (-1,))
+        varying = [occupancy[..., None]] + ([packed.visited[..., None].astype(occupancy.dtype)] if self.memory else [])
+        image = jnp.concatenate(varying + [fixed], axis=-1).reshape(occupancy.shape[:-1] + (-1,))
         rest = packed.rest
         return jnp.concatenate([rest[..., :self.start], image, rest[..., self.start:]], axis=-1)
 
 
 @struct.dataclass
 class PackedGrid:
-    """`GridCodec.pack`'s output: a pytree of the level indices (..., cells^2) and the other
-    entries (..., size - 3 cells^2); the codec that unpacks it rides along as static data."""
+    """`GridCodec.pack`'s output: a pytree of the level indices (..., cells^2), the visited marks
+    (..., cells^2; None without episode memory) and the other entries (..., size - grid); the
+    codec that unpacks it rides along as static data."""
 
     level: jax.Array
+    visited: jax.Array | None
     rest: jax.Array
     codec: GridCodec = struct.field(pytree_node=False)
 
@@ -208,5 +331,5 @@ def replay_codec(env) -> GridCodec | None:
     size = int(env.observation_size)
     if getattr(config, "observation_size", None) != size:
         return None
-    return GridCodec(config=config.occupancy, returns=config.occupancy.scans * config.lidar.num_rays, start=0,
+    return GridCodec(config=config.occupancy, returns=max_returns(config.occupancy, config.lidar.num_rays), start=0,
                      size=size)

@@ -141,13 +141,14 @@ NO_ROUTE = jnp.zeros((0,), jnp.int32)
 
 
 def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
-    """A maze world (`navjax.world.maze`): start and goal in cells `maze_path_cells` apart along
-    the maze, the configured obstacles at the centres of other cells, movers heading down an open
-    side. `ok` is False when no cell lies at such a path length from the start cell."""
+    """A maze world (`navjax.world.maze`; one fixed maze with `layout_seed`): start and goal in
+    cells `maze_path_cells` apart along the maze, the configured obstacles at the centres of other
+    cells, movers heading down an open side. `ok` is False when no cell lies at such a path length from the start cell."""
     world = config.world
     n, cell, half_wall = world.maze_cells, world.maze_cell, world.maze_wall_thickness / 2
     keys = jax.random.split(key, 8)
-    opened = maze.carve(keys[0], world)
+    maze_key = jax.random.PRNGKey(world.layout_seed) if world.layout_seed >= 0 else keys[0]
+    opened = maze.carve(maze_key, world)
     start_cell = jax.random.randint(keys[1], (), 0, n * n)
     lo, hi = world.maze_path_cells
     from_start = maze.distances(opened, start_cell, n)
@@ -161,7 +162,7 @@ def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]
     start = jittered(keys[3], start_cell, robot_model.geometry(config.robot).radius + world.start_clearance)
     goal = jittered(keys[4], goal_cell, world.goal_clearance)
 
-    wall_pos, wall_yaw = maze.wall_poses(opened, world)
+    wall_pos, wall_yaw = maze.wall_poses(opened, world, maze.door_ends(maze_key, world))
     k = len(world.obstacles)
     taken = jnp.zeros(n * n).at[start_cell].set(2.0).at[goal_cell].set(2.0)
     cells = jnp.argsort(jax.random.uniform(keys[5], (n * n,)) + taken)[:k]

@@ -8,6 +8,11 @@ probability `maze_loops`. Every closed edge is a wall slot: a box one cell long 
 exactly (cells - 1)^2 of the 2 * cells * (cells - 1) internal edges closed, so that is the number
 of wall slots; the slots of walls that loops opened are parked far outside the arena.
 
+Doors (`maze_door` > 0, paper 000's narrow maze): an open edge is not fully open but keeps a wall
+one cell less the door long, leaving a gap of `maze_door` at one end of the edge (`door_ends`,
+drawn with the maze). Where a wall meets that end, the passage is exactly the door wide; any edge
+may be open, so every edge has a door-wall slot, parked while the edge is closed.
+
 Cells are numbered row * cells + column from the south-west corner. Edge e < cells * (cells - 1)
 joins cell (row, col) to its east neighbour (a wall along y); the rest join a cell to its north
 neighbour (a wall along x).
@@ -84,6 +89,13 @@ def carve(key: jax.Array, world: WorldConfig) -> jax.Array:
     return tree | (jax.random.uniform(loop_key, (len(ends),)) < world.maze_loops)
 
 
+def door_ends(key: jax.Array, world: WorldConfig) -> jax.Array:
+    """(E,) +1 or -1: at which end of each internal edge its door lies (+1: the end with the larger
+    coordinate along the edge). Drawn from the maze's key, so one key gives one maze."""
+    return jnp.where(jax.random.bernoulli(jax.random.fold_in(key, 1), 0.5, (2 * world.maze_cells * (world.maze_cells - 1),)),
+                     1.0, -1.0)
+
+
 def distances(opened: jax.Array, source: jax.Array, n: int) -> jax.Array:
     """(n*n,) int32 path length in cells from `source` to every cell through the open edges."""
     cells, edges = neighbours(n)
@@ -132,11 +144,23 @@ def waypoint(position: jax.Array, goal: jax.Array, route: jax.Array, world: Worl
     return jnp.where(ahead == cell, goal, cell_centre(ahead, world))
 
 
-def wall_poses(opened: jax.Array, world: WorldConfig) -> tuple[jax.Array, jax.Array]:
-    """(W, 2) centres and (W,) yaws of the wall slots for a maze whose open edges are `opened`."""
-    centre, yaw = edge_walls(world)
+def _parked(count: int, first: int = 0) -> jax.Array:
+    return jnp.stack([PARKED + 2.0 * (first + jnp.arange(count)), jnp.zeros(count)], -1)
+
+
+def wall_poses(opened: jax.Array, world: WorldConfig, doors: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+    """(W, 2) centres and (W,) yaws of the wall slots (`WorldConfig.slots`: full walls, then door
+    walls) for a maze whose open edges are `opened`; `doors`: `door_ends`, with `maze_door` > 0."""
+    centre, yaw = map(jnp.asarray, edge_walls(world))
     (closed,) = jnp.nonzero(~opened, size=world.num_maze_walls, fill_value=-1)
     used = closed >= 0
-    parked = jnp.stack([PARKED + 2.0 * jnp.arange(world.num_maze_walls), jnp.zeros(world.num_maze_walls)], -1)
-    pos = jnp.where(used[:, None], jnp.asarray(centre)[jnp.maximum(closed, 0)], parked)
-    return pos, jnp.where(used, jnp.asarray(yaw)[jnp.maximum(closed, 0)], 0.0)
+    pos = jnp.where(used[:, None], centre[jnp.maximum(closed, 0)], _parked(world.num_maze_walls))
+    yaws = jnp.where(used, yaw[jnp.maximum(closed, 0)], 0.0)
+    if not world.num_door_walls:
+        return pos, yaws
+    # a door at the +1 end moves the wall toward the -1 end by (door + thickness) / 2: it then
+    # spans from the far corner's overlap to the door's near side
+    along = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)], -1)  # each edge wall's long axis
+    shift = -(world.maze_door + world.maze_wall_thickness) / 2 * doors[:, None] * along
+    door_pos = jnp.where(opened[:, None], centre + shift, _parked(world.num_door_walls, world.num_maze_walls))
+    return jnp.concatenate([pos, door_pos]), jnp.concatenate([yaws, jnp.where(opened, yaw, 0.0)])

@@ -1,0 +1,185 @@
+"""Paper 000 on its own terms: the narrow maze (0.6 m doors, one fixed layout or one per world),
+the paper's goal-and-motion entries, and the episode-memory occupancy grid."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import navjax
+from navjax.env import make_env
+from navjax.planners import optimal_path_length
+from navjax.sensors import occupancy
+from navjax.world import maze
+from navjax.world.layout import clearance, sample_layout, shape_arrays
+
+pytestmark = pytest.mark.usefixtures("fast_compiles")
+
+KEYS = jax.random.split(jax.random.PRNGKey(7), 6)
+
+
+def _layouts(name, keys=KEYS):
+    env = make_env(name)
+    return env, jax.vmap(lambda k: sample_layout(k, env.config))(keys)
+
+
+def _free_length(obstacles, world, a, b, samples=4001):
+    """Metres of the segment a -> b whose points lie outside every obstacle."""
+    t = np.linspace(0.0, 1.0, samples)
+    points = np.asarray(a)[None] + t[:, None] * (np.asarray(b) - np.asarray(a))[None]
+    _, gap = clearance(jnp.asarray(points, jnp.float32), obstacles, world)
+    return float(np.mean(np.asarray(gap) > 1e-6) * np.linalg.norm(np.subtract(b, a)))
+
+
+def test_doors_are_the_minimum_passage_and_closed_edges_are_walled():
+    env, layouts = _layouts("maze000", KEYS[:1])
+    world = env.config.world
+    obstacles = jax.tree.map(lambda x: x[0], layouts.obstacles)
+    opened = np.asarray(maze.carve(jax.random.PRNGKey(world.layout_seed), world))
+    centre, yaw = maze.edge_walls(world)
+    half = world.maze_cell / 2 - world.maze_wall_thickness / 2  # the edge between its corner walls' faces
+    gaps = []
+    for c, y, is_open in zip(centre, yaw, opened):
+        along = np.array([math.cos(y), math.sin(y)])
+        gaps.append(_free_length(obstacles, world, c - half * along, c + half * along))
+    gaps = np.array(gaps)
+    assert np.all(gaps[~opened] == 0.0)
+    # every open edge has a door at least 0.6 m wide; where a wall meets the door's far side it is 0.6 m
+    assert gaps[opened].min() == pytest.approx(world.maze_door, abs=0.01)
+    assert np.all(gaps[opened] >= world.maze_door - 0.01)
+    assert world.maze_door == 0.6 and world.maze_cell == 2.5 and world.half_extent == 10.0
+
+
+def test_paper_maze_is_one_layout_and_the_random_variant_draws_one_per_world():
+    _, fixed = _layouts("maze000")
+    walls = slice(0, make_env("maze000").config.world.num_maze_walls + make_env("maze000").config.world.num_door_walls)
+    pos = np.asarray(fixed.obstacles.pos)[:, walls]
+    assert np.all(pos == pos[:1])
+    assert len({tuple(np.round(s, 3)) for s in np.asarray(fixed.start)}) == len(KEYS)  # starts still vary
+    _, drawn = _layouts("maze000_random")
+    pos = np.asarray(drawn.obstacles.pos)[:, walls]
+    assert len({p.tobytes() for p in pos}) == len(KEYS)
+    # the dynamic variant keeps the paper maze and adds its three movers
+    env, moving = _layouts("maze000_dynamic")
+    assert np.all(np.asarray(moving.obstacles.pos)[:, walls] == np.asarray(fixed.obstacles.pos)[:1, walls])
+    assert np.count_nonzero(np.linalg.norm(np.asarray(moving.obstacles.vel[0]), axis=-1)) == 3
+
+
+@pytest.mark.parametrize("name", ["maze000", "maze000_random"])
+def test_every_start_reaches_its_goal_through_the_doors(name):
+    env, layouts = _layouts(name, KEYS[:4])
+    world = env.config.world
+    is_box, size = shape_arrays(world)
+    kind = np.where(is_box, 0, 1)  # navjax.planners.grid.BOX, CAPSULE
+    for i in range(4):
+        length = optimal_path_length(world.half_extent, kind, np.asarray(layouts.obstacles.pos[i]),
+                                     np.asarray(layouts.obstacles.yaw[i]), size, np.asarray(layouts.start[i, :2]),
+                                     np.asarray(layouts.goal[i]), resolution=0.05)
+        straight = float(np.linalg.norm(layouts.goal[i] - layouts.start[i, :2]))
+        assert straight <= length < 200.0
+
+
+def test_paper000_tail_holds_the_goal_bearing_and_the_last_two_commands():
+    env = make_env("maze000", observation_kind="lidar")
+    assert env.observation_size == env.config.lidar.num_rays + 7
+    step = jax.jit(env.step)
+    state = jax.jit(env.reset)(KEYS[0])
+    first, second = jnp.array([1.0, -0.5]), jnp.array([0.0, 1.0])
+    state = step(step(state, first), second)
+    tail = np.asarray(state.obs[-7:])
+    robot = env.config.robot
+    v1, w1 = (1.0 * (robot.v_max - robot.v_min) / 2 + (robot.v_max + robot.v_min) / 2), -0.5 * robot.omega_max
+    v2, w2 = (robot.v_max + robot.v_min) / 2, robot.omega_max
+    np.testing.assert_allclose(tail[3:], [v2 / robot.v_max, w2 / robot.omega_max, v1 / robot.v_max,
+                                          w1 / robot.omega_max], atol=1e-6)
+    nav = state.pipeline_state
+    x, y, yaw = env.dynamics.pose(nav.robot)
+    centre = env.footprint(nav)
+    bearing = math.atan2(float(nav.goal[1] - centre[1]), float(nav.goal[0] - centre[0])) - float(yaw)
+    np.testing.assert_allclose(tail[1:3], [math.sin(bearing), math.cos(bearing)], atol=1e-5)
+    np.testing.assert_allclose(tail[0], float(nav.goal_distance) / env.config.distance_scale, atol=1e-6)
+
+
+def _placed(env, state, xy, yaw):
+    nav = state.pipeline_state
+    origin, _ = env.dynamics.lidar_frame(env.dynamics.init(jnp.zeros(3)))
+    c, s = math.cos(yaw), math.sin(yaw)
+    axle = jnp.array([xy[0] - (c * origin[0] - s * origin[1]), xy[1] - (s * origin[0] + c * origin[1]), yaw])
+    nav = nav.replace(robot=env.dynamics.init(axle.astype(jnp.float32)), goal=jnp.array([-1.7, 1.7]),
+                      memory=jnp.zeros_like(nav.memory), scan_points=jnp.zeros_like(nav.scan_points))
+    return state.replace(pipeline_state=nav)
+
+
+def _turned(env, state, yaw):
+    """`state` with the robot turned in place to `yaw`, its memory kept."""
+    nav = state.pipeline_state
+    x, y, _ = env.dynamics.pose(nav.robot)
+    return state.replace(pipeline_state=nav.replace(robot=env.dynamics.init(jnp.stack([x, y, yaw]))))
+
+
+@pytest.mark.parametrize("memory", ["scans", "episode"])
+def test_episode_memory_keeps_a_wall_after_turning_away_and_marks_the_trail(memory):
+    scans = 2
+    env = navjax.NavEnv(navjax.configure("empty", observation_kind="grid40", num_rays=8, fov=math.pi / 3,
+                                         scans=scans, memory=memory))
+    cells, channels = env.config.occupancy.cells, env.config.occupancy.channels
+    step, reset = jax.jit(env.step), jax.jit(env.reset)
+    idle = jnp.array([-1.0, 0.0])
+    # facing the east wall (x = 2) from 1.9375 m: its returns land in row 35
+    state = step(_placed(env, reset(KEYS[1]), (0.0625, 0.0625), 0.0), idle)
+    grid = np.asarray(state.obs[:channels * cells * cells]).reshape(cells, cells, channels)
+    seen = {(int(i), int(j)) for i, j in zip(*np.nonzero(grid[..., 0]))}
+    assert seen and {i for i, _ in seen} == {35}
+    state = _turned(env, state, math.pi)
+    for _ in range(scans + 3):  # turned away, longer than the scan window
+        state = step(state, idle)
+    grid = np.asarray(state.obs[:channels * cells * cells]).reshape(cells, cells, channels)
+    behind = {(39 - i, 39 - j) for i, j in seen}
+    kept = {(int(i), int(j)) for i, j in zip(*np.nonzero(grid[..., 0]))}
+    if memory == "scans":
+        assert not behind & kept and channels == 3
+        return
+    assert behind <= kept and channels == 4
+    # visited: the cells under the footprint only (a disc of the robot's radius, 0.125 m cells)
+    visited = grid[..., 1]
+    assert visited[19:21, 19:21].all() and visited.sum() <= 16 and not visited[:10].any()
+    # drive 1 m ahead (west): the trail stays behind the robot, in rows below the middle
+    for _ in range(25):
+        state = step(state, jnp.array([1.0, 0.0]))
+    grid = np.asarray(state.obs[:channels * cells * cells]).reshape(cells, cells, channels)
+    trail_rows = np.nonzero(grid[..., 1].any(axis=1))[0]
+    assert trail_rows.min() <= 12 and trail_rows.max() >= 19 and grid[..., 1].sum() >= 24
+
+
+def test_episode_memory_grid_round_trips_through_the_replay_codec():
+    env = make_env("maze000_random")
+    codec = occupancy.replay_codec(env)
+    state = jax.jit(env.reset)(KEYS[2])
+    step = jax.jit(env.step)
+    obs = []
+    for i in range(6):
+        state = step(state, jnp.array([1.0, 0.3 * (-1) ** i]))
+        obs.append(state.obs)
+    obs = jnp.stack(obs)
+    assert np.asarray(obs[:, 1:6400:4]).max() == 1.0  # the visited channel is set somewhere
+    packed = codec.pack(obs)
+    assert packed.level.dtype == jnp.uint8 and packed.visited.shape == (6, 1600)
+    np.testing.assert_array_equal(np.asarray(codec.unpack(packed)), np.asarray(obs))
+    assert codec.bytes_per_observation() == 1600 + 1600 + 4 * 7
+
+
+def test_narrow_maze_options_are_validated():
+    with pytest.raises(ValueError, match="maze_door=2.4"):
+        navjax.configure("maze000", maze_door=2.4)
+    with pytest.raises(ValueError, match="too narrow for the robot"):
+        navjax.configure("maze000", maze_door=0.15)
+    with pytest.raises(ValueError, match="waypoints=True steers through cell centres"):
+        navjax.configure("maze000", waypoints=True)
+    with pytest.raises(ValueError, match="memory='all'; allowed"):
+        navjax.configure("maze000", memory="all")
+    with pytest.raises(ValueError, match="observation_tail='paper'"):
+        navjax.configure("maze000", observation_tail="paper")
