@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> dict:
                                       replan_iterations=args.replan_iterations, **rrt)
         methods.append(("rrt_replanned", "RRT* (re-planned) (*)", replanner, env))
     methods.append(("go_to_goal", "go-to-goal", scripted_policy(go_to_goal, env.config), env))
-    if world.maze_cells:
+    if world.maze_cells and not world.maze_door:  # the waypoint route runs through cell centres, not doors
         route_env = NavEnv(dataclasses.replace(env.config, waypoints=True))
         methods.append(("go_to_waypoint", "go-to-waypoint (maze route)", scripted_policy(go_to_goal, route_env.config),
                         route_env))
