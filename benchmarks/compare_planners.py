@@ -20,6 +20,14 @@ moving obstacles "RRT* (re-planned)" (`navjax.evaluate.baselines.ReplanningRRTSt
 Env3 baseline) plans again every --replan-every control steps (default 1 s of sim time) from the
 robot's current position, around the moving obstacles' current poses.
 
+"A* (seen map, re-planned)" (`navjax.evaluate.baselines.SeenMapAStar`, method `astar_seen`) knows
+only the arena's outer walls: it marks its lidar's returns on a grid of the arena (inflated like
+A*'s), treats every unseen cell as free, and re-plans A* from the robot's position whenever a newly
+seen cell lies on the rest of its path: the classical counterpart of a learner with memory. It
+reads the ranges from the observation, so it plays the same worlds through a copy of the env with
+`observation_kind="lidar"` (same worlds, reward and limits). It runs by default in static worlds
+(in worlds with moving obstacles only when named in --methods: a mover's returns stay on its map).
+
 In mazes "go-to-waypoint (maze route)" is go-to-goal on the same worlds with `waypoints=True`: it
 steers to the next cell centre on the maze's shortest route (`navjax.world.maze.waypoint`), i.e.
 it is given a global route on the static map; its ACR is the waypoint reward's (progress toward
@@ -36,7 +44,7 @@ import time
 from pathlib import Path
 
 
-METHODS = ("policy", "astar", "rrt_star", "rrt_replanned", "go_to_goal", "go_to_waypoint")
+METHODS = ("policy", "astar", "astar_seen", "rrt_star", "rrt_replanned", "go_to_goal", "go_to_waypoint")
 
 
 def _fmt(x: float, spec: str) -> str:
@@ -64,6 +72,9 @@ def table(rows: list[dict], scenario: str, episodes: int, moving: bool | None = 
     if any(n.startswith("RRT* (re-planned)") for n in names):
         lines.append("RRT* (re-planned): re-plans from the robot's pose around the moving obstacles' current poses "
                      "every few control steps (see the JSON's replan_every).")
+    if any(n.startswith("A* (seen map") for n in names):
+        lines.append("A* (seen map, re-planned): A* on the lidar returns seen so far (unseen cells free, outer walls "
+                     "known), re-planned when a newly seen cell blocks its path; ATS includes the re-plans.")
     if any(n.startswith("go-to-waypoint") for n in names):
         lines.append("go-to-waypoint: go-to-goal steering to the next cell of the maze's shortest route (a global "
                      "route on the static map); its ACR is the waypoint reward's.")
@@ -110,7 +121,7 @@ def main(argv: list[str] | None = None) -> dict:
     from navjax.env import NavEnv, make_env
     from navjax.evaluate import env_for_run, evaluate
     from navjax.spec import RunSpec
-    from navjax.evaluate.baselines import PlannerController, ReplanningRRTStar
+    from navjax.evaluate.baselines import PlannerController, ReplanningRRTStar, SeenMapAStar
 
     wanted = set(METHODS if args.methods is None else args.methods.split(","))
     if wanted - set(METHODS):
@@ -138,8 +149,13 @@ def main(argv: list[str] | None = None) -> dict:
         methods.append(("policy", f"{policy.algorithm.upper()} (policy)", policy.bundle, env))
     methods += [
         ("astar", "A* (*)", PlannerController(env.config, "astar", seed=args.seed), env),
-        ("rrt_star", "RRT* (*)", PlannerController(env.config, "rrt_star", **rrt), env),
     ]
+    if not moving or (args.methods is not None and "astar_seen" in wanted):
+        seen_env = env if env.config.observation_kind == "lidar" else NavEnv(
+            dataclasses.replace(env.config, observation_kind="lidar"))
+        methods.append(("astar_seen", "A* (seen map, re-planned)", SeenMapAStar(seen_env.config, seed=args.seed),
+                        seen_env))
+    methods.append(("rrt_star", "RRT* (*)", PlannerController(env.config, "rrt_star", **rrt), env))
     replanner = None
     if moving:
         replanner = ReplanningRRTStar(env.config, replan_every=args.replan_every, mover_margin=args.mover_margin,
@@ -156,7 +172,7 @@ def main(argv: list[str] | None = None) -> dict:
         tick = time.perf_counter()
         result = evaluate(method_env, controller, args.episodes, args.seed, record=args.plot is not None, name=name)
         row = {"name": name, **result.summary, "seconds": round(time.perf_counter() - tick, 1)}
-        for extra in ("plans", "repairs", "replan_failures"):
+        for extra in ("plans", "repairs", "replans", "replan_failures", "stuck", "astar_seconds"):
             if extra in result.episodes.info:
                 row[extra] = result.episodes.info[extra]
         rows.append(row)

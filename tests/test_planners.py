@@ -515,3 +515,48 @@ def test_astar_in_a_maze_is_at_least_the_route_bound_and_reaches_the_goal():
         assert plan.success and plan.length >= bound - 1e-6
         assert result.episodes.path_length[i] >= bound - 0.05
         assert plan.length <= 1.6 * bound + 2 * env.config.world.maze_cell  # not a wild detour either
+
+
+# ------------------------------------------------------ A* on the seen map ----------
+
+def test_seen_map_astar_plans_a_straight_line_in_an_empty_arena_and_arrives():
+    from navjax.env import make_env
+    from navjax.evaluate import evaluate
+    from navjax.evaluate.baselines import SeenMapAStar
+
+    env = make_env("empty")  # lidar observation; the only returns are the outer walls, known from the start
+    planner = SeenMapAStar(env.config)
+    result = evaluate(env, planner, 2, seed=0, spl=False, timing=False, record=False)
+    assert (np.asarray(result.episodes.outcome) == 1).all()  # Outcome.SUCCESS
+    assert planner.info["plans"] == 2 and planner.info["replans"] == 0
+    for plan, start, goal in zip(planner.plans, result.episodes.start, result.episodes.goal):
+        assert plan.success and np.allclose(plan.path, [start, goal])  # the first plan, a straight line
+    assert result.summary["ats_ms"] > 0
+
+
+def test_seen_map_astar_marks_only_true_surfaces_and_replans_in_the_narrow_maze():
+    from navjax.env import make_env
+    from navjax.evaluate import evaluate
+    from navjax.evaluate.baselines import SeenMapAStar, planner_defaults
+
+    env = make_env("maze000", observation_kind="lidar")
+    planner = SeenMapAStar(env.config)
+    assert planner.resolution == planner_defaults(env.config)["resolution"] == pytest.approx(0.1)
+    result = evaluate(env, planner, 2, seed=0, spl=False, timing=False, record=False)
+    assert planner.info["replans"] >= 1 and planner.info["plans"] + planner.info["replan_failures"] == 2 + planner.info["replans"]
+    assert (np.asarray(result.episodes.outcome) == 1).any()  # Outcome.SUCCESS in at least one
+    for i, world in enumerate(planner.worlds):
+        iy, ix = np.nonzero(planner.marked[i])
+        centres = planner.origin + (np.stack([ix, iy], axis=-1) + 0.5) * planner.resolution
+        gap = clearance(centres, world.half_extent, world.kind, world.pos, world.yaw, world.size)
+        assert gap.max() <= planner.inflation[0] + planner.resolution  # every mark lies at a true surface
+        assert len(ix) > planner._empty(planner.inflation[0]).sum() + 100  # maze walls seen, not just the band
+
+
+def test_seen_map_astar_refuses_a_grid_observation():
+    from navjax.env import make_env
+    from navjax.evaluate.baselines import SeenMapAStar
+
+    with pytest.raises(ValueError, match="observation_kind='grid40'") as error:
+        SeenMapAStar(make_env("maze000").config)
+    assert "\n" not in str(error.value)

@@ -16,6 +16,14 @@ so they are an upper reference for a policy that sees only its lidar. Moving obs
 current position on a map holding the static obstacles plus every moving obstacle at its current
 pose, inflated by `mover_margin`, and follows the new path.
 
+`SeenMapAStar` ("A* (seen map, re-planned)") is the honest counterpart of a learner with memory in
+static worlds such as paper 000's narrow maze (`maze000`): it is given only the arena's outer
+walls. Each control step it marks its lidar's returns (from the observation, so the env needs
+`observation_kind="lidar"`) on a grid of the arena at the A* resolution, inflated by the same rule
+as the true-map A*, treats every unseen cell as free, and re-plans A* from the robot's position
+whenever a cell seen since the current plan lies on the rest of that path. Its re-planning time is
+spent inside `act`, so the reported ATS (controller ms per robot-step) includes it.
+
 Sizes scale with the world (`planner_defaults`): in the 4 x 4 m arenas a 5 cm A* grid and 1500
 RRT* iterations of 0.3 m steps; in the 20 x 20 m mazes a 10 cm grid (at most 200 cells a side)
 and 3000 iterations of 0.5 m steps. Unused obstacle slots parked outside the arena (a maze's
@@ -31,9 +39,11 @@ import numpy as np
 
 from navjax.config import EnvConfig
 from navjax.evaluate.episodes import World
-from navjax.planners import (ClearanceField, PathFollower, PlanResult, astar, default_resolution, occupancy_grid,
-                             rrt_star, visible)
+from navjax.planners import (ClearanceField, OccupancyGrid, PathFollower, PlanResult, astar, default_resolution,
+                             occupancy_grid, rrt_star, visible)
+from navjax.planners.astar import segment_cells
 from navjax.robot.actions import from_velocity
+from navjax.robot.model import geometry
 
 PLANNERS = ("astar", "rrt_star")
 BASE_RESOLUTION = 0.05
@@ -255,4 +265,157 @@ class ReplanningRRTStar(PlannerController):
             self.steps[i] += 1
         self.info.update(plans=int(self.plan_counts.sum()), repairs=int(self.repairs.sum()),
                          replan_failures=int(self.replan_failures.sum()))
+        return super().act(xy, yaw, obs, active)
+
+
+class SeenMapAStar(PlannerController):
+    """A* re-planned on the map the robot's lidar has seen so far, unseen cells free (host-side).
+
+    The honest counterpart of a learner with memory: it knows the arena's outer walls and nothing
+    else at the start. Per world it keeps a boolean grid of the arena at the true-map A*'s
+    `resolution` (`planner_defaults`), twice: inflated like the true-map A* for the robot radius +
+    `margin` (`_grid_inflation`), and for the bare radius. Each control step every beam of the
+    observation that returned (range < range_max; beam angles `config.lidar.angles()` relative to
+    the heading, from the footprint centre, which is the lidar's axis) marks the cells whose
+    centre lies within the inflation of its hit point, vectorised over all worlds and beams.
+
+    It plans with A* (smooth=True) at reset, on the walls alone (a straight line), and again from
+    the robot's position whenever a cell that became occupied since the current plan lies on the
+    rest of that path (the robot's own cell excluded, so that driving close by a wall does not
+    re-plan every step); otherwise it keeps following with `PathFollower`. A re-plan that finds no
+    path on the wide map retries on the bare one; if that finds none either the robot stands still
+    (a timeout). Needs `observation_kind="lidar"` (the ranges lead the observation).
+
+    `plan_counts`, `replans` (re-plans after the start, found or not) and `replan_failures` count
+    per world, `stuck` marks worlds left without a path, `astar_seconds` sums every A* search;
+    `info` holds their totals. `marked` holds the occupied cells (wide map) of every world.
+    """
+
+    def __init__(self, config: EnvConfig, **options):
+        if config.observation_kind != "lidar":
+            raise ValueError(f"SeenMapAStar reads the lidar ranges from the observation; observation_kind="
+                             f"{config.observation_kind!r} has none (use observation_kind='lidar')")
+        super().__init__(config, "astar", **options)
+        self.name = "A* (seen map, re-planned)"
+        angles = np.asarray(config.lidar.angles(), np.float64)
+        self.beams = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (R, 2) in the robot frame
+        half = config.world.half_extent
+        self.n = int(np.ceil(2.0 * half / self.resolution - 1e-9))
+        self.origin = np.array([-half, -half], np.float64)
+
+    def _empty(self, inflate: float) -> np.ndarray:
+        """(n, n) bool: the cells within `inflate` of the arena's outer walls (known from the start)."""
+        empty = occupancy_grid(self.config.world.half_extent, np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0),
+                               np.zeros((0, 2)), self.resolution, inflate=inflate)
+        return empty.occupied
+
+    def _grid(self, i: int, bare: bool) -> OccupancyGrid:
+        return OccupancyGrid(self.occupied[int(bare)][i], self.resolution, self.origin)
+
+    def reset(self, worlds: list[World]) -> None:
+        tick = time.perf_counter()
+        self.worlds = worlds
+        n_worlds = len(worlds)
+        radius = worlds[0].robot_radius if worlds else geometry(self.config.robot).radius
+        self.inflation = (self._grid_inflation(radius + self.margin), self._grid_inflation(radius))
+        reach = int(np.ceil(self.inflation[0] / self.resolution)) + 1
+        oy, ox = np.mgrid[-reach:reach + 1, -reach:reach + 1]
+        self.stencil = np.stack([ox.ravel(), oy.ravel()], axis=-1)  # (S, 2) cell offsets around a hit's cell
+        self.occupied = [np.broadcast_to(self._empty(inflate), (n_worlds, self.n, self.n)).copy()
+                         for inflate in self.inflation]  # wide, bare
+        self.fresh = np.zeros((n_worlds, self.n, self.n), bool)  # occupied since the current plan, on its map
+        self.bare = np.zeros(n_worlds, bool)  # the current plan was made on the bare-radius map
+        self.stuck = np.zeros(n_worlds, bool)
+        self.plan_counts = np.zeros(n_worlds, np.int64)
+        self.replans = np.zeros(n_worlds, np.int64)
+        self.replan_failures = np.zeros(n_worlds, np.int64)
+        self.astar_seconds = 0.0
+        self.plans, self.followers = [], []
+        for i, world in enumerate(worlds):
+            plan = self._plan_from(i, world.start)
+            self.plans.append(plan)
+            self.followers.append(self._follower(plan))
+        self.info = {"planner": "astar_seen", "plan_failures": int(self.stuck.sum()),
+                     "plan_ms_per_episode": 1e3 * (time.perf_counter() - tick) / max(n_worlds, 1)}
+        self._report()
+
+    def _plan_from(self, i: int, start: np.ndarray) -> PlanResult:
+        """A* from `start` to the goal on world i's seen map: wide berth first, then the bare radius;
+        a failure leaves the world standing still."""
+        tick = time.perf_counter()
+        result = PlanResult.failure()
+        for bare in (False, True):
+            result = astar(self._grid(i, bare), start, self.worlds[i].goal, smooth=True)
+            if result.success:
+                result.info["clearance"] = self.worlds[i].robot_radius + (0.0 if bare else self.margin)
+                self.bare[i] = bare
+                self.fresh[i] = False
+                self.plan_counts[i] += 1
+                break
+        else:
+            self.stuck[i] = True
+        self.astar_seconds += time.perf_counter() - tick
+        return result
+
+    def _report(self) -> None:
+        self.info.update(plans=int(self.plan_counts.sum()), replans=int(self.replans.sum()),
+                         replan_failures=int(self.replan_failures.sum()), stuck=int(self.stuck.sum()),
+                         astar_seconds=round(self.astar_seconds, 4))
+
+    @property
+    def marked(self) -> np.ndarray:
+        """(N, n, n) bool: the wide map of every world (outer-wall band included)."""
+        return self.occupied[0]
+
+    def observe(self, xy: np.ndarray, yaw: np.ndarray, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """Mark the returns of this step's scans; (N,) bool: worlds whose current plan's map gained
+        cells."""
+        lidar = self.config.lidar
+        scaled = np.asarray(obs, np.float64)[:, :lidar.num_rays]
+        hit = (scaled < 1.0 - 1e-6) & active[:, None]  # (N, R): the beam returned before range_max
+        w, b = np.nonzero(hit)
+        gained = np.zeros(len(xy), bool)
+        if not len(w):
+            return gained
+        c, s = np.cos(yaw[w]), np.sin(yaw[w])
+        bx, by = self.beams[b, 0], self.beams[b, 1]
+        r = scaled[w, b] * lidar.range_max
+        points = np.asarray(xy, np.float64)[w] + r[:, None] * np.stack([c * bx - s * by, s * bx + c * by], -1)
+        cells = np.floor((points - self.origin) / self.resolution).astype(np.int64)[:, None] + self.stencil  # (H, S, 2)
+        centres = self.origin + (cells + 0.5) * self.resolution
+        dist = np.linalg.norm(centres - points[:, None], axis=-1)
+        inside = ((cells >= 0) & (cells < self.n)).all(axis=-1)
+        world = np.broadcast_to(w[:, None], dist.shape)
+        for k, inflate in enumerate(self.inflation):
+            sel = inside & (dist <= inflate)
+            wk, ix, iy = world[sel], cells[..., 0][sel], cells[..., 1][sel]
+            new = ~self.occupied[k][wk, iy, ix]
+            wk, ix, iy = wk[new], ix[new], iy[new]
+            self.occupied[k][wk, iy, ix] = True
+            mine = self.bare[wk] == bool(k)  # cells of the map the world's current plan was made on
+            self.fresh[wk[mine], iy[mine], ix[mine]] = True
+            gained[wk[mine]] = True
+        return gained
+
+    def _blocked(self, i: int, here: np.ndarray) -> bool:
+        """Whether the rest of world i's path, from `here`, crosses a cell occupied since it was planned."""
+        ahead = np.vstack([here, self.followers[i].remaining()[1:]])
+        grid = self._grid(i, self.bare[i])
+        cells = np.concatenate([segment_cells(grid, p, q) for p, q in zip(ahead[:-1], ahead[1:])])
+        cells = cells[grid.in_bounds(cells) & (cells != grid.world_to_cell(here)).any(axis=-1)]
+        return bool(self.fresh[i, cells[:, 1], cells[:, 0]].any())
+
+    def act(self, xy: np.ndarray, yaw: np.ndarray, obs: np.ndarray, active: np.ndarray, **world) -> np.ndarray:
+        xy, yaw, active = np.asarray(xy, np.float64), np.asarray(yaw, np.float64), np.asarray(active, bool)
+        gained = self.observe(xy, yaw, obs, active)
+        for i in np.flatnonzero(gained & ~self.stuck):
+            follower = self.followers[i]
+            if follower is None or follower.done or not self._blocked(i, xy[i]):
+                continue
+            self.replans[i] += 1
+            plan = self._plan_from(i, xy[i].copy())
+            if not plan.success:
+                self.replan_failures[i] += 1
+            self.plans[i], self.followers[i] = plan, self._follower(plan)
+        self._report()
         return super().act(xy, yaw, obs, active)
