@@ -111,8 +111,9 @@ def _planner(id, paper, group, method, planner, scenario, paper_value="-", quick
     return Row(id, paper, group, method, "planner", paper_value, planner=planner, scenario=scenario, quick=quick)
 
 
-ENV000 = (("env1", "Env1 (`cylinders`)", "cylinders", {}), ("env2", "Env2 (`maze`, waypoints)", "maze", MAZE_STATE),
-          ("env3", "Env3 (`maze_dynamic`, waypoints)", "maze_dynamic", MAZE_STATE))
+ENV000 = (("env1", "Env1 (`cylinders`)", "cylinders", {}),
+          ("env2", "Env2, navjax's wide maze fed a route (`maze`: 2.4 m corridors, waypoints)", "maze", MAZE_STATE),
+          ("env3", "Env3, navjax's wide maze fed a route (`maze_dynamic`, waypoints)", "maze_dynamic", MAZE_STATE))
 PAPER000 = {  # paper 000's comparison table: success rate (%)
     ("env1", "ddpg"): "98.0", ("env1", "dqn"): "90.0", ("env1", "astar"): "100.0",
     ("env2", "ddpg"): "94.0", ("env2", "dqn"): "70.0", ("env2", "rrt_star"): "88.0",
@@ -120,6 +121,21 @@ PAPER000 = {  # paper 000's comparison table: success rate (%)
 }
 LEARNERS000 = (("ddpg", "DDPG (paper 000's settings)", PAPER000_DDPG), ("td3", "TD3", {}), ("sac", "SAC", {}),
                ("ppo", "PPO", {}), ("dqn", "DQN (five drlnav actions)", {}))
+PAPER000_METRICS = {  # paper 000's section 5.3 table: SR %, APL m, ATS ms, ACR, MOD m (None: N/A)
+    ("env1", "ddpg"): (98.0, 12.5, 5.2, 892.3, 0.41), ("env1", "astar"): (100.0, 14.1, 1.1, None, 0.52),
+    ("env1", "dqn"): (90.0, 13.8, 4.8, 805.7, 0.32),
+    ("env2", "ddpg"): (94.0, 29.8, 5.5, 778.5, 0.28), ("env2", "rrt_star"): (88.0, 36.7, 18.3, None, 0.25),
+    ("env2", "dqn"): (70.0, 34.2, 4.9, 621.4, 0.19),
+    ("env3", "ddpg"): (85.0, 26.3, 5.7, 745.1, 0.25), ("env3", "dqn"): (62.0, 28.9, 5.0, 540.8, 0.18),
+    ("env3", "rrt_replanned"): (45.0, 33.1, 25.7, None, 0.15),
+}
+PAPER000_SETTING = (("env2", "Env2, paper's setting (`maze000`: one maze, 0.6 m doors, grid state, paper reward)",
+                     "maze000"),
+                    ("env3", "Env3, paper's setting (`maze000_dynamic`: `maze000` and three movers)", "maze000_dynamic"))
+PLANNERS000_PAPER = {"env2": (("astar", "A* (true map)"), ("rrt_star", "RRT* (true map)"),
+                                ("astar_seen", "A* (seen map, re-planned)")),
+                     "env3": (("astar", "A* (true map, planned once)"), ("rrt_replanned", "RRT* (re-planned)"),
+                              ("astar_seen", "A* (seen map, re-planned)"))}
 PLANNERS000 = {"env1": (("astar", "A* (true map)"), ("rrt_star", "RRT* (true map)")),
                "env2": (("astar", "A* (true map)"), ("rrt_star", "RRT* (true map)")),
                "env3": (("astar", "A* (true map, planned once)"), ("rrt_replanned", "RRT* (re-planned)"))}
@@ -162,6 +178,16 @@ def rows() -> list[Row]:
         for planner, name in PLANNERS000[key]:
             out.append(_planner(f"000-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env1" and planner == "astar"))
+    for key, group, scenario in PAPER000_SETTING:  # the paper's own state, reward, maze and budget (navjax.presets)
+        suffix = "-dynamic" if key == "env3" else ""
+        for algorithm in ("ddpg", "td3", "sac", "ppo", "dqn"):
+            out.append(_train(f"000-paper-{key}-{algorithm}", "000", group,
+                              f"{algorithm.upper()} (paper's setting: `--preset paper000-{algorithm}{suffix}`)", algorithm,
+                              scenario, PAPER000.get((key, algorithm), "-"),
+                              {"--preset": f"paper000-{algorithm}{suffix}"}))
+        for planner, name in PLANNERS000_PAPER[key]:
+            out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
+                                PAPER000.get((key, planner), "-")))
     for algorithm in ("dqn", "ddpg", "td3"):
         out.append(_train(f"001-crowd-{algorithm}", "001", "`crowd`", algorithm.upper(), algorithm, "crowd",
                           PAPER001[algorithm][1], kind="targets", quick=algorithm == "td3"))
@@ -441,6 +467,36 @@ def learner_table(selected: list[tuple[Row, dict]], seeds: int, quick: bool, run
     return lines
 
 
+def paper000_metrics_table(selected: list[tuple[Row, dict]]) -> list[str]:
+    """Paper 000's five metrics per row, means over seeds, beside the paper's values."""
+    def per_seed(record):
+        return record["per_seed"] if "per_seed" in record else record["eval"]["per_seed"]
+
+    def mean(values):
+        values = [v for v in values if v is not None and math.isfinite(v)]
+        return sum(values) / len(values) if values else float("nan")
+
+    def fmt(value, spec):
+        return "N/A" if value is None else ("-" if not math.isfinite(value) else format(value, spec))
+
+    lines = ["Paper 000's metrics (section 5.2), means over the seeds: SR success rate, APL path length of the "
+             "successes, ATS milliseconds per action (a learner: its jitted policy on one observation; a planner: "
+             "planning and following per step, host Python), ACR mean episode return under `ddpg_000`, MOD the "
+             "closest approach to an obstacle or wall per episode (footprint to surface), averaged:", "",
+             "| setting | method | SR % ours / paper | APL m ours / paper | ATS ms ours / paper | ACR ours / paper | "
+             "MOD m ours / paper |", "|---|---|---|---|---|---|---|"]
+    for row, record in selected:
+        seeds = per_seed(record)
+        key = (row.id.split("-")[2], row.algorithm or row.planner)
+        paper = PAPER000_METRICS.get(key, (float("nan"),) * 5)
+        ours = (100 * mean([s["success_rate"] for s in seeds]), mean([s.get("path_length_success") for s in seeds]),
+                mean([s.get("ats_ms") for s in seeds]), mean([s.get("mean_return") for s in seeds]),
+                mean([s.get("mean_min_obstacle_distance", s.get("mean_min_clearance")) for s in seeds]))
+        cells = [f"{fmt(o, spec)} / {fmt(p, spec)}" for o, p, spec in zip(ours, paper, (".1f", ".1f", ".2f", ".1f", ".2f"))]
+        lines.append(f"| {row.group.split(' (')[0]} | {row.method} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def targets_table(selected: list[tuple[Row, dict]]) -> list[str]:
     """Paper 001's Table 3 (successes per target) for navjax-setting rows, then their overall success."""
     names = [row.algorithm for row, _ in selected]
@@ -621,6 +677,27 @@ def write_paper(paper: str, done: list[tuple[Row, dict]], missing: list[Row], ar
             lines += ["", "## The paper's setting (reward A, Table 1's hyperparameters, one room, pedestrians that "
                       "walk into the robot)", ""]
             lines += paper001_setting_tables(paper_rows, args.seeds, runs)
+    elif paper == "000" and any(row.id.startswith("000-paper-") for row, _ in done):
+        paper_rows = [(row, record) for row, record in done if row.id.startswith("000-paper-")]
+        lines += ["## The paper's setting (one narrow maze, the occupancy-grid state, the paper's reward, no route)", "",
+                  "The comparison with the paper: its state (the 40 x 40 occupancy grid of the last 10 scans, the goal "
+                  "as distance, sin and cos, the last two commands), its reward `ddpg_000`, its DDPG settings and its "
+                  "500 episodes (500 000 env steps), in one fixed 20 x 20 m maze whose rooms are joined by 0.6 m "
+                  "doors, with random start and goal; no waypoints.", ""]
+        lines += learner_table(paper_rows, args.seeds, args.quick, runs) + [""]
+        lines += paper000_metrics_table(paper_rows)
+        from navjax.presets import PRESETS
+
+        lines += ["", f"Where the paper is silent, navjax chose: {PRESETS['paper000-ddpg'].chosen}.", ""]
+        rest = [(row, record) for row, record in done if not row.id.startswith("000-paper-")]
+        if rest:
+            lines += ["## navjax's settings (Env1; Env2 and Env3 as a local planner fed a global route in wide "
+                      "corridors)", "",
+                      "These rows are easier than the paper's Env2 and Env3: `maze` has 2.4 m corridors and its "
+                      "learners steer to the next cell of a breadth-first route through the true maze "
+                      "(`waypoints`), with navjax's lidar state and reward. They measure a learned local planner "
+                      "under a global one, not the paper's task.", ""]
+            lines += learner_table(rest, args.seeds, args.quick, runs)
     elif done:
         lines += learner_table(done, args.seeds, args.quick, runs)
     if missing:

@@ -18,7 +18,7 @@ import time
 from navjax.controllers import go_to_goal, rollout_success
 
 SCENARIOS = ("empty", "cylinders", "arena", "dynamic", "maze", "maze+waypoints", "maze_dynamic",
-             "maze_dynamic+waypoints", "crowd", "paper001_room")
+             "maze_dynamic+waypoints", "crowd", "paper001_room", "maze000", "maze000_dynamic", "maze000_random")
 ARENA_MAX_SUCCESS = 0.6
 
 

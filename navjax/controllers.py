@@ -30,13 +30,17 @@ STOP = math.pi / 2
 
 
 def go_to_goal(obs: jax.Array, config: EnvConfig) -> jax.Array:
-    """Turn toward the goal, full speed when roughly aligned; reads only the heading error obs[-3].
+    """Turn toward the goal, full speed when roughly aligned; reads only the heading error (obs[-3]
+    / pi, or atan2 of the sin and cos entries obs[-6], obs[-5] with `observation_tail="paper000"`).
 
     omega aims to cancel the heading error within one control period (clipped to omega_max);
     speed falls linearly from v_max at |error| <= ALIGNED to v_min at |error| >= STOP.
     Works on one observation (D,) or a batch (..., D).
     """
-    error = obs[..., -3] * jnp.pi
+    if config.observation_tail == "paper000":
+        error = jnp.arctan2(obs[..., -6], obs[..., -5])
+    else:
+        error = obs[..., -3] * jnp.pi
     turn = jnp.clip(error / (config.control_dt * config.robot.omega_max), -1.0, 1.0)
     speed = jnp.clip((STOP - jnp.abs(error)) / (STOP - ALIGNED), 0.0, 1.0)  # fraction of the v range
     return jnp.stack([2.0 * speed - 1.0, turn], axis=-1)

@@ -18,6 +18,14 @@ goal distance and angle, previous v and omega), the 50 s timeout and 0.22 m/s, 2
 actions (backward enabled) and epsilon from 1 to 0.05; in one fixed room (`paper001_room`) whose
 pedestrians walk into the robot.
 
+Paper 000 (DDPG against A*, RRT* and DQN in a narrow maze): the paper's state (the 40 x 40 occupancy
+grid of the last scans, the goal as distance, sin and cos of its bearing, the last two commands),
+its reward `ddpg_000`, its DDPG (two fully connected layers of 256 and 128 on the flattened state,
+batch 64, a 10^5 replay, learning rates 1e-4 / 1e-3, tau 0.005, Ornstein-Uhlenbeck noise theta 0.15
+sigma 0.2) and its budget (500 episodes of at most 1000 steps: 500 000 env steps), in one fixed maze
+with 0.6 m doors (`maze000`, Env2) or the same maze with three movers (`maze000_dynamic`, Env3).
+TD3, SAC, PPO and DQN get the same state, reward, networks, batch, replay and budget.
+
 Paper 004 (DDPG with the progress reward): its speed limits (0.7 m/s, 1.5 rad/s) and learning rate
 1e-4, among static (`cylinders`) or moving (`dynamic`) obstacles.
 """
@@ -78,6 +86,33 @@ _001_CHOSEN = ("the room (6 x 6 m, `crowd`'s four pieces of furniture placed onc
                "all of them for 512 000 env steps (2000 updates at batch 1024; the paper trained for 8000 episodes); the kinematic robot")
 
 
+_000_NET = [256, 128]
+_000_SHARED = {"gamma": 0.99, "batch_size": 64, "buffer_capacity": 100_000, "actor_lr": 1e-4, "critic_lr": 1e-3,
+               "tau": 0.005, "actor_hidden": _000_NET, "critic_hidden": _000_NET, "n_step": 1, "normalize_obs": False,
+               "lr_final_fraction": 1.0,
+               # the paper's budget: 500 episodes x at most 1000 steps = 500 000 env steps (50 worlds x 10 000)
+               "num_envs": 50, "updates_per_step": 1, "warmup_steps": 10_000, "chunk_iterations": 100,
+               "total_steps": 500_000}
+_000_LEARNER = {"ddpg": _000_SHARED, "td3": _000_SHARED, "sac": _000_SHARED,
+                "dqn": {key: value for key, value in _000_SHARED.items() if key not in ("actor_lr", "actor_hidden")},
+                "ppo": {"gamma": 0.99, "policy_hidden": _000_NET, "value_hidden": _000_NET, "normalize_obs": False,
+                        "num_envs": 50, "total_steps": 500_000}}
+_000_CHOSEN = ("the maze (8 x 8 rooms of 2.5 m joined by 0.6 m doors, one fixed layout from PAPER000_MAZE_SEED, 20 % "
+               "extra openings), start and goal drawn per episode 2-10 rooms apart; the grid's accumulation (the "
+               "returns of the last 10 scans, hit probability 0.5) and the goal distance's scale (the arena "
+               "diagonal); 50 worlds stepped together with one update per step of all of them (10 000 updates at "
+               "batch 64; the paper does not say how often it updated), 10 000 random warm-up steps; 1-step "
+               "returns; no observation normalisation; TD3, SAC, PPO and DQN at the paper's networks, batch and "
+               "replay with navjax's defaults otherwise (DQN: turtlebot3_drlnav's five actions); the kinematic robot")
+
+
+def _paper000(algorithm: str, world: str) -> Preset:
+    return Preset(algorithm, "000", {
+        "env": {"scenario": world},
+        "learner": _000_LEARNER[algorithm],
+        "run": {"finetune_dynamics": "", "eval_dynamics": ["kinematic"]}}, _000_CHOSEN)
+
+
 def _paper001(algorithm: str) -> Preset:
     overrides = {"reward": "drlnav_a_001"}
     if algorithm == "dqn":
@@ -105,6 +140,8 @@ def _paper004(world: str) -> Preset:
 
 
 PRESETS: dict[str, Preset] = {
+    **{f"paper000-{a}{suffix}": _paper000(a, world) for a in ("ddpg", "td3", "sac", "ppo", "dqn")
+       for suffix, world in (("", "maze000"), ("-dynamic", "maze000_dynamic"))},
     **{f"paper001-{a}": _paper001(a) for a in ("td3", "ddpg", "dqn")},
     **{f"paper003-{a}-{r}-{w}": _paper003(a, r, w) for a in ("sac", "ddpg") for r in ("r1", "r2") for w in ("env1", "env2")},
     "paper004-ddpg-static": _paper004("cylinders"),

@@ -147,11 +147,14 @@ def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]
     world = config.world
     n, cell, half_wall = world.maze_cells, world.maze_cell, world.maze_wall_thickness / 2
     keys = jax.random.split(key, 8)
-    maze_key = jax.random.PRNGKey(world.layout_seed) if world.layout_seed >= 0 else keys[0]
-    opened = maze.carve(maze_key, world)
     start_cell = jax.random.randint(keys[1], (), 0, n * n)
     lo, hi = world.maze_path_cells
-    from_start = maze.distances(opened, start_cell, n)
+    if world.layout_seed >= 0:  # one maze for every world: carved and searched once, on the host
+        opened, doors, table, routes = map(jnp.asarray, maze.fixed_maze(world))
+        from_start = table[start_cell]
+    else:
+        opened, doors = maze.carve(keys[0], world), maze.door_ends(keys[0], world)
+        from_start = maze.distances(opened, start_cell, n)
     reachable = (from_start >= lo) & (from_start <= hi)
     goal_cell = jax.random.choice(keys[2], n * n, p=reachable / jnp.maximum(reachable.sum(), 1))
 
@@ -162,7 +165,7 @@ def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]
     start = jittered(keys[3], start_cell, robot_model.geometry(config.robot).radius + world.start_clearance)
     goal = jittered(keys[4], goal_cell, world.goal_clearance)
 
-    wall_pos, wall_yaw = maze.wall_poses(opened, world, maze.door_ends(maze_key, world))
+    wall_pos, wall_yaw = maze.wall_poses(opened, world, doors)
     k = len(world.obstacles)
     taken = jnp.zeros(n * n).at[start_cell].set(2.0).at[goal_cell].set(2.0)
     cells = jnp.argsort(jax.random.uniform(keys[5], (n * n,)) + taken)[:k]
@@ -177,7 +180,10 @@ def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]
     obstacles = Obstacles(pos=jnp.concatenate([wall_pos, pos]), yaw=jnp.concatenate([wall_yaw, yaw]),
                           vel=jnp.concatenate([jnp.zeros_like(wall_pos), vel]),
                           target=jnp.concatenate([wall_pos, pos]))
-    route = maze.next_cells(opened, maze.distances(opened, goal_cell, n), n)
+    if world.layout_seed >= 0:
+        route = routes[goal_cell]
+    else:
+        route = maze.next_cells(opened, maze.distances(opened, goal_cell, n), n)
     heading = jax.random.uniform(jax.random.fold_in(key, 9), (), minval=-math.pi, maxval=math.pi)
     return Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=route), reachable.any()
 

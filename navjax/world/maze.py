@@ -25,6 +25,7 @@ point the `waypoints` observation steers to.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -117,6 +118,21 @@ def next_cells(opened: jax.Array, to_goal: jax.Array, n: int) -> jax.Array:
     through = jnp.where(passable, to_goal[cells], n * n + 1)
     best = cells[jnp.arange(n * n), jnp.argmin(through, axis=-1)]
     return jnp.where(to_goal == 0, jnp.arange(n * n), best)
+
+
+@functools.lru_cache(maxsize=None)
+def fixed_maze(world: WorldConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The one maze of `world.layout_seed`, computed once on the host: its open edges (E,), door
+    ends (E,), path lengths between all cells (n*n, n*n) and next cells toward every goal
+    (goal, cell). A fixed maze's reset then looks these up instead of carving and searching."""
+    n = world.maze_cells
+    with jax.ensure_compile_time_eval():
+        key = jax.random.PRNGKey(world.layout_seed)
+        opened = carve(key, world)
+        doors = door_ends(key, world)
+        table = jax.vmap(lambda cell: distances(opened, cell, n))(jnp.arange(n * n))
+        routes = jax.vmap(lambda to_goal: next_cells(opened, to_goal, n))(table)
+        return tuple(np.asarray(x) for x in (opened, doors, table, routes))
 
 
 def cell_of(points: jax.Array, world: WorldConfig) -> jax.Array:
