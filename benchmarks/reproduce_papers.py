@@ -187,7 +187,7 @@ def rows() -> list[Row]:
                               {"--preset": f"paper000-{algorithm}{suffix}"}))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
-                                PAPER000.get((key, planner), "-")))
+                                PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))
     for algorithm in ("dqn", "ddpg", "td3"):
         out.append(_train(f"001-crowd-{algorithm}", "001", "`crowd`", algorithm.upper(), algorithm, "crowd",
                           PAPER001[algorithm][1], kind="targets", quick=algorithm == "td3"))

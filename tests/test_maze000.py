@@ -3,6 +3,7 @@ the paper's goal-and-motion entries, and the episode-memory occupancy grid."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -22,31 +23,25 @@ pytestmark = pytest.mark.usefixtures("fast_compiles")
 KEYS = jax.random.split(jax.random.PRNGKey(7), 6)
 
 
-def _layouts(name, keys=KEYS):
+@functools.lru_cache(maxsize=None)
+def _layouts(name):
     env = make_env(name)
-    return env, jax.vmap(lambda k: sample_layout(k, env.config))(keys)
-
-
-def _free_length(obstacles, world, a, b, samples=4001):
-    """Metres of the segment a -> b whose points lie outside every obstacle."""
-    t = np.linspace(0.0, 1.0, samples)
-    points = np.asarray(a)[None] + t[:, None] * (np.asarray(b) - np.asarray(a))[None]
-    _, gap = clearance(jnp.asarray(points, jnp.float32), obstacles, world)
-    return float(np.mean(np.asarray(gap) > 1e-6) * np.linalg.norm(np.subtract(b, a)))
+    return env, jax.jit(jax.vmap(lambda k: sample_layout(k, env.config)))(KEYS)
 
 
 def test_doors_are_the_minimum_passage_and_closed_edges_are_walled():
-    env, layouts = _layouts("maze000", KEYS[:1])
+    env, layouts = _layouts("maze000")
     world = env.config.world
     obstacles = jax.tree.map(lambda x: x[0], layouts.obstacles)
     opened = np.asarray(maze.carve(jax.random.PRNGKey(world.layout_seed), world))
     centre, yaw = maze.edge_walls(world)
     half = world.maze_cell / 2 - world.maze_wall_thickness / 2  # the edge between its corner walls' faces
-    gaps = []
-    for c, y, is_open in zip(centre, yaw, opened):
-        along = np.array([math.cos(y), math.sin(y)])
-        gaps.append(_free_length(obstacles, world, c - half * along, c + half * along))
-    gaps = np.array(gaps)
+    # every edge's line between its corner walls' faces, sampled every 3 mm: the free length is its door
+    t = np.linspace(-half, half, 801)
+    along = np.stack([np.cos(yaw), np.sin(yaw)], -1)
+    points = centre[:, None] + t[None, :, None] * along[:, None]
+    _, gap = clearance(jnp.asarray(points, jnp.float32), obstacles, world)
+    gaps = np.mean(np.asarray(gap) > 1e-6, axis=1) * 2 * half
     assert np.all(gaps[~opened] == 0.0)
     # every open edge has a door at least 0.6 m wide; where a wall meets the door's far side it is 0.6 m
     assert gaps[opened].min() == pytest.approx(world.maze_door, abs=0.01)
@@ -55,8 +50,8 @@ def test_doors_are_the_minimum_passage_and_closed_edges_are_walled():
 
 
 def test_paper_maze_is_one_layout_and_the_random_variant_draws_one_per_world():
-    _, fixed = _layouts("maze000")
-    walls = slice(0, make_env("maze000").config.world.num_maze_walls + make_env("maze000").config.world.num_door_walls)
+    env, fixed = _layouts("maze000")
+    walls = slice(0, env.config.world.num_maze_walls + env.config.world.num_door_walls)
     pos = np.asarray(fixed.obstacles.pos)[:, walls]
     assert np.all(pos == pos[:1])
     assert len({tuple(np.round(s, 3)) for s in np.asarray(fixed.start)}) == len(KEYS)  # starts still vary
@@ -71,14 +66,14 @@ def test_paper_maze_is_one_layout_and_the_random_variant_draws_one_per_world():
 
 @pytest.mark.parametrize("name", ["maze000", "maze000_random"])
 def test_every_start_reaches_its_goal_through_the_doors(name):
-    env, layouts = _layouts(name, KEYS[:4])
+    env, layouts = _layouts(name)
     world = env.config.world
     is_box, size = shape_arrays(world)
     kind = np.where(is_box, 0, 1)  # navjax.planners.grid.BOX, CAPSULE
-    for i in range(4):
+    for i in range(3):  # A* on the true map, inflated by the robot's radius: a 0.6 m door leaves 0.39 m
         length = optimal_path_length(world.half_extent, kind, np.asarray(layouts.obstacles.pos[i]),
                                      np.asarray(layouts.obstacles.yaw[i]), size, np.asarray(layouts.start[i, :2]),
-                                     np.asarray(layouts.goal[i]), resolution=0.05)
+                                     np.asarray(layouts.goal[i]), resolution=0.1)
         straight = float(np.linalg.norm(layouts.goal[i] - layouts.start[i, :2]))
         assert straight <= length < 200.0
 

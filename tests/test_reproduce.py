@@ -70,6 +70,14 @@ def test_tables_put_the_paper_beside_ours(quick):
     paper000 = (results / "paper000.md").read_text()
     astar = next(line for line in paper000.splitlines() if line.startswith("| Env1") and "A*" in line)
     assert [c.strip() for c in astar.strip("|").split("|")][4] == script.PAPER000[("env1", "astar")]  # 100.0
+    # paper 000's own setting heads its table, with the paper's five metrics beside ours
+    setting, navjax_setting = paper000.split("## navjax's settings")
+    assert setting.index("## The paper's setting") < setting.index("A* (seen map, re-planned)")
+    metrics = next(line for line in setting.splitlines() if line.startswith("| Env2") and "seen map" in line
+                   and line.count("/") >= 5)
+    sr = [c.strip() for c in metrics.strip("|").split("|")][2]
+    assert re.fullmatch(r"\d+\.\d / -", sr)  # ours / the paper's (which has no such row)
+    assert "fed a route" in navjax_setting and "| Env1 (`cylinders`) |" in navjax_setting
     paper001 = (results / "paper001.md").read_text()
     target_rows = [line for line in paper001.splitlines() if re.match(r"\| \d+ \| \[", line)]
     assert len(target_rows) == 11  # paper 001's eleven targets
