@@ -129,6 +129,8 @@ PAPER000_METRICS = {  # paper 000's section 5.3 table: SR %, APL m, ATS ms, ACR,
     ("env3", "ddpg"): (85.0, 26.3, 5.7, 745.1, 0.25), ("env3", "dqn"): (62.0, 28.9, 5.0, 540.8, 0.18),
     ("env3", "rrt_replanned"): (45.0, 33.1, 25.7, None, 0.15),
 }
+PAPER000_OWN = ("000-paper-", "000-random-")
+"""Row ids of paper 000's narrow mazes (the paper's setting and navjax's generalisation), tabulated first."""
 PAPER000_SETTING = (("env2", "Env2, paper's setting (`maze000`: one maze, 0.6 m doors, grid state, paper reward)",
                      "maze000"),
                     ("env3", "Env3, paper's setting (`maze000_dynamic`: `maze000` and three movers)", "maze000_dynamic"))
@@ -185,9 +187,23 @@ def rows() -> list[Row]:
                               f"{algorithm.upper()} (paper's setting: `--preset paper000-{algorithm}{suffix}`)", algorithm,
                               scenario, PAPER000.get((key, algorithm), "-"),
                               {"--preset": f"paper000-{algorithm}{suffix}"}))
+        out.append(_train(f"000-paper-{key}-ddpg-navjax-reward", "000", group,
+                          f"DDPG (paper's setting, navjax's reward instead of `ddpg_000`)", "ddpg", scenario, "-",
+                          {"--preset": f"paper000-ddpg{suffix}", "--env": "reward=navjax"}))
+        out.append(_train(f"000-paper-{key}-ddpg-navjax-budget", "000", group,
+                          f"DDPG (paper's setting at navjax's budget: 256 worlds, 4.096 M steps)", "ddpg", scenario,
+                          PAPER000.get((key, "ddpg"), "-"),
+                          {"--preset": f"paper000-ddpg{suffix}", "--num-envs": "256", "--total-steps": "4096000"}))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))
+    # navjax's generalisation: held-out random narrow mazes, no route, the episode-memory grid read by a CNN
+    out.append(_train("000-random-sac-memory", "000", "random narrow mazes, held out (`maze000_random`, episode memory)",
+                      "SAC, CNN encoder (navjax's defaults otherwise)", "sac", "maze000_random", "- (no anchor)",
+                      {"--encoder": "cnn"}))
+    out.append(_planner("000-random-astar_seen", "000",
+                        "random narrow mazes, held out (`maze000_random`, episode memory)", "A* (seen map, re-planned)",
+                        "astar_seen", "maze000_random"))
     for algorithm in ("dqn", "ddpg", "td3"):
         out.append(_train(f"001-crowd-{algorithm}", "001", "`crowd`", algorithm.upper(), algorithm, "crowd",
                           PAPER001[algorithm][1], kind="targets", quick=algorithm == "td3"))
@@ -487,7 +503,7 @@ def paper000_metrics_table(selected: list[tuple[Row, dict]]) -> list[str]:
              "MOD m ours / paper |", "|---|---|---|---|---|---|---|"]
     for row, record in selected:
         seeds = per_seed(record)
-        key = (row.id.split("-")[2], row.algorithm or row.planner)
+        key = (row.id.split("-")[2] if row.id.startswith("000-paper-") else "random", row.algorithm or row.planner)
         paper = PAPER000_METRICS.get(key, (float("nan"),) * 5)
         ours = (100 * mean([s["success_rate"] for s in seeds]), mean([s.get("path_length_success") for s in seeds]),
                 mean([s.get("ats_ms") for s in seeds]), mean([s.get("mean_return") for s in seeds]),
@@ -677,8 +693,8 @@ def write_paper(paper: str, done: list[tuple[Row, dict]], missing: list[Row], ar
             lines += ["", "## The paper's setting (reward A, Table 1's hyperparameters, one room, pedestrians that "
                       "walk into the robot)", ""]
             lines += paper001_setting_tables(paper_rows, args.seeds, runs)
-    elif paper == "000" and any(row.id.startswith("000-paper-") for row, _ in done):
-        paper_rows = [(row, record) for row, record in done if row.id.startswith("000-paper-")]
+    elif paper == "000" and any(row.id.startswith(PAPER000_OWN) for row, _ in done):
+        paper_rows = [(row, record) for row, record in done if row.id.startswith(PAPER000_OWN)]
         lines += ["## The paper's setting (one narrow maze, the occupancy-grid state, the paper's reward, no route)", "",
                   "The comparison with the paper: its state (the 40 x 40 occupancy grid of the last 10 scans, the goal "
                   "as distance, sin and cos, the last two commands), its reward `ddpg_000`, its DDPG settings and its "
@@ -689,7 +705,7 @@ def write_paper(paper: str, done: list[tuple[Row, dict]], missing: list[Row], ar
         from navjax.presets import PRESETS
 
         lines += ["", f"Where the paper is silent, navjax chose: {PRESETS['paper000-ddpg'].chosen}.", ""]
-        rest = [(row, record) for row, record in done if not row.id.startswith("000-paper-")]
+        rest = [(row, record) for row, record in done if not row.id.startswith(PAPER000_OWN)]
         if rest:
             lines += ["## navjax's settings (Env1; Env2 and Env3 as a local planner fed a global route in wide "
                       "corridors)", "",

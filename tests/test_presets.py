@@ -53,13 +53,33 @@ def test_paper004_has_its_speed_limits_and_learning_rate(world):
     assert (spec.env_config.world.num_obstacles > 0) and any(o.speed > 0 for o in spec.env_config.world.obstacles) == (world == "dynamic")
 
 
+@pytest.mark.parametrize("suffix", ["", "-dynamic"])
+def test_paper000_holds_the_papers_ddpg_state_reward_and_budget(suffix):
+    spec = spec_of("ddpg", "--preset", f"paper000-ddpg{suffix}")
+    learner, env = spec.learner, spec.env_config
+    assert learner.actor_hidden == learner.critic_hidden == (256, 128)
+    assert (learner.batch_size, learner.buffer_capacity, learner.actor_lr, learner.critic_lr, learner.tau,
+            learner.gamma) == (64, 100_000, 1e-4, 1e-3, 0.005, 0.99)
+    assert (learner.exploration, learner.ou_theta, learner.ou_sigma) == ("ou", 0.15, 0.2)
+    assert learner.total_steps == 500 * 1000  # 500 episodes of at most 1000 steps
+    assert env.max_steps == 1000 and env.reward == "ddpg_000" and not env.waypoints
+    assert env.observation_kind == "grid40" and env.observation_tail == "paper000"
+    assert env.observation_size == 40 * 40 * 3 + 3 + 2 * 2  # grid, goal (d, sin, cos), two commands
+    assert env.world.maze_door == 0.6 and env.world.layout_seed >= 0 and 2 * env.world.half_extent == 20.0
+    assert any(o.speed > 0 for o in env.world.obstacles) == (suffix == "-dynamic")
+    # the other learners get the same state, reward, world, networks, batch and budget
+    td3 = spec_of("td3", "--preset", f"paper000-td3{suffix}")
+    assert td3.env_config == env and td3.learner.actor_hidden == (256, 128) and td3.learner.batch_size == 64
+    assert spec_of("ppo", "--preset", f"paper000-ppo{suffix}").learner.total_steps == 500_000
+
+
 def test_flags_beside_a_preset_win():
     spec = spec_of("sac", "--preset", "paper003-sac-r2-env1", "--batch-size", "64", "--seeds", "3")
     assert spec.learner.batch_size == 64 and spec.run.seeds == 3 and spec.learner.tau == 0.001
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--preset", "paper999"], "--preset 'paper999' is not a preset; allowed: paper001-td3"),
+    (["--preset", "paper999"], "--preset 'paper999' is not a preset; allowed: paper000-ddpg"),
     (["--preset", "paper004-ddpg-static"], "--preset paper004-ddpg-static is a ddpg setting; run it with train/ddpg.py"),
     (["--preset", "paper003-sac-r1-env1", "--config", "x.json"], "--config and --preset both"),
 ])

@@ -77,7 +77,7 @@ def test_tables_put_the_paper_beside_ours(quick):
                    and line.count("/") >= 5)
     sr = [c.strip() for c in metrics.strip("|").split("|")][2]
     assert re.fullmatch(r"\d+\.\d / -", sr)  # ours / the paper's (which has no such row)
-    assert "fed a route" in navjax_setting and "| Env1 (`cylinders`) |" in navjax_setting
+    assert "a local planner fed a global route" in navjax_setting and "| Env1 (`cylinders`) |" in navjax_setting
     paper001 = (results / "paper001.md").read_text()
     target_rows = [line for line in paper001.splitlines() if re.match(r"\| \d+ \| \[", line)]
     assert len(target_rows) == 11  # paper 001's eleven targets
