@@ -143,7 +143,8 @@ NO_ROUTE = jnp.zeros((0,), jnp.int32)
 def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
     """A maze world (`navjax.world.maze`; one fixed maze with `layout_seed`): start and goal in
     cells `maze_path_cells` apart along the maze, the configured obstacles at the centres of other
-    cells, movers heading down an open side. `ok` is False when no cell lies at such a path length from the start cell."""
+    cells, movers heading down an open side. `ok` is False when no cell lies at such a path length
+    from the start cell."""
     world = config.world
     n, cell, half_wall = world.maze_cells, world.maze_cell, world.maze_wall_thickness / 2
     keys = jax.random.split(key, 8)

@@ -93,8 +93,8 @@ def carve(key: jax.Array, world: WorldConfig) -> jax.Array:
 def door_ends(key: jax.Array, world: WorldConfig) -> jax.Array:
     """(E,) +1 or -1: at which end of each internal edge its door lies (+1: the end with the larger
     coordinate along the edge). Drawn from the maze's key, so one key gives one maze."""
-    return jnp.where(jax.random.bernoulli(jax.random.fold_in(key, 1), 0.5, (2 * world.maze_cells * (world.maze_cells - 1),)),
-                     1.0, -1.0)
+    edges = 2 * world.maze_cells * (world.maze_cells - 1)
+    return jnp.where(jax.random.bernoulli(jax.random.fold_in(key, 1), 0.5, (edges,)), 1.0, -1.0)
 
 
 def distances(opened: jax.Array, source: jax.Array, n: int) -> jax.Array:
