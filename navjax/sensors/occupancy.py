@@ -136,17 +136,22 @@ def levels(hit_probability: float, returns: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=None)
+def _centres(config: OccupancyConfig) -> tuple[np.ndarray, np.ndarray]:
+    """float64 x, y (cells, cells) of each grid cell's centre in the lidar's frame (m)."""
+    centres = (np.arange(config.cells) + 0.5) * config.resolution - config.extent / 2
+    return np.meshgrid(centres, centres, indexing="ij")
+
+
+@functools.lru_cache(maxsize=None)
 def polar_centres(config: OccupancyConfig) -> np.ndarray:
     """(cells, cells, 2) x, y of each grid cell's centre in the lidar's frame (m)."""
-    centres = (np.arange(config.cells) + 0.5) * config.resolution - config.extent / 2
-    return np.stack(np.meshgrid(centres, centres, indexing="ij"), -1).astype(np.float32)
+    return np.stack(_centres(config), -1).astype(np.float32)
 
 
 @functools.lru_cache(maxsize=None)
 def polar(config: OccupancyConfig) -> np.ndarray:
     """(cells, cells, 2) fixed channels: each cell centre's distance / (E / sqrt 2) and angle / pi."""
-    centres = (np.arange(config.cells) + 0.5) * config.resolution - config.extent / 2
-    x, y = np.meshgrid(centres, centres, indexing="ij")
+    x, y = _centres(config)
     distance = np.hypot(x, y) / (config.extent / np.sqrt(2))
     return np.stack([distance, np.arctan2(y, x) / np.pi], axis=-1).astype(np.float32)
 
