@@ -52,3 +52,14 @@ SLOWEST_FIRST = ("test_reproduce.py", "test_ros2.py", "test_finetune.py", "test_
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.fspath.basename, len(rank)))  # stable: order within a file kept
+
+
+def pytest_runtest_logfinish(nodeid, location):
+    """With NAVJAX_TEST_TIMELINE=FILE, one line per test, `worker end-time nodeid`, appended to FILE:
+    when each pytest-xdist worker finished what, to see how evenly the two workers share the run."""
+    path = os.environ.get("NAVJAX_TEST_TIMELINE")
+    if path:
+        import time
+
+        with open(path, "a") as f:
+            f.write(f"{os.environ.get('PYTEST_XDIST_WORKER', 'main')} {time.time():.1f} {nodeid}\n")

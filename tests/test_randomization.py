@@ -155,15 +155,17 @@ def test_mjx_wheel_radius_and_mass_match_native_mujoco():
                      latency=jnp.zeros(len(scales), jnp.int32), lag=jnp.zeros(len(scales)),
                      wheel_radius_scale=jnp.asarray(scales[:, 0]), mass_scale=jnp.asarray(scales[:, 1]))
 
-    def run(p):
+    @jax.jit
+    @functools.partial(jax.vmap, in_axes=(0, None))
+    def run(p, wheels):
         def step(data, ctrl):
             data = dyn.step(data, ctrl, p)
             return data, (dyn.pose(data), dyn.velocity(data), data.qpos[2], dyn.tilt(data))
 
         start = dyn.init(jnp.zeros(3), p)
-        return start.qpos[2], jax.lax.scan(step, start, jnp.asarray(wheels, jnp.float32))[1]
+        return start.qpos[2], jax.lax.scan(step, start, wheels)[1]
 
-    spawn, (pose, velocity, height, tilt) = jax.tree.map(np.asarray, jax.jit(jax.vmap(run))(p))
+    spawn, (pose, velocity, height, tilt) = jax.tree.map(np.asarray, run(p, jnp.asarray(wheels, jnp.float32)))
     for case, (scale, mass) in enumerate(ROBOT_CASES):
         override = make_env("empty", dynamics="wheels", wheel_radius=radius * scale).config
         model = build_model(override, lidar=False, scene=False)
@@ -176,12 +178,12 @@ def test_mjx_wheel_radius_and_mass_match_native_mujoco():
         assert tilt[case, :still].max() < 0.01, case
         np.testing.assert_allclose(pose[case, :, :2], native.pose[0, :, :2], atol=1e-3)
         np.testing.assert_allclose(np.angle(np.exp(1j * (pose[case, :, 2] - native.pose[0, :, 2]))), 0, atol=2e-3)
-    # Driven at the nominal radius's wheel speeds, the bigger wheels go 8 % faster.
-    constant = jnp.asarray([4.0, 6.0])
-    p8 = jax.tree.map(lambda x: x[2], p)
-    data = jax.jit(lambda d: jax.lax.fori_loop(0, 10, lambda _, d: dyn.step(d, constant, p8), d))(dyn.init(jnp.zeros(3), p8))
+    # Driven at constant wheel speeds (the same compiled rollout), each robot's speed after 10 steps is
+    # the nominal radius's times its radius scale: the bigger wheels go 8 % faster, the smaller 5 % slower.
+    constant = np.array([4.0, 6.0], np.float32)
+    forward = np.asarray(run(p, jnp.asarray(np.tile(constant, (len(wheels), 1))))[1][1])[:, 9, 0]
     v_nominal = radius * float(constant.mean())
-    assert abs(float(dyn.velocity(data)[0]) / v_nominal - 1.08) < 0.03
+    np.testing.assert_allclose(forward / v_nominal, scales[:, 0], atol=0.03)
 
 
 @pytest.mark.parametrize("field, value", [
