@@ -3,11 +3,14 @@
 import os
 import tempfile
 
-# XLA's CPU compiler with one code-generation thread and LLVM at -O1: the suite is mostly XLA
-# compiling small programs, two pytest workers at once on two cores, and these cut its compile
-# time by about a quarter with no slower runs (measured on the TD3 training tests). Set before jax
+# XLA's CPU compiler with one code-generation thread, LLVM at -O1 and its older (non-MLIR) fusion
+# emitters: the suite is mostly XLA compiling small programs, two pytest workers at once on two
+# cores. The first two cut its compile time by about a quarter with no slower runs (measured on the
+# TD3 training tests); the emitters cut another 15-35 % (a small TD3 chunk's first call 8-11 s ->
+# 6-6.5 s, a `wheels` one 23-28 s -> 15-19 s; SAC's learning test 30 s -> 23 s). Set before jax
 # starts its backend; subprocesses the tests start inherit it.
-_FAST_COMPILE = ("--xla_cpu_parallel_codegen_split_count=1", "--xla_backend_optimization_level=1")
+_FAST_COMPILE = ("--xla_cpu_parallel_codegen_split_count=1", "--xla_backend_optimization_level=1",
+                 "--xla_cpu_use_fusion_emitters=false")
 os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""), *_FAST_COMPILE]).strip()
 
 import jax  # noqa: E402
