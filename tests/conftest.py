@@ -7,8 +7,10 @@ import tempfile
 # emitters: the suite is mostly XLA compiling small programs, two pytest workers at once on two
 # cores. The first two cut its compile time by about a quarter with no slower runs (measured on the
 # TD3 training tests); the emitters cut another 15-35 % (a small TD3 chunk's first call 8-11 s ->
-# 6-6.5 s, a `wheels` one 23-28 s -> 15-19 s; SAC's learning test 30 s -> 23 s). Set before jax
-# starts its backend; subprocesses the tests start inherit it.
+# 6-6.5 s, a `wheels` one 23-28 s -> 15-19 s; SAC's learning test 30 s -> 23 s). The library does
+# not use the older emitters: they run the main job's `kinematic` chunk 30 % slower (7.4 s -> 9.7 s
+# per 1000 iterations of 512 worlds) and compile its programs no faster. Set before jax starts its
+# backend; subprocesses the tests start inherit it.
 _FAST_COMPILE = ("--xla_cpu_parallel_codegen_split_count=1", "--xla_backend_optimization_level=1",
                  "--xla_cpu_use_fusion_emitters=false")
 os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""), *_FAST_COMPILE]).strip()
