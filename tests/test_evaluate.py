@@ -255,6 +255,36 @@ def test_host_loop_and_jitted_runner_agree_and_records_are_consistent():
     assert np.any(a.outcome == C_O)  # go_to_goal ignores the clutter
 
 
+def test_rollout_stops_when_every_episode_has_ended_with_what_the_full_time_limit_gives():
+    # The runner stops stepping once every world's episode has ended; a reference that steps every
+    # world for the whole time limit, freezing each at its end, gives the same records and path.
+    env = env_of("arena")
+    policy = scripted_policy(go_to_goal, env.config)
+    keys = eval_keys(N, 3)
+    got = evaluate(env, policy, N, seed=3, spl=False, timing=False).episodes
+    assert got.steps.max() < env.config.max_steps  # every episode ends before the time limit ...
+    assert len(set(got.steps)) > 3  # ... at different steps
+
+    @jax.jit
+    def reference(state):
+        def step(state, _):
+            new = jax.vmap(env.step)(state, policy(state.obs))
+            ended = state.done > 0
+            state = jax.tree.map(lambda old, fresh: jax.numpy.where(
+                ended.reshape((-1,) + (1,) * (old.ndim - 1)), old, fresh), state, new)
+            return state, jax.vmap(env.footprint)(state.pipeline_state)
+
+        final, path = jax.lax.scan(step, state, None, length=env.config.max_steps)
+        return final, path.swapaxes(0, 1)
+
+    final, path = reference(reset_worlds(env, keys))
+    np.testing.assert_array_equal(got.steps, np.asarray(final.pipeline_state.steps))
+    np.testing.assert_array_equal(got.outcome, np.asarray(final.info["outcome"]))
+    np.testing.assert_array_equal(got.episode_return, np.asarray(final.pipeline_state.episode_return))
+    np.testing.assert_array_equal(got.trajectory[:, 1:], np.asarray(path))
+    assert got.trajectory.shape[1] == env.config.max_steps + 1
+
+
 def test_astar_and_rrt_star_baselines_succeed_on_the_true_map():
     env = env_of("arena")
     astar_run = evaluate(env, PlannerController(env.config, "astar"), N, seed=0)

@@ -104,7 +104,7 @@ def playable(env: NavEnv, policy: Policy) -> Policy:
 
 
 def run_episodes(env: NavEnv, policy: Policy, keys: jax.Array) -> State:
-    """Play one episode per reset key (num_episodes, 2) for `env.config.max_steps` steps.
+    """Play one episode per reset key (num_episodes, 2), at most `env.config.max_steps` steps.
 
     Every world is frozen at the step its episode ends, so the returned batched State holds the
     terminal step of each episode: `info['outcome']`, `pipeline_state.steps`, `.episode_return`,
@@ -115,15 +115,34 @@ def run_episodes(env: NavEnv, policy: Policy, keys: jax.Array) -> State:
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 4))
 def _scan(env: NavEnv, act, bundle, state: State, record: bool):
-    def body(carry, _):
-        state, gap = carry
-        state, gap = _advance(env, state, play(act, bundle, state.obs), gap)
-        return (state, gap), (_pose(env, state)[0] if record else None)
+    """Step every world until all their episodes have ended, at most `max_steps` times; with
+    `record`, the footprint's path (N, max_steps + 1, 2).
 
-    gap = _obstacle_gap(env, state)
+    A world whose episode has ended stays frozen (`_advance`), so stopping once every episode has
+    ended returns exactly what `max_steps` steps would, and the path's remaining rows repeat each
+    world's last pose. That saves most of an evaluation's steps: a trained policy's longest
+    episode is usually far shorter than the time limit."""
+    max_steps = env.config.max_steps
     start = _pose(env, state)[0]
-    (state, gap), path = jax.lax.scan(body, (state, gap), None, length=env.config.max_steps)
-    trajectory = jnp.concatenate([start[None], path], axis=0).swapaxes(0, 1) if record else None
+    path = jnp.zeros((max_steps,) + start.shape, start.dtype) if record else None
+
+    def running(carry):
+        t, state, _, _ = carry
+        return (t < max_steps) & ~jnp.all(state.done > 0)
+
+    def body(carry):
+        t, state, gap, path = carry
+        state, gap = _advance(env, state, play(act, bundle, state.obs), gap)
+        if record:
+            path = path.at[t].set(_pose(env, state)[0])
+        return t + 1, state, gap, path
+
+    t, state, gap, path = jax.lax.while_loop(running, body, (jnp.int32(0), state, _obstacle_gap(env, state), path))
+    trajectory = None
+    if record:
+        last = jnp.where(t > 0, path[jnp.maximum(t - 1, 0)], start)
+        path = jnp.where((jnp.arange(max_steps) < t)[:, None, None], path, last[None])
+        trajectory = jnp.concatenate([start[None], path], axis=0).swapaxes(0, 1)
     return state, gap, trajectory
 
 
