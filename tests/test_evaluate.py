@@ -19,7 +19,7 @@ from navjax.env import Outcome
 from navjax.evaluate import (evaluate, format_per_target, format_summary, optimal_lengths, per_target_table,
                              spl_terms, summarize, wilson_interval)
 from navjax.evaluate.baselines import PlannerController
-from navjax.evaluate.episodes import Episodes, World, reset_worlds, worlds_of
+from navjax.evaluate.episodes import Episodes, World, batches, reset_worlds, worlds_of
 from navjax.planners import OccupancyGrid, astar, occupancy_grid, polyline_length
 from navjax.robot.actions import from_velocity
 from navjax.robot.model import geometry
@@ -283,6 +283,20 @@ def test_rollout_stops_when_every_episode_has_ended_with_what_the_full_time_limi
     np.testing.assert_array_equal(got.episode_return, np.asarray(final.pipeline_state.episode_return))
     np.testing.assert_array_equal(got.trajectory[:, 1:], np.asarray(path))
     assert got.trajectory.shape[1] == env.config.max_steps + 1
+
+
+def test_batched_evaluation_gives_the_same_episodes_in_one_program():
+    # 8 episodes 3 at a time: batches of rows 0-2, 3-5 and 6, 7, 7 (the repeat's record dropped)
+    assert [(list(rows), count) for rows, count in batches(8, 3)] == [([0, 1, 2], 3), ([3, 4, 5], 3), ([6, 7, 7], 2)]
+    assert [(list(rows), count) for rows, count in batches(3, None)] == [([0, 1, 2], 3)]
+    env = env_of("arena")
+    policy = scripted_policy(go_to_goal, env.config)
+    whole = evaluate(env, policy, N, seed=2, spl=False)
+    batched = evaluate(env, policy, N, seed=2, spl=False, batch=3)
+    for name in ("outcome", "steps", "episode_return", "path_length", "min_clearance", "goal", "trajectory"):
+        np.testing.assert_array_equal(getattr(batched.episodes, name), getattr(whole.episodes, name), err_msg=name)
+    assert batched.summary["success_rate"] == whole.summary["success_rate"]
+    assert batched.summary["policy_step_batch"] == whole.summary["policy_step_batch"] == N
 
 
 def test_astar_and_rrt_star_baselines_succeed_on_the_true_map():

@@ -245,16 +245,42 @@ def _records(env: NavEnv, first: State, final: State, gap, trajectory) -> Episod
         trajectory=None if trajectory is None else np.asarray(trajectory))
 
 
-def rollout(env: NavEnv, policy: Policy, keys: jax.Array, goals: Any = None, record: bool = True) -> Episodes:
-    """Run a JAX policy on the worlds of `keys` (optionally to fixed `goals`); per-episode records."""
+def rollout(env: NavEnv, policy: Policy, keys: jax.Array, goals: Any = None, record: bool = True,
+            batch: int | None = None) -> Episodes:
+    """Run a JAX policy on the worlds of `keys` (optionally to fixed `goals`); per-episode records.
+
+    With `batch`, at most `batch` worlds run at once (the last batch filled up with repeats of the
+    last world, whose records are dropped), so that one compiled program serves any number of
+    episodes: a training run's final evaluation reuses the program its validations compiled."""
     parts = jit_parts(playable(env, policy))
-    first = reset_worlds(env, keys, goals)
-    tick = time.perf_counter()
-    final, gap, trajectory = _scan(env, *parts, first, record)
-    jax.block_until_ready(final)
-    episodes = _records(env, first, final, gap, trajectory)
+    pieces, tick = [], time.perf_counter()
+    for rows, count in batches(len(keys), batch):
+        first = reset_worlds(env, keys[rows], None if goals is None else np.asarray(goals)[rows])
+        final, gap, trajectory = _scan(env, *parts, first, record)
+        jax.block_until_ready(final)
+        pieces.append((_records(env, first, final, gap, trajectory), count))
+    episodes = pieces[0][0] if len(pieces) == 1 else _concatenate(pieces)
     episodes.timing["rollout_seconds"] = time.perf_counter() - tick
     return episodes
+
+
+def batches(n: int, batch: int | None):
+    """(rows, count) per batch of at most `batch` of n episodes (None: one batch): `rows` the
+    episode indices of a full batch, the last one filled up with repeats of episode n - 1, and
+    `count` how many of them are real."""
+    size = n if not batch or batch >= n else batch
+    for low in range(0, n, size):
+        yield np.minimum(np.arange(low, low + size), n - 1), min(size, n - low)
+
+
+def _concatenate(pieces: list[tuple[Episodes, int]]) -> Episodes:
+    """The first `count` episodes of each piece, in order, as one record."""
+    def joined(name):
+        parts = [getattr(episodes, name) for episodes, _ in pieces]
+        return None if parts[0] is None else np.concatenate([part[:count] for part, (_, count) in zip(parts, pieces)])
+
+    names = [f.name for f in dataclasses.fields(Episodes) if f.name not in ("timing", "info")]
+    return Episodes(**{name: joined(name) for name in names})
 
 
 # -- host-side controllers ------------------------------------------------------------------------

@@ -18,7 +18,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from navjax.env import NavEnv
-from navjax.evaluate.episodes import Episodes, HostController, reset_worlds, rollout, rollout_host
+from navjax.evaluate.episodes import Episodes, HostController, batches, reset_worlds, rollout, rollout_host
 from navjax.evaluate.metrics import optimal_lengths, per_target_table, summarize
 from navjax.evaluate.timing import time_policy
 from navjax.policies import Policy
@@ -47,11 +47,13 @@ def _is_host(controller) -> bool:
 
 def evaluate(env: NavEnv, controller: Policy | HostController, episodes: int = 1000, seed: int = 0, *,
              targets: Sequence | None = None, per_target: int = 25, spl: bool = True, timing: bool = True, record: bool = True,
-             name: str | None = None, validation: bool = False) -> Evaluation:
+             name: str | None = None, validation: bool = False, batch: int | None = None) -> Evaluation:
     """Run `controller` on held-out worlds and aggregate; see the module docstring.
 
     With `targets` ((T, 2) goal points) every target gets `per_target` episodes (worlds still drawn
-    from the evaluation stream, the goal fixed) and `episodes` is ignored."""
+    from the evaluation stream, the goal fixed) and `episodes` is ignored. With `batch`, a JAX
+    policy plays at most `batch` worlds at once (`episodes.rollout`), so that evaluations of any
+    size share one compiled program."""
     goals = None
     if targets is not None:
         targets = np.asarray(targets, np.float32).reshape(-1, 2)
@@ -64,7 +66,7 @@ def evaluate(env: NavEnv, controller: Policy | HostController, episodes: int = 1
         records = rollout_host(env, controller, keys, goals, record=record)
         name = name or getattr(controller, "name", "controller")
     else:
-        records = rollout(env, controller, keys, goals, record=record)
+        records = rollout(env, controller, keys, goals, record=record, batch=batch)
         name = name or getattr(controller, "algorithm", "policy")
     summary = summarize(records.outcome, records.episode_return, records.path_length, records.travel_time,
                         records.min_clearance, min_obstacle_distance=records.min_obstacle_distance,
@@ -75,7 +77,9 @@ def evaluate(env: NavEnv, controller: Policy | HostController, episodes: int = 1
         summary["plan_ms_per_episode"] = 1e3 * t["plan_seconds"] / episodes
         summary.update({k: v for k, v in records.info.items() if k == "plan_failures"})
     elif timing:
-        obs = np.asarray(reset_worlds(env, keys[: min(episodes, 4096)], None if goals is None else goals[:4096]).obs)
+        timed = min(episodes, 4096)  # the first `timed` worlds' observations, reset `batch` at a time
+        obs = np.concatenate([np.asarray(reset_worlds(env, keys[rows], None if goals is None else goals[rows]).obs)[:count]
+                              for rows, count in batches(timed, batch)])
         summary.update(time_policy(controller, obs))
         summary["ats_ms"] = summary["policy_latency_ms"]
     summary["rollout_seconds"] = round(records.timing.get("rollout_seconds", records.timing.get("plan_seconds", 0.0)

@@ -249,16 +249,19 @@ def evaluation_envs(env: NavEnv, dynamics: tuple[str, ...]) -> dict[str, NavEnv]
     return envs
 
 
-def final_evaluation(run: Run, envs: dict[str, NavEnv], episodes: int, seed: int, seconds: float) -> dict:
+def final_evaluation(run: Run, envs: dict[str, NavEnv], episodes: int, seed: int, seconds: float,
+                     batch: int | None = None) -> dict:
     """Each seed's chosen policy on the held-out worlds of each env: one summary (or the seeds and
-    their mean) for the first, with every env's under `by_dynamics` when there are several."""
+    their mean) for the first, with every env's under `by_dynamics` when there are several. With
+    `batch` (the validation's episodes), the worlds run that many at a time, in the programs the
+    validations compiled."""
     from navjax.evaluate import evaluate_policy, format_summary
 
     results, chosen = {}, run.chosen()
     for dynamics, env in envs.items():
         summaries = []
         for selection, bundle, value in zip(run.selections, chosen, run.seeds):
-            summary = evaluate_policy(env, bundle, episodes, seed)
+            summary = evaluate_policy(env, bundle, episodes, seed, batch=batch)
             summaries.append({"seed": value, "dynamics": dynamics, "env_steps": run.env_steps,
                               "train_seconds": round(seconds, 1), "policy_env_steps": selection.env_steps or run.env_steps,
                               "validation_success": selection.score, **summary})
@@ -416,7 +419,8 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
     if eval_episodes <= 0:
         return {}
     env = navjax_env(run.program.agent)
-    summary = final_evaluation(run, evaluation_envs(env, eval_dynamics), eval_episodes, seed, time.time() - start)
+    summary = final_evaluation(run, evaluation_envs(env, eval_dynamics), eval_episodes, seed, time.time() - start,
+                               batch=validation_episodes or None)
     if run_dir is not None and is_writer():
         (run_dir / "eval.json").write_text(json.dumps(summary, indent=2))
     return summary
