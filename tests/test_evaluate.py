@@ -289,6 +289,8 @@ def test_batched_evaluation_gives_the_same_episodes_in_one_program():
     # 8 episodes 3 at a time: batches of rows 0-2, 3-5 and 6, 7, 7 (the repeat's record dropped)
     assert [(list(rows), count) for rows, count in batches(8, 3)] == [([0, 1, 2], 3), ([3, 4, 5], 3), ([6, 7, 7], 2)]
     assert [(list(rows), count) for rows, count in batches(3, None)] == [([0, 1, 2], 3)]
+    with pytest.raises(ValueError, match=r"^batch=0; must be >= 1"):
+        list(batches(3, 0))
     env = env_of("arena")
     policy = scripted_policy(go_to_goal, env.config)
     whole = evaluate(env, policy, N, seed=2, spl=False)

@@ -268,7 +268,9 @@ def batches(n: int, batch: int | None):
     """(rows, count) per batch of at most `batch` of n episodes (None: one batch): `rows` the
     episode indices of a full batch, the last one filled up with repeats of episode n - 1, and
     `count` how many of them are real."""
-    size = n if not batch or batch >= n else batch
+    if batch is not None and batch < 1:
+        raise ValueError(f"batch={batch}; must be >= 1 (or None: every episode at once)")
+    size = n if batch is None or batch >= n else batch
     for low in range(0, n, size):
         yield np.minimum(np.arange(low, low + size), n - 1), min(size, n - low)
 
