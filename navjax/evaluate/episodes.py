@@ -139,9 +139,8 @@ def _scan(env: NavEnv, act, bundle, state: State, record: bool):
 
     t, state, gap, path = jax.lax.while_loop(running, body, (jnp.int32(0), state, _obstacle_gap(env, state), path))
     trajectory = None
-    if record:
-        last = jnp.where(t > 0, path[jnp.maximum(t - 1, 0)], start)
-        path = jnp.where((jnp.arange(max_steps) < t)[:, None, None], path, last[None])
+    if record:  # rows from t on: the final pose, where every world has stayed since its end
+        path = jnp.where((jnp.arange(max_steps) < t)[:, None, None], path, _pose(env, state)[0][None])
         trajectory = jnp.concatenate([start[None], path], axis=0).swapaxes(0, 1)
     return state, gap, trajectory
 
@@ -278,8 +277,9 @@ def batches(n: int, batch: int | None):
 def _concatenate(pieces: list[tuple[Episodes, int]]) -> Episodes:
     """The first `count` episodes of each piece, in order, as one record."""
     def joined(name):
-        parts = [getattr(episodes, name) for episodes, _ in pieces]
-        return None if parts[0] is None else np.concatenate([part[:count] for part, (_, count) in zip(parts, pieces)])
+        if getattr(pieces[0][0], name) is None:
+            return None
+        return np.concatenate([getattr(episodes, name)[:count] for episodes, count in pieces])
 
     names = [f.name for f in dataclasses.fields(Episodes) if f.name not in ("timing", "info")]
     return Episodes(**{name: joined(name) for name in names})
