@@ -26,8 +26,10 @@ from navjax.training.driver import load_parent
 PARENT = td3.TD3Config(num_envs=64, total_steps=64 * 400, warmup_steps=3200, chunk_iterations=400,
                        updates_per_step=4, batch_size=128, buffer_capacity=65536, actor_hidden=(64, 64),
                        critic_hidden=(128, 128), normalize_obs=True, exploration_noise=0.2)
-# A child on other worlds of the same task whose first chunk is all warm-up: no update yet.
-CHILD = dataclasses.replace(PARENT, num_envs=32, total_steps=32 * 50, chunk_iterations=50, warmup_steps=1600)
+# A child on other worlds of the same task whose first chunk is all warm-up: no update yet. Its 320
+# random-action steps move the carried observation statistics by about 1 % (1600 moved them 6 %:
+# 0.905 held-out against the parent's 0.965).
+CHILD = dataclasses.replace(PARENT, num_envs=32, total_steps=32 * 10, chunk_iterations=10, warmup_steps=320)
 
 
 @pytest.fixture
@@ -75,12 +77,21 @@ def test_kinematic_then_wheels_stage(tmp_path, parent, unoptimized):
     summary = train(td3.make_agent(kinematic, config), seed=1, run_dir=tmp_path, eval_episodes=16,
                     validation_episodes=16, finetune=second, eval_dynamics=("kinematic", "wheels"), progress=False)
     rows = metrics_rows(tmp_path)
-    assert [int(float(r["env_steps"])) for r in rows] == [1600, 3200, 4800]
+    assert [int(float(r["env_steps"])) for r in rows] == [320, 640, 960]
     # The learner went on updating across the switch: the replay had passed warm-up already.
     assert all(np.isfinite(float(r["critic_loss"])) for r in rows[1:]), rows
     assert summary["dynamics"] == "wheels"
     assert set(summary["by_dynamics"]) == {"wheels", "kinematic"}
-    assert summary["policy_env_steps"] == 4800  # the one validation of the wheels stage
+    assert summary["policy_env_steps"] == 960  # the one validation of the wheels stage
     saved = json.loads((tmp_path / "eval.json").read_text())
     assert saved["by_dynamics"]["kinematic"]["dynamics"] == "kinematic"
     assert load_policy(tmp_path).meta["stage"] == "wheels"
+    # timeline.json: the run's phases in order, one `train` span per chunk, tagged with their stage.
+    timeline = json.loads((tmp_path / "timeline.json").read_text())
+    spans = timeline["spans"]
+    assert [(s["phase"], s["stage"]) for s in spans if s["phase"] != "validate"] == [
+        ("setup", "kinematic"), ("train", "kinematic"), ("train", "kinematic"), ("switch", "wheels"),
+        ("train", "wheels"), ("checkpoint", "wheels"), ("evaluate", "wheels")]
+    assert all(a["end"] <= b["start"] + 1e-3 for a, b in zip(spans, spans[1:]))  # one after the other
+    assert all(s["end"] >= s["start"] for s in spans)
+    assert timeline["seconds"]["wheels/evaluate"] == pytest.approx(spans[-1]["end"] - spans[-1]["start"], abs=2e-3)

@@ -35,7 +35,7 @@ from navjax.agents.base import Agent, with_fresh_optimisers
 from navjax.agents.policy import PolicyBundle
 from navjax.env import NavEnv
 from navjax.training import rundir
-from navjax.training.logbook import MetricsLog, chunk_rows
+from navjax.training.logbook import MetricsLog, Timeline, chunk_rows
 from navjax.training.program import Program, stack, unstack
 from navjax.spec import VERSION, RunSpec, build, make_agent
 from navjax.training.summary import combine_seeds, format_seeds
@@ -240,6 +240,12 @@ def validate(run: Run, env: NavEnv, episodes: int, seed: int) -> list[float]:
     return scores
 
 
+def stage_name(agent: Agent) -> str:
+    """A stage's tag in `timeline.json`: its env's dynamics, or `train` for an env that is not navjax's."""
+    env = navjax_env(agent)
+    return env.config.dynamics if env is not None else "train"
+
+
 def evaluation_envs(env: NavEnv, dynamics: tuple[str, ...]) -> dict[str, NavEnv]:
     """The env trained on last, then the same task on each other dynamics in `dynamics`."""
     envs = {env.config.dynamics: env}
@@ -345,6 +351,7 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
            eval_dynamics: tuple[str, ...] = (), run_options: dict | None = None, spec: RunSpec | None = None) -> dict:
     from tqdm import tqdm
 
+    timeline, begun = Timeline(), time.time()
     env = navjax_env(agent)
     if env is None and (eval_episodes or validation_episodes):
         print("evaluation skipped: held-out worlds need a navjax env")
@@ -380,24 +387,29 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
     interrupted = []
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
     total = total_chunks * agent.steps_per_chunk
+    timeline.add("setup", stage_name(agent), begun)
     bar = tqdm(total=total, initial=run.env_steps, unit="step", unit_scale=True,
                disable=not progress or not is_writer(), dynamic_ncols=True)
     start = time.time()
     try:
         while run.chunk < total_chunks and not interrupted:
             if finetune is not None and run.chunk == first_chunks and run.program.agent is agent:
-                switch_stage(run, finetune, seed)
+                with timeline.span("switch", stage_name(finetune)):
+                    switch_stage(run, finetune, seed)
                 env = navjax_env(finetune)
                 bar.write(f"stage 2 at {run.env_steps:,} env steps: fine-tuning on {env.config.dynamics} dynamics")
+            stage = stage_name(run.program.agent)
             tick = time.time()
-            run.state, metrics = run.program.train_chunk(run.state)
-            metrics = jax.device_get(metrics)
+            with timeline.span("train", stage):
+                run.state, metrics = run.program.train_chunk(run.state)
+                metrics = jax.device_get(metrics)
             run.chunk += 1
             rate = seeds * agent.steps_per_chunk / (time.time() - tick)
             rows = chunk_rows(metrics, run.env_steps, time.time() - start, rate, run.seeds)
             if validation_episodes:
                 due = run.chunk % validate_chunks == 0 or run.chunk in (first_chunks, total_chunks)
-                scores = validate(run, env, validation_episodes, seed) if due else [float("nan")] * seeds
+                with timeline.span("validate", stage):
+                    scores = validate(run, env, validation_episodes, seed) if due else [float("nan")] * seeds
                 for row, score in zip(rows, scores):
                     row["validation_success"] = score
             if log:
@@ -406,21 +418,26 @@ def _train(agent: Agent, cleanup: contextlib.ExitStack, *, seed: int = 0, seeds:
             bar.set_postfix({"steps/s": f"{rate:,.0f}", "success": f"{rows[0]['episode_success']:.2f}",
                              "return": f"{rows[0]['episode_return']:.1f}"}, refresh=False)
             if save_chunks and run.chunk % save_chunks == 0 and run.chunk < total_chunks:
-                save(run, mngr, header, save_buffer)
+                with timeline.span("checkpoint", stage):
+                    save(run, mngr, header, save_buffer)
     finally:
         bar.close()
         signal.signal(signal.SIGINT, previous)
-    save(run, mngr, header, save_buffer)
+    stage = stage_name(run.program.agent)
+    with timeline.span("checkpoint", stage):
+        save(run, mngr, header, save_buffer)
     if log:
         log.close()
+    summary = {}
     if interrupted:
         print(f"interrupted at {run.env_steps} steps; checkpoint saved, continue with --resume")
-        return {}
-    if eval_episodes <= 0:
-        return {}
-    env = navjax_env(run.program.agent)
-    summary = final_evaluation(run, evaluation_envs(env, eval_dynamics), eval_episodes, seed, time.time() - start,
-                               batch=validation_episodes or None)
+    elif eval_episodes > 0:
+        env = navjax_env(run.program.agent)
+        with timeline.span("evaluate", stage):
+            summary = final_evaluation(run, evaluation_envs(env, eval_dynamics), eval_episodes, seed,
+                                       time.time() - start, batch=validation_episodes or None)
+        if run_dir is not None and is_writer():
+            (run_dir / "eval.json").write_text(json.dumps(summary, indent=2))
     if run_dir is not None and is_writer():
-        (run_dir / "eval.json").write_text(json.dumps(summary, indent=2))
+        timeline.write(run_dir)
     return summary

@@ -1,8 +1,12 @@
-"""`metrics.csv` and TensorBoard scalars of a run: one row per chunk and seed."""
+"""A run's logs: `metrics.csv` and TensorBoard scalars (one row per chunk and seed), and
+`timeline.json` (where the wall time went)."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -64,3 +68,36 @@ class MetricsLog:
 
     def close(self) -> None:
         self.tb.close()
+
+
+class Timeline:
+    """Wall-clock spans of a run's phases (`setup`, `train`, `validate`, `switch`, `checkpoint`,
+    `evaluate`), each tagged with the stage's dynamics; `timeline.json` holds them in Unix seconds,
+    so that they line up with other clocks (JAX's compile events, a benchmark's process)."""
+
+    def __init__(self):
+        self.spans: list[dict] = []
+
+    def add(self, phase: str, stage: str, start: float) -> None:
+        """A span from `start` (`time.time()`) to now."""
+        self.spans.append({"phase": phase, "stage": stage, "start": round(start, 3), "end": round(time.time(), 3)})
+
+    @contextlib.contextmanager
+    def span(self, phase: str, stage: str):
+        start = time.time()
+        try:
+            yield
+        finally:
+            self.add(phase, stage, start)
+
+    def seconds(self) -> dict[str, float]:
+        """Total seconds per `stage/phase`."""
+        totals: dict[str, float] = {}
+        for s in self.spans:
+            key = f"{s['stage']}/{s['phase']}"
+            totals[key] = round(totals.get(key, 0.0) + s["end"] - s["start"], 3)
+        return totals
+
+    def write(self, run_dir: Path) -> None:
+        (run_dir / "timeline.json").write_text(json.dumps({"seconds": self.seconds(), "spans": self.spans},
+                                                          indent=1))
