@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import subprocess
@@ -216,6 +217,25 @@ def test_spl_is_one_for_a_policy_that_drives_the_astar_path():
     lopt = optimal_lengths(env, ep)[success]
     assert np.all(ep.path_length[success] <= lopt + 1e-4)
     assert np.all(ep.path_length[success] >= lopt - env.config.goal_radius - 1e-3)
+
+
+def test_optimal_lengths_of_the_same_worlds_are_planned_once_and_of_other_worlds_again():
+    from navjax.evaluate import metrics
+
+    env = env_of("arena")
+    ep = evaluate(env, scripted_policy(go_to_goal, env.config), N, seed=3, spl=False, timing=False).episodes
+    first = optimal_lengths(env, ep)
+    first[:] = -1.0  # the caller's copy: the memo keeps its own
+    # A start moved in the last float32 bit (another compiled program's rounding) is the same world.
+    nudged = dataclasses.replace(ep, start=np.nextafter(ep.start, np.float32(10.0)))
+    planned = metrics._OPTIMAL_LENGTHS.copy()
+    again = optimal_lengths(env, nudged)
+    assert metrics._OPTIMAL_LENGTHS.keys() == planned.keys() and np.all(again > 0)
+    # A goal 0.3 m away is another world: planned afresh, and a different length.
+    moved = dataclasses.replace(ep, goal=ep.goal + np.float32(0.3) * np.sign(-ep.goal))
+    other = optimal_lengths(env, moved)
+    assert len(metrics._OPTIMAL_LENGTHS.keys() - planned.keys()) == 1
+    assert not np.allclose(other[np.isfinite(other)], again[np.isfinite(other)])
 
 
 # -- runners, baselines, targets ------------------------------------------------------------------

@@ -8,6 +8,7 @@ and clearances. `per_target_table` counts outcomes per fixed goal (paper 001, Ta
 
 from __future__ import annotations
 
+import hashlib
 import math
 from typing import Any
 
@@ -87,9 +88,28 @@ def optimal_lengths(env: NavEnv, episodes: Episodes, resolution: float | None = 
 
     half = env.config.world.half_extent
     resolution = resolution or max(0.05, 2 * half / 100)
-    return np.array([optimal_path_length(w.half_extent, w.kind, w.pos, w.yaw, w.size, w.start, w.goal,
-                                         robot_radius=w.robot_radius, resolution=resolution)
-                     for w in worlds_of(env, episodes)])
+    worlds = worlds_of(env, episodes)
+    # The same worlds come back when one policy is scored on several dynamics (the main job's
+    # `kinematic` and `wheels` evaluations): their A* runs once. Poses are compared to 10 um (two
+    # compiled programs may round a start differently in the last float32 bit; the grid is 5 cm).
+    digest = hashlib.sha1()
+    for w in worlds[:1]:
+        digest.update(np.asarray([w.half_extent, w.robot_radius, resolution], np.float64).tobytes())
+        digest.update(np.asarray(w.kind).tobytes() + np.asarray(w.size, np.float64).tobytes())
+    for array in (episodes.obstacle_pos, episodes.obstacle_yaw, episodes.start, episodes.goal):
+        digest.update(np.round(np.asarray(array, np.float64), 5).tobytes())
+    key = digest.hexdigest()
+    if key not in _OPTIMAL_LENGTHS:
+        if len(_OPTIMAL_LENGTHS) >= 16:
+            _OPTIMAL_LENGTHS.pop(next(iter(_OPTIMAL_LENGTHS)))
+        _OPTIMAL_LENGTHS[key] = np.array([optimal_path_length(w.half_extent, w.kind, w.pos, w.yaw, w.size, w.start,
+                                                              w.goal, robot_radius=w.robot_radius,
+                                                              resolution=resolution) for w in worlds])
+    return _OPTIMAL_LENGTHS[key].copy()
+
+
+_OPTIMAL_LENGTHS: dict[str, np.ndarray] = {}
+"""`optimal_lengths` of the last few sets of worlds, by a digest of everything A* reads."""
 
 
 def per_target_table(episodes: Episodes, targets: np.ndarray) -> list[dict]:
