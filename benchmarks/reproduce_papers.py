@@ -67,6 +67,8 @@ FULL_EPISODES = {"planner": 100, "targets": 25}
 MAZE_STATE = {"--env": "waypoints=true"}
 """The mazes' learners get the route's next cell centre as their goal (`waypoints`); with lidar
 alone a reactive state cannot solve random mazes (docs/results.md)."""
+TD3_ROWS = {"--total-steps": "8192000"}
+"""The TD3 rows' budget: TD3's default before the main job went to 4.1 M steps (2026-12-24)."""
 PAPER000_DDPG = {"--actor-hidden": ["256", "128"], "--critic-hidden": ["256", "128"], "--batch-size": "64",
                  "--buffer-capacity": "100000", "--actor-lr": "1e-4", "--critic-lr": "1e-3", "--tau": "0.005",
                  "--gamma": "0.99"}
@@ -119,7 +121,7 @@ PAPER000 = {  # paper 000's comparison table: success rate (%)
     ("env2", "ddpg"): "94.0", ("env2", "dqn"): "70.0", ("env2", "rrt_star"): "88.0",
     ("env3", "ddpg"): "85.0", ("env3", "dqn"): "62.0", ("env3", "rrt_replanned"): "45.0",
 }
-LEARNERS000 = (("ddpg", "DDPG (paper 000's settings)", PAPER000_DDPG), ("td3", "TD3", {}), ("sac", "SAC", {}),
+LEARNERS000 = (("ddpg", "DDPG (paper 000's settings)", PAPER000_DDPG), ("td3", "TD3", TD3_ROWS), ("sac", "SAC", {}),
                ("ppo", "PPO", {}), ("dqn", "DQN (five drlnav actions)", {}))
 PAPER000_METRICS = {  # paper 000's section 5.3 table: SR %, APL m, ATS ms, ACR, MOD m (None: N/A)
     ("env1", "ddpg"): (98.0, 12.5, 5.2, 892.3, 0.41), ("env1", "astar"): (100.0, 14.1, 1.1, None, 0.52),
@@ -206,7 +208,8 @@ def rows() -> list[Row]:
                         "astar_seen", "maze000_random"))
     for algorithm in ("dqn", "ddpg", "td3"):
         out.append(_train(f"001-crowd-{algorithm}", "001", "`crowd`", algorithm.upper(), algorithm, "crowd",
-                          PAPER001[algorithm][1], kind="targets", quick=algorithm == "td3"))
+                          PAPER001[algorithm][1], TD3_ROWS if algorithm == "td3" else {}, kind="targets",
+                          quick=algorithm == "td3"))
     for algorithm in ("dqn", "ddpg", "td3"):  # the paper's own setting (navjax.presets)
         out.append(_train(f"001-paper-{algorithm}", "001", "paper's room (`paper001_room`)",
                           f"{algorithm.upper()} (paper's setting: `--preset paper001-{algorithm}`)", algorithm,

@@ -8,4 +8,4 @@ and reports held-out success on both (`--finetune-dynamics ''` trains one stage 
 from navjax.cli import main
 
 if __name__ == "__main__":
-    main("td3", run_defaults={"finetune_dynamics": "wheels", "finetune_steps": 1_024_000})
+    main("td3", run_defaults={"finetune_dynamics": "wheels", "finetune_steps": 512_000})

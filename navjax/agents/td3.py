@@ -32,12 +32,14 @@ from navjax.agents.replay import Transition
 
 @dataclasses.dataclass(frozen=True)
 class TD3Config(ActorCriticConfig):
-    """TD3 with defaults tuned for the main job (`python train/td3.py --num-envs 512`): 16 000
+    """TD3 with defaults tuned for the main job (`python train/td3.py --num-envs 512`): 8 000
     iterations of (step 512 worlds, one update at batch 256), a small actor and a wider critic,
     normalised observations, 5-step returns, learning rate 1e-3 and Gaussian exploration 0.2."""
 
     num_envs: int = 512
-    total_steps: int = 512 * 16_000
+    total_steps: int = 512 * 8_000
+    """4.1 M env steps: the main job's validation success is above 97 % from 2 M on; 8.19 M (the
+    default until 2026-12-24, which the paper rows in `results/` ran with) added no held-out success."""
     warmup_steps: int = 10_240
     chunk_iterations: int = 1000
     actor_hidden: tuple[int, ...] = (128, 128)
