@@ -61,6 +61,10 @@ REPLAY = {"brax-sac": 0}
 """brax SAC's replay capacity; 0: the whole budget, so that it never fills (see the docstring)."""
 
 
+def sac_replay() -> int:
+    return REPLAY["brax-sac"] or BUDGETS["brax-sac"]
+
+
 # -- brax ------------------------------------------------------------------------------------------
 
 
@@ -183,7 +187,7 @@ def run_brax_sac(env, seed: int, eval_every: float) -> tuple:
             discounting=config.gamma, seed=seed, batch_size=config.batch_size,
             num_evals=epochs(BUDGETS["brax-sac"], config.num_envs, eval_every, 40_000),
             normalize_observations=config.normalize_obs, tau=config.tau, min_replay_size=config.warmup_steps,
-            max_replay_size=REPLAY["brax-sac"] or BUDGETS["brax-sac"], grad_updates_per_step=config.updates_per_step,
+            max_replay_size=sac_replay(), grad_updates_per_step=config.updates_per_step,
             deterministic_eval=True, network_factory=sac_networks(config.actor_hidden, config.critic_hidden),
             progress_fn=lambda step, metrics: marks.append((metrics.get("training/walltime", 0.0), int(step))))
         params = list(captured)
@@ -237,6 +241,9 @@ def main() -> None:
     parser.add_argument("--brax-sac-replay", type=int, default=0,
                         help="brax SAC's replay capacity (default 0: --brax-sac-steps, so it never fills)")
     args = parser.parse_args()
+    for flag in ("brax_sac_steps", "brax_ppo_steps"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag.replace('_', '-')}={getattr(args, flag)}; must be >= 1")
     if args.brax_sac_replay < 0:
         parser.error(f"--brax-sac-replay={args.brax_sac_replay}; must be >= 0 (0: the whole run)")
     BUDGETS.update({"brax-sac": args.brax_sac_steps, "brax-ppo": args.brax_ppo_steps})
@@ -247,7 +254,7 @@ def main() -> None:
             return run_brax(method, env, args.episodes, args.eval_every, seed)
         return run_navjax(method, env, args.episodes, args.eval_every, args.navjax_seconds, seed)
 
-    results = run_methods(parser, args, run, {"brax_steps": BUDGETS, "brax_replay": REPLAY["brax-sac"] or BUDGETS["brax-sac"]})
+    results = run_methods(parser, args, run, {"brax_steps": BUDGETS, "brax_replay": sac_replay()})
     for base, ours in (("brax-sac", "navjax-sac-n1"), ("brax-sac", "navjax-sac-n5"), ("brax-sac", "navjax-td3-n5"),
                        ("brax-ppo", "navjax-ppo")):
         if base in results and ours in results:

@@ -298,8 +298,10 @@ def ratio_line(results: dict, algo: str, n: int) -> str | None:
         return f"{algo.upper()} {n}-step: navjax's median seed did not reach 95 %"
     if math.isinf(b):
         budget = base["summary"]["final_seconds"]["median"]
-        return f"{algo.upper()} {n}-step: navjax reaches 95 % held-out > {budget / a:.1f}x sooner (SB3's median seed never did)"
-    return f"{algo.upper()} {n}-step: navjax reaches 95 % held-out {b / a:.1f}x sooner than SB3 (median t95 {a:.1f} s vs {b:.1f} s)"
+        return (f"{algo.upper()} {n}-step: navjax reaches 95 % held-out > {budget / a:.1f}x sooner "
+                "(SB3's median seed never did)")
+    return (f"{algo.upper()} {n}-step: navjax reaches 95 % held-out {b / a:.1f}x sooner than SB3 "
+            f"(median t95 {a:.1f} s vs {b:.1f} s)")
 
 
 def common_arguments(parser: argparse.ArgumentParser, methods: tuple[str, ...]) -> None:

@@ -92,10 +92,11 @@ def optimal_lengths(env: NavEnv, episodes: Episodes, resolution: float | None = 
     # The same worlds come back when one policy is scored on several dynamics (the main job's
     # `kinematic` and `wheels` evaluations): their A* runs once. Poses are compared to 10 um (two
     # compiled programs may round a start differently in the last float32 bit; the grid is 5 cm).
-    digest = hashlib.sha1()
-    for w in worlds[:1]:
-        digest.update(np.asarray([w.half_extent, w.robot_radius, resolution], np.float64).tobytes())
-        digest.update(np.asarray(w.kind).tobytes() + np.asarray(w.size, np.float64).tobytes())
+    digest = hashlib.sha1(np.asarray([half, resolution], np.float64).tobytes())
+    if worlds:  # the map's shapes and the robot's radius are the same in every world
+        w = worlds[0]
+        digest.update(np.asarray([w.robot_radius], np.float64).tobytes() + np.asarray(w.kind).tobytes()
+                      + np.asarray(w.size, np.float64).tobytes())
     for array in (episodes.obstacle_pos, episodes.obstacle_yaw, episodes.start, episodes.goal):
         digest.update(np.round(np.asarray(array, np.float64), 5).tobytes())
     key = digest.hexdigest()
