@@ -14,12 +14,15 @@ For each dynamics and world count this measures control steps per second (one st
   the mocap part of the control vectors. Wheel speeds from random actions are held for `substeps`
   mujoco steps of the same timestep (`kinematic`: one step of control_dt per control step). The
   `kinematic` model's base is on contactless planar joints, so wheel speeds do not move it; it
-  starts with a random planar velocity instead, which costs the same per step.
+  starts with a random planar velocity instead, which costs the same per step. `contact`: the
+  scene's walls and obstacles have contact pairs with the robot's footprint collider in both
+  (`navjax.world.builder`); the native worlds keep their mocap obstacles where the layout put them.
 - rollout, rays every substep: the same, but with the rangefinders evaluated in every mj_step
   (`substeps` times per control step; the baseline this benchmark used before, kept for
   comparison: it does more work than navjax).
 - python: a Gymnasium-style Python loop over ONE native env (`mj_step` substeps, `mj_multiRay`
-  for the beams, numpy observation, reward and reset).
+  for the beams, numpy observation, reward and reset; collisions from the geometric test under
+  every dynamics).
 
 Times are the median of `--repeats` runs. Example:
 
@@ -53,7 +56,7 @@ import mujoco.rollout
 import numpy as np
 
 import navjax
-from navjax.config import EnvConfig
+from navjax.config import DYNAMICS, EnvConfig
 from navjax.robot.model import geometry
 from navjax.sensors import lidar
 from navjax.world.builder import build_model, set_obstacles, set_pose
@@ -63,7 +66,7 @@ from host_devices import child_env  # noqa: E402  (benchmarks/host_devices.py)
 
 STATE = mujoco.mjtState
 CONTROL_SPEC = STATE.mjSTATE_CTRL | STATE.mjSTATE_MOCAP_POS | STATE.mjSTATE_MOCAP_QUAT
-AUTO_WORK = {"kinematic": 50_000, "wheels": 5_000}
+AUTO_WORK = {"kinematic": 50_000, "wheels": 5_000, "contact": 5_000}
 """Default env steps per timed run (worlds x steps), before clipping steps to [5, 200]."""
 
 
@@ -154,7 +157,7 @@ def rollout_rate(config: EnvConfig, worlds: dict, steps: int, repeats: int, seed
     nthread = os.cpu_count() or 1
     datas = [mujoco.MjData(model) for _ in range(nthread)]
     n = len(worlds["pose"])
-    substeps = config.substeps if config.dynamics == "wheels" else 1
+    substeps = 1 if config.dynamics == "kinematic" else config.substeps
     silent = 0 if rays_every_substep else substeps - 1  # mj_steps per control step without rangefinders
     rng = np.random.default_rng(seed)
     nstate = mujoco.mj_stateSize(model, STATE.mjSTATE_FULLPHYSICS)
@@ -225,7 +228,7 @@ class GymStyleEnv:
         self.dist = np.empty(len(self.beams))
         self.geomid = np.empty(len(self.beams), np.int32)
         self.is_box, self.size = shape_arrays(config.world)
-        self.substeps = config.substeps if config.dynamics == "wheels" else 1
+        self.substeps = 1 if config.dynamics == "kinematic" else config.substeps
         self.scale = config.goal_distance_scale or 2 * math.sqrt(2) * config.world.half_extent
         self.next_layout = 0
 
@@ -244,7 +247,7 @@ class GymStyleEnv:
     def step(self, action: np.ndarray):
         cfg, r, d = self.config, self.config.robot, self.data
         action = np.clip(action, -1, 1)
-        if cfg.dynamics == "wheels":
+        if cfg.dynamics != "kinematic":
             d.ctrl[:] = wheel_speeds(action, cfg)
         else:
             d.qvel[:3] = planar_velocity(action, d.qpos[2], cfg)
@@ -358,7 +361,7 @@ def main(argv=None) -> dict:
                              f"{AUTO_WORK['kinematic']} (kinematic) or {AUTO_WORK['wheels']} (wheels) "
                              "env steps per run, 5..200 steps")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--dynamics", nargs="+", choices=["kinematic", "wheels"], default=["kinematic", "wheels"])
+    parser.add_argument("--dynamics", nargs="+", choices=DYNAMICS, default=["kinematic", "wheels"])
     parser.add_argument("--scenario", default="arena")
     parser.add_argument("--python-steps", type=int, default=1000, help="steps per timed run of the Python loop")
     parser.add_argument("--seed", type=int, default=0)

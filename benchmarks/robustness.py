@@ -33,7 +33,7 @@ import sys
 import time
 from pathlib import Path
 
-from navjax.config import RandomizationConfig
+from navjax.config import DYNAMICS, RandomizationConfig
 
 CONDITIONS: dict[str, RandomizationConfig] = {
     "clean": RandomizationConfig(),
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("run_dirs", nargs="+", help="trained run directories (e.g. the main job's and a --randomize robust one)")
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--dynamics", nargs="+", default=["kinematic", "wheels"], choices=["kinematic", "wheels"])
+    parser.add_argument("--dynamics", nargs="+", default=["kinematic", "wheels"], choices=DYNAMICS)
     parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS), choices=list(CONDITIONS))
     parser.add_argument("--json", default=None, metavar="PATH")
     args = parser.parse_args(argv)

@@ -11,7 +11,7 @@ import math
 import typing
 from typing import Literal
 
-Dynamics = Literal["kinematic", "wheels"]
+Dynamics = Literal["kinematic", "wheels", "contact"]
 DYNAMICS: tuple[str, ...] = typing.get_args(Dynamics)
 """Every robot dynamics, by name (the one place they are spelled)."""
 ObstacleKind = Literal["box", "capsule"]
@@ -363,11 +363,14 @@ class EnvConfig:
     v / v_max, omega / omega_max (the newest first)."""
     dynamics: Dynamics = "kinematic"
     """`kinematic`: exact differential-drive kinematics, no contacts (the TurtleBot3 fake node).
-    `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction."""
+    `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction; collisions with
+    walls and obstacles are the geometric test's. `contact`: `wheels` with the arena walls and the
+    obstacles (mocap bodies, movers included) in MJX too, and a collision is a contact MJX reports
+    between them and the robot's footprint collider (`navjax.robot.dynamics.ContactDynamics`)."""
     control_dt: float = 0.2
     """Period of one env step (s); 5 Hz is the LDS-01 scan rate."""
     physics_dt: float = 0.04
-    """MuJoCo timestep of the `wheels` dynamics (s); control_dt must be a multiple of it. At 0.04 s
+    """MuJoCo timestep of the `wheels` and `contact` dynamics (s); control_dt must be a multiple of it. At 0.04 s
     (5 substeps) the explicitly integrated wheel servo does not overshoot: timestep * kv / inertia
     is 0.99 for a wheel off the floor and about half that for a rolling one, which drives the
     robot's mass too (see assets/turtlebot3_burger.xml); speeds track within 5 % and MJX equals
@@ -381,7 +384,7 @@ class EnvConfig:
     goal_radius: float = 0.2
     """Goal reached when the footprint centre is this close to the goal (m)."""
     tumble_angle: float = 0.5
-    """`wheels`: episode ends as a tumble when the base tilts more than this (rad)."""
+    """`wheels` and `contact`: episode ends as a tumble when the base tilts more than this (rad)."""
     reward: str = "navjax"
     """Name in `navjax.rewards.REWARDS`."""
     reward_overrides: tuple[tuple[str, float], ...] = ()

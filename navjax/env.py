@@ -147,7 +147,7 @@ class NavEnv(Env):
 
     @property
     def backend(self) -> str:
-        return "mjx" if self.config.dynamics == "wheels" else "kinematic"
+        return "kinematic" if self.config.dynamics == "kinematic" else "mjx"
 
     @property
     def discrete_actions(self) -> np.ndarray:
@@ -170,7 +170,8 @@ class NavEnv(Env):
         drift = jax.random.uniform(jax.random.fold_in(world_key, _GOAL_STREAM), (), minval=-jnp.pi, maxval=jnp.pi)
         perturbation = randomization.draw(jax.random.fold_in(world_key, _PERTURBATION_STREAM), rnd)
         nav = NavState(  # a perturbed wheel radius changes the spawn height
-            robot=self.dynamics.init(axle, perturbation if rnd.robot else None), obstacles=layout.obstacles,
+            robot=self.dynamics.init(axle, perturbation if rnd.robot else None, layout.obstacles),
+            obstacles=layout.obstacles,
             goal=layout.goal, key=world_key,
             steps=jnp.zeros((), jnp.int32), command=jnp.zeros(2), goal_distance=distance,
             initial_goal_distance=distance, path_length=jnp.zeros(()), min_clearance=jnp.full((), jnp.inf),
@@ -207,10 +208,12 @@ class NavEnv(Env):
         if rnd.actuators:
             executed = randomization.actuate(nav.executed, command, nav.perturbation, dt, rnd)
         before = self.footprint(nav)
-        robot = self.dynamics.step(nav.robot, to_wheel_speeds(executed[0], executed[1], cfg.robot),
-                                   nav.perturbation if rnd.robot else None, period)
+        # The obstacles move first (from where the robot was), so that the `contact` physics steps
+        # the robot among them where the geometric test will look for them.
         obstacles = motion.move_obstacles(nav.obstacles, dt, cfg.world, key=jax.random.fold_in(noise_key, 3),
                                           robot=(before, geometry(cfg.robot).radius))
+        robot = self.dynamics.step(nav.robot, to_wheel_speeds(executed[0], executed[1], cfg.robot),
+                                   nav.perturbation if rnd.robot else None, period, obstacles)
         goal, goal_velocity = nav.goal, nav.goal_velocity
         if cfg.world.goal_speed > 0:
             goal, goal_velocity = motion.drift_goal(goal, goal_velocity, dt, obstacles, cfg.world)
@@ -229,6 +232,8 @@ class NavEnv(Env):
         reached = sense["goal_distance"] <= cfg.goal_radius
         hit_wall = sense["wall_clearance"] <= 0
         hit_obstacle = sense["obstacle_clearance"] <= 0
+        if self.dynamics.contacts:  # `contact`: a collision is a touch MJX reported
+            hit_wall, hit_obstacle = robot.touched[0], robot.touched[1]
         tumbled = self.dynamics.tilt(robot) > cfg.tumble_angle
         timeout = nav.steps >= cfg.max_steps
         outcome = jnp.select(

@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from navjax.config import LidarConfig
+from navjax.config import DYNAMICS, LidarConfig
 from navjax.env import NavEnv, Outcome
 from navjax.robot.actions import from_velocity
 from navjax.sensors import lidar
@@ -272,7 +272,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m navjax.deploy.sim_node", description=__doc__.splitlines()[0])
     parser.add_argument("--run", help="simulate the world a training run's policy was trained on (its env config)")
     parser.add_argument("--scenario", default="arena", help="scenario without --run (navjax.scenarios)")
-    parser.add_argument("--dynamics", default="kinematic", choices=("kinematic", "wheels"))
+    parser.add_argument("--dynamics", default="kinematic", choices=DYNAMICS)
     parser.add_argument("--world", type=int, default=0, help="first held-out world (index into eval_keys)")
     parser.add_argument("--episodes", type=int, default=1, help="worlds played one after the other")
     parser.add_argument("--noise", type=float, default=0.0, help="scan noise standard deviation (m)")

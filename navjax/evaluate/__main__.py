@@ -1,6 +1,6 @@
 """Evaluate a trained run on held-out worlds.
 
-    python -m navjax.evaluate RUN_DIR [--scenario NAME] [--dynamics kinematic|wheels] [--episodes 1000] [--seed S]
+    python -m navjax.evaluate RUN_DIR [--scenario NAME] [--dynamics kinematic|wheels|contact] [--episodes 1000] [--seed S]
                               [--json PATH] [--plot PATH] [--curves PATH]
                               [--targets X,Y [X,Y ...] | paper001 [--per-target 25]]
                               [--animate PATH.gif|PATH.mp4 [--animate-episodes 3] [--animate-stride 1]]

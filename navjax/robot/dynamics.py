@@ -1,4 +1,4 @@
-"""The two robot dynamics behind one interface.
+"""The three robot dynamics behind one interface.
 
 Both take wheel angular speeds as the command (and, under domain randomization, the world's
 `navjax.randomization.Perturbation` and a jittered control period) and expose the planar pose of the axle midpoint,
@@ -8,6 +8,8 @@ the lidar's frame and the base tilt, so the environment never branches on the dy
   control period (a circular arc), no contacts: the TurtleBot3 fake node, and the fast choice.
 - `WheelDynamics`: MJX rigid-body simulation of the MJCF robot, driven through velocity servos
   on the wheel hinges and wheel-floor friction contacts, `substeps` MuJoCo steps per control step.
+- `ContactDynamics`: `WheelDynamics` with the walls and obstacles in the MJX model, so that a
+  collision is a contact MJX reports (`contacts = True`).
 """
 
 from __future__ import annotations
@@ -20,8 +22,9 @@ from mujoco import mjx
 
 from navjax.config import EnvConfig
 from navjax.robot.actions import from_wheel_speeds
-from navjax.robot.floor import resting_height, robot_on_floor
+from navjax.robot.floor import FOOTPRINT_COLLIDER, resting_height, robot_on_floor
 from navjax.robot.model import WHEELS, geometry
+from navjax.world.geometry import arena_walls
 
 
 def _rot_z(yaw: jax.Array) -> jax.Array:
@@ -48,10 +51,14 @@ class KinematicDynamics:
     def __init__(self, config: EnvConfig):
         self.config = config
 
-    def init(self, pose: jax.Array, perturbation=None) -> PlanarState:
+    contacts = False
+    """Collisions are the environment's geometric test."""
+
+    def init(self, pose: jax.Array, perturbation=None, obstacles=None) -> PlanarState:
         return PlanarState(pose=pose, velocity=jnp.zeros(2))
 
-    def step(self, state: PlanarState, wheel_speeds: jax.Array, perturbation=None, period=None) -> PlanarState:
+    def step(self, state: PlanarState, wheel_speeds: jax.Array, perturbation=None, period=None,
+             obstacles=None) -> PlanarState:
         if perturbation is not None:  # a wheel of radius r' turns at the speed computed for r
             wheel_speeds = wheel_speeds * perturbation.wheel_radius_scale
         v, omega = from_wheel_speeds(wheel_speeds, self.config.robot)
@@ -82,13 +89,15 @@ class KinematicDynamics:
 
 class WheelDynamics:
     planar = False
+    contacts = False
+    """Collisions are the environment's geometric test (`ContactDynamics`: MJX contacts)."""
 
-    def __init__(self, config: EnvConfig):
+    def __init__(self, config: EnvConfig, mj_model=None):
         self.config = config
         # Robot and floor only: the lidar is cast once per control step by navjax.sensors, and walls
         # and obstacles have no contacts (collisions are geometric), so MJX need not carry them
-        # through every substep (how much time that saves has not been measured on its own).
-        self.mj_model = robot_on_floor(config, lidar=False).compile()
+        # through every substep (`contact` carries them: see benchmarks/env_throughput.py).
+        self.mj_model = robot_on_floor(config, lidar=False).compile() if mj_model is None else mj_model
         self.model = mjx.put_model(self.mj_model)
         self.template = mjx.make_data(self.mj_model)
         self.base = self.mj_model.body("base").id
@@ -100,30 +109,38 @@ class WheelDynamics:
                                       and self.mj_model.geom(g).name.startswith("caster")], dtype=int)
         self.spawn_height = resting_height(config)
 
-    def init(self, pose: jax.Array, perturbation=None) -> mjx.Data:
+    def init(self, pose: jax.Array, perturbation=None, obstacles=None) -> mjx.Data:
         """The robot at rest at `pose` (axle x, y, heading); with a `perturbation`, at the resting
         height of its wheel radius and mass: the axle one true radius up, less the tyre sink, which
         grows in proportion to the mass scale (the contact solver's regularisation is fixed when
-        the model compiles, so a heavier robot presses the tyres in further)."""
+        the model compiles, so a heavier robot presses the tyres in further). `obstacles` is
+        unused: walls and obstacles are not in this model."""
+        return mjx.kinematics(self.model, self.template.replace(qpos=self._rest_qpos(pose, perturbation)))
+
+    def _rest_qpos(self, pose: jax.Array, perturbation) -> jax.Array:
         x, y, yaw = pose
         height = self.spawn_height
         if perturbation is not None:
             radius = geometry(self.config.robot).wheel_radius
             height = radius * perturbation.wheel_radius_scale - (radius - height) * perturbation.mass_scale
         quat = jnp.stack([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
-        qpos = self.template.qpos.at[:3].set(jnp.stack([x, y, jnp.full_like(x, height)])).at[3:7].set(quat)
-        # Kinematics only, not a full forward pass: until the first step only the base's frame
-        # (xpos, xmat) is read, and `mjx.step` recomputes everything else from qpos, qvel and ctrl,
-        # so the trajectories are bit-identical. A reset without the contact solver compiles about
-        # 3x faster, and every auto-resetting program (training, evaluation) holds one.
-        return mjx.kinematics(self.model, self.template.replace(qpos=qpos))
+        # Kinematics only (`init`), not a full forward pass: until the first step only the base's
+        # frame (xpos, xmat) is read, and `mjx.step` recomputes everything else from qpos, qvel and
+        # ctrl, so the trajectories are bit-identical. A reset without the contact solver compiles
+        # about 3x faster, and every auto-resetting program (training, evaluation) holds one.
+        return self.template.qpos.at[:3].set(jnp.stack([x, y, jnp.full_like(x, height)])).at[3:7].set(quat)
 
-    def step(self, data: mjx.Data, wheel_speeds: jax.Array, perturbation=None, period=None) -> mjx.Data:
+    def step(self, data: mjx.Data, wheel_speeds: jax.Array, perturbation=None, period=None,
+             obstacles=None) -> mjx.Data:
+        model = self._model(perturbation, period)
+        data = data.replace(ctrl=wheel_speeds)
+        return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(model, d), data)
+
+    def _model(self, perturbation, period) -> mjx.Model:
         model = self.model if perturbation is None else self.perturbed_model(perturbation)
         if period is not None:
             model = model.replace(opt=model.opt.replace(timestep=period / self.config.substeps))
-        data = data.replace(ctrl=wheel_speeds)
-        return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(model, d), data)
+        return model
 
     def perturbed_model(self, p) -> mjx.Model:
         """The MJX model with this world's wheel radius and robot mass and inertia scales.
@@ -144,25 +161,110 @@ class WheelDynamics:
             geom_pos=m.geom_pos.at[casters, 2].add(-rise),
             body_mass=m.body_mass * mass, body_inertia=m.body_inertia * (mass * wheel_inertia)[:, None])
 
+    def data(self, state) -> mjx.Data:
+        """The MJX data of a state of this dynamics."""
+        return state
+
     def _rotation(self, data: mjx.Data) -> jax.Array:
         return data.xmat[self.base]
 
-    def pose(self, data: mjx.Data) -> jax.Array:
+    def pose(self, state) -> jax.Array:
+        data = self.data(state)
         rot = self._rotation(data)
         return jnp.stack([data.qpos[0], data.qpos[1], jnp.arctan2(rot[1, 0], rot[0, 0])])
 
-    def velocity(self, data: mjx.Data) -> jax.Array:
+    def velocity(self, state) -> jax.Array:
+        data = self.data(state)
         rot = self._rotation(data)
         # Free joint: linear velocity in the world frame, angular velocity in the body frame.
         return jnp.stack([rot[:, 0] @ data.qvel[:3], data.qvel[5]])
 
-    def lidar_frame(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
+    def lidar_frame(self, state) -> tuple[jax.Array, jax.Array]:
+        data = self.data(state)
         rot = self._rotation(data)
         return data.xpos[self.base] + rot @ _lidar_offset(self.config), rot
 
-    def tilt(self, data: mjx.Data) -> jax.Array:
-        return jnp.arccos(jnp.clip(self._rotation(data)[2, 2], -1.0, 1.0))
+    def tilt(self, state) -> jax.Array:
+        return jnp.arccos(jnp.clip(self._rotation(self.data(state))[2, 2], -1.0, 1.0))
 
 
-def make_dynamics(config: EnvConfig) -> KinematicDynamics | WheelDynamics:
-    return KinematicDynamics(config) if config.dynamics == "kinematic" else WheelDynamics(config)
+@struct.dataclass
+class ContactState:
+    data: mjx.Data
+    touched: jax.Array  # (2,) bool: the footprint collider touched (a wall, an obstacle) in the last control step
+
+
+class ContactDynamics(WheelDynamics):
+    """`WheelDynamics` in the world: MJX also carries the arena walls (static boxes) and every
+    obstacle slot (a mocap body, posed per world from `Obstacles` before each control step, so
+    movers and pedestrians move in the physics and push the robot), each with a frictionless
+    contact pair with the robot's footprint collider (`navjax.robot.floor.add_footprint_collider`).
+    A collision is a contact MJX reports (distance < 0) between the collider and a wall or an
+    obstacle at the start of a substep or at the end of the control step."""
+
+    contacts = True
+
+    def __init__(self, config: EnvConfig):
+        from navjax.world.builder import build_model  # the world builder builds on navjax.robot
+
+        mj_model = build_model(config, lidar=False, scene=True)
+        super().__init__(config, mj_model)
+        slots = range(len(config.world.slots))
+        self.collider = mj_model.geom(FOOTPRINT_COLLIDER).id
+        self.wall_geoms = np.array([mj_model.geom(w.name).id for w in arena_walls(config.world)])
+        self.obstacle_geoms = np.array([mj_model.geom(f"obstacle_{i}").id for i in slots], dtype=int)
+        self.obstacle_mocap = np.array([mj_model.body_mocapid[mj_model.body(f"obstacle_{i}").id] for i in slots],
+                                       dtype=int)
+        self.obstacle_z = config.world.obstacle_height / 2
+
+    def data(self, state: ContactState) -> mjx.Data:
+        return state.data
+
+    def _place(self, data: mjx.Data, obstacles) -> mjx.Data:
+        """`data` with the obstacle slots' mocap bodies at the poses of `obstacles`."""
+        if obstacles is None or not len(self.obstacle_mocap):
+            return data
+        k = len(self.obstacle_mocap)
+        pos = jnp.concatenate([obstacles.pos, jnp.full((k, 1), self.obstacle_z)], axis=-1)
+        half = obstacles.yaw / 2
+        zero = jnp.zeros_like(half)
+        quat = jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], axis=-1)
+        return data.replace(mocap_pos=data.mocap_pos.at[self.obstacle_mocap].set(pos),
+                            mocap_quat=data.mocap_quat.at[self.obstacle_mocap].set(quat))
+
+    def gaps(self, data: mjx.Data) -> jax.Array:
+        """(2,) the smallest contact distance (m) MJX found between the footprint collider and (the
+        walls, the obstacles) in `data`'s contacts (computed at the positions the last step started
+        from, or by `mjx.collision`); negative when they overlap, inf without obstacles."""
+        contact = data._impl.contact
+        first, second = contact.geom[:, 0], contact.geom[:, 1]
+        other = jnp.where(first == self.collider, second, jnp.where(second == self.collider, first, -1))
+        return jnp.stack([jnp.min(jnp.where(jnp.isin(other, group), contact.dist, jnp.inf))
+                          for group in (self.wall_geoms, self.obstacle_geoms)])
+
+    def touching(self, data: mjx.Data) -> jax.Array:
+        """(2,) bool: the footprint collider touches (a wall, an obstacle) in `data`'s contacts."""
+        return self.gaps(data) < 0
+
+    def init(self, pose: jax.Array, perturbation=None, obstacles=None) -> ContactState:
+        data = self._place(self.template.replace(qpos=self._rest_qpos(pose, perturbation)), obstacles)
+        return ContactState(data=mjx.kinematics(self.model, data), touched=jnp.zeros(2, bool))
+
+    def step(self, state: ContactState, wheel_speeds: jax.Array, perturbation=None, period=None,
+             obstacles=None) -> ContactState:
+        model = self._model(perturbation, period)
+        data = self._place(state.data, obstacles).replace(ctrl=wheel_speeds)
+
+        def substep(_, carry):
+            d, touched = carry
+            d = mjx.step(model, d)  # its contacts are those of the positions it started from
+            return d, touched | self.touching(d)
+
+        data, touched = jax.lax.fori_loop(0, self.config.substeps, substep, (data, jnp.zeros(2, bool)))
+        # ... and those of where the step ended, so a touch is reported in the step that made it
+        final = mjx.collision(model, mjx.kinematics(model, data))
+        return ContactState(data=final, touched=touched | self.touching(final))
+
+
+def make_dynamics(config: EnvConfig) -> KinematicDynamics | WheelDynamics | ContactDynamics:
+    return {"kinematic": KinematicDynamics, "wheels": WheelDynamics, "contact": ContactDynamics}[config.dynamics](config)

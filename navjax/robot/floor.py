@@ -4,7 +4,9 @@
 simulation options of `EnvConfig.physics`, a floor and, per dynamics: `kinematic` swaps the free
 joint for planar joints (slide x, slide y, hinge yaw) and keeps the wheels as driven-but-contactless
 hinges, like the TurtleBot3 fake node; `wheels` keeps the free joint and adds explicit contact
-pairs between wheels/caster and the floor, the only contacts the physics computes. With `lidar`
+pairs between wheels/caster/chassis and the floor, the only contacts the physics computes;
+`contact` is `wheels` plus a footprint collider sphere (`add_footprint_collider`), which
+`navjax.world.builder` pairs with the walls and obstacles. With `lidar`
 the lidar gets one site per beam, each with a `rangefinder` sensor. The `wheels` dynamics simulate
 this model; `navjax.world.builder` adds the arena, obstacles and goal around it.
 """
@@ -44,7 +46,7 @@ def _set_options(spec: mujoco.MjSpec, config: EnvConfig) -> None:
     #   converged); the wheel-floor problem is nearly quadratic, so it converges in 1-2 iterations
     #   and 1 line-search refinement (MJX always runs all ls_iterations of every world in a batch).
     #   Trajectories match a fully converged solve (tests/test_physics.py).
-    spec.option.timestep = config.physics_dt if config.dynamics == "wheels" else config.control_dt
+    spec.option.timestep = config.control_dt if config.dynamics == "kinematic" else config.physics_dt
     physics = config.physics
     if physics.integrator == "euler":
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
@@ -85,6 +87,13 @@ def robot_on_floor(config: EnvConfig, lidar: bool = True) -> mujoco.MjSpec:
             mu, spin, roll = geom.friction
             spec.add_pair(geomname1="floor", geomname2=geom.name, condim=geom.condim,
                           friction=[mu, mu, spin, roll, roll], solref=list(geom.solref), solimp=list(geom.solimp))
+        # The chassis box rests on the floor when the base pitches onto it (1 cm of clearance at
+        # rest), which bounds the tilt as on the real robot. Frictionless (condim 1): a chassis
+        # dragging on the floor is a failure case, not one whose sliding needs to be right.
+        spec.add_pair(geomname1="floor", geomname2="chassis", condim=1,
+                      solref=list(spec.geom("chassis").solref), solimp=list(spec.geom("chassis").solimp))
+        if config.dynamics == "contact":
+            add_footprint_collider(spec)
 
     if lidar:
         origin = spec.site("lidar")
@@ -93,6 +102,33 @@ def robot_on_floor(config: EnvConfig, lidar: bool = True) -> mujoco.MjSpec:
             spec.add_sensor(name=f"range_{k}", type=mujoco.mjtSensor.mjSENS_RANGEFINDER,
                             objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"beam_{k}", intprm=[1, 0, 0])
     return spec
+
+
+FOOTPRINT_COLLIDER = "footprint"
+"""The geom with which the `contact` dynamics' robot touches walls and obstacles."""
+
+
+def add_footprint_collider(spec: mujoco.MjSpec) -> None:
+    """A massless sphere of the footprint disc's radius (`geometry(robot).radius`) at the chassis
+    box's centre: walls and obstacles are vertical prisms (boxes, capsules spanning the floor to
+    their tops) that span its centre's height, so they first touch it where they first touch the
+    disc, which is where the geometric collision test first reports a collision. (A vertical
+    capsule would be the disc over the chassis' full height, but MJX's capsule-box test misses
+    about 1 % of overlaps with rotated boxes, some 1 cm deep; its sphere-box test missed none in
+    tests/test_contact.py's poses.) The sphere reaches below the floor, which it has no contact pair
+    with. It hangs on the lidar's body, which MuJoCo's rangefinders of that body exclude, so the
+    beams do not hit it."""
+    chassis, holder = spec.geom("chassis"), spec.site("lidar").parent
+    offset = np.zeros(3)
+    if holder.name != "base":  # the lidar's body: a child of the base, not rotated
+        if holder.parent.name != "base" or not np.allclose(holder.quat, [1, 0, 0, 0]):
+            raise ValueError(f"the lidar's body {holder.name!r} must be an unrotated child of 'base' "
+                             f"for the contact dynamics' footprint collider")
+        offset = np.asarray(holder.pos)
+    half_x, half_y, half_z = chassis.size
+    holder.add_geom(name=FOOTPRINT_COLLIDER, type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                    size=[math.hypot(half_x, half_y), 0, 0], pos=(np.asarray(chassis.pos) - offset).tolist(),
+                    density=0, contype=0, conaffinity=0, rgba=[0.2, 0.6, 1.0, 0.15], group=3)
 
 
 @functools.lru_cache(maxsize=16)

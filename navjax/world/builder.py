@@ -4,8 +4,9 @@ The robot on its floor comes from `navjax.robot.floor.robot_on_floor` (its MJCF,
 `assets/turtlebot3_burger.xml` unless the config names another file, with the dynamics' joints or
 floor contacts and the lidar's rangefinders). Around it go a walled arena, one mocap body per
 obstacle slot (so obstacle poses can differ per world) and a goal marker (a site: rays ignore
-sites). Obstacle contact is detected geometrically by the environment, which ends the episode on
-collision.
+sites). Under the `kinematic` and `wheels` dynamics obstacle contact is detected geometrically by
+the environment, which ends the episode on collision; under `contact` the robot's footprint
+collider has a contact pair with every wall and obstacle slot, and MJX reports the touch.
 """
 
 from __future__ import annotations
@@ -14,8 +15,13 @@ import mujoco
 import numpy as np
 
 from navjax.config import EnvConfig
-from navjax.robot.floor import resting_height, robot_on_floor, yaw_quat
+from navjax.robot.floor import FOOTPRINT_COLLIDER, resting_height, robot_on_floor, yaw_quat
 from navjax.world.geometry import arena_walls
+
+CONTACT_CONDIM = 1
+"""The `contact` dynamics' robot-world contacts are frictionless: an episode ends at the first
+touch, so only the normal push (a mover shoving the robot, the robot's rebound) acts while one
+lasts, and each contact costs one constraint row instead of four."""
 
 PARKED = 100.0
 """x at which unused or not-yet-placed obstacle slots are parked, far outside any arena (m)."""
@@ -23,8 +29,8 @@ PARKED = 100.0
 
 def build_spec(config: EnvConfig, lidar: bool = True, scene: bool = True) -> mujoco.MjSpec:
     """The scene as an editable spec. `lidar=False` leaves out the rangefinder sensors; `scene=False`
-    leaves out walls, obstacles and goal, which take no part in the physics (they have no contacts:
-    navjax detects collisions geometrically)."""
+    leaves out walls, obstacles and goal, which take no part in the `wheels` physics (they have no
+    contacts: navjax detects collisions geometrically)."""
     spec = robot_on_floor(config, lidar=lidar)
     world = config.world
     spec.add_material(name="wall", rgba=[0.6, 0.55, 0.5, 1])
@@ -47,6 +53,10 @@ def build_spec(config: EnvConfig, lidar: bool = True, scene: bool = True) -> muj
             # a horizontal beam at lidar height sees a circle. (MJX rays do not see cylinders.)
             slot.add_geom(name=f"obstacle_{i}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                           size=[obstacle.size[0], oh, 0], material="obstacle", contype=0, conaffinity=0)
+
+    if scene and config.dynamics == "contact":  # the robot's footprint collider touches every wall and obstacle
+        for name in [wall.name for wall in arena_walls(world)] + [f"obstacle_{i}" for i in range(len(world.slots))]:
+            spec.add_pair(geomname1=FOOTPRINT_COLLIDER, geomname2=name, condim=CONTACT_CONDIM)
 
     if scene:
         goal = body.add_body(name="goal", mocap=True, pos=[0, 0, 0.01])
