@@ -9,7 +9,8 @@ For each dynamics and world count this measures control steps per second (one st
   rays as rangefinder sensors), doing the same work as navjax: the rangefinders are evaluated
   once per control step (sensors disabled in the first `substeps - 1` mj_steps, enabled in the
   last), stepped by `mujoco.rollout.rollout` on all cores (one MjData per thread), the same
-  number of worlds, each with its own navjax layout: the
+  number of worlds and as many threads as navjax has devices (`--native-threads`), each world
+  with its own navjax layout: the
   robot's start in the initial state (`mj_getState`, full physics) and the obstacles and goal in
   the mocap part of the control vectors. Wheel speeds from random actions are held for `substeps`
   mujoco steps of the same timestep (`kinematic`: one step of control_dt per control step). The
@@ -150,11 +151,11 @@ def navjax_rate(run, state, worlds: int, steps: int, repeats: int, seed: int) ->
 # -- native MuJoCo through mujoco.rollout -----------------------------------------------------
 
 def rollout_rate(config: EnvConfig, worlds: dict, steps: int, repeats: int, seed: int,
-                 rays_every_substep: bool = False) -> dict:
+                 rays_every_substep: bool = False, threads: int = 1) -> dict:
     model = build_model(config, lidar=True)
     quiet = build_model(config, lidar=True)  # the same scene with sensors off: the substeps between scans
     quiet.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
-    nthread = os.cpu_count() or 1
+    nthread = threads
     datas = [mujoco.MjData(model) for _ in range(nthread)]
     n = len(worlds["pose"])
     substeps = 1 if config.dynamics == "kinematic" else config.substeps
@@ -350,7 +351,8 @@ def _row(row: dict) -> str:
             f"{row['python_loop_steps_per_s']:>10.0f} "
             f"{row['ratio_navjax_rollout']:>10.2f} {row['ratio_navjax_rollout_all_substeps']:>10.2f} "
             f"{row['ratio_navjax_python']:>10.1f}   "
-            f"({row['steps']} steps; navjax compile {row['navjax']['compile_s']:.0f} s)")
+            f"({row['steps']} steps; {row['navjax_devices']} navjax devices, {row['native_threads']} native threads; "
+            f"navjax compile {row['navjax']['compile_s']:.0f} s)")
 
 
 def main(argv=None) -> dict:
@@ -369,6 +371,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--devices", type=int, default=1,
                         help="host devices the navjax worlds are split over (XLA_FLAGS="
                              "--xla_force_host_platform_device_count; 2 = one per core of this machine)")
+    parser.add_argument("--native-threads", type=int, default=0,
+                        help="threads of the native rollout (default: as many as navjax's devices, so both "
+                             "sides use the same number of cores)")
     parser.add_argument("--observation-kinds", nargs="+", choices=["lidar", "grid40"], default=None,
                         help="measure navjax alone, once per observation kind (no native baselines)")
     args = parser.parse_args(argv)
@@ -407,10 +412,13 @@ def main(argv=None) -> dict:
             steps, state = steps_of[n], states[n]
             ours = navjax_rate(compiled[n][0], state, n, steps, args.repeats, args.seed)
             ours["compile_s"] = compiled[n][1]
-            native = rollout_rate(cfg, navjax_worlds(env, state), steps, args.repeats, args.seed)
-            every = rollout_rate(cfg, navjax_worlds(env, state), steps, args.repeats, args.seed, rays_every_substep=True)
+            threads = args.native_threads or jax.device_count()
+            native = rollout_rate(cfg, navjax_worlds(env, state), steps, args.repeats, args.seed, threads=threads)
+            every = rollout_rate(cfg, navjax_worlds(env, state), steps, args.repeats, args.seed, rays_every_substep=True,
+                                 threads=threads)
             row = {
-                "worlds": n, "dynamics": dynamics, "steps": steps,
+                "worlds": n, "dynamics": dynamics, "steps": steps, "navjax_devices": jax.device_count(),
+                "native_threads": threads,
                 "navjax_steps_per_s": ours["steps_per_s"], "rollout_steps_per_s": native["steps_per_s"],
                 "rollout_all_substeps_steps_per_s": every["steps_per_s"],
                 "python_loop_steps_per_s": python["steps_per_s"],

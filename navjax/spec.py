@@ -93,9 +93,11 @@ class RunOptions:
     on this dynamics (e.g. wheels) for --finetune-steps; empty: one stage."""
     finetune_steps: int = 0
     """Env steps of the second stage."""
-    eval_dynamics: tuple[str, ...] = DYNAMICS
+    eval_dynamics: tuple[str, ...] = ("kinematic", "wheels")
     """Dynamics the kept policy is evaluated on at the end (eval.json's by_dynamics); the dynamics
-    trained on last always is, and comes first."""
+    trained on last always is, and comes first. `contact` (walls and obstacles in MJX) is left out
+    by default: it adds about half a minute to the main job; `--eval-dynamics kinematic wheels
+    contact` adds it."""
     init_from: str = ""
     """Run directory this run starts from (same algorithm and network sizes), e.g. to fine-tune an
     env1 policy on env2 (paper 003): seed k takes parent seed k's kept (validated) policy and

@@ -73,6 +73,20 @@ def test_metric_aggregation_matches_hand_computed_episodes():
     assert "success   0.375" in format_summary(s)
 
 
+def test_contact_collisions_are_compared_with_the_geometric_test():
+    # `contact` dynamics: episode 0 ended in an MJX contact that the geometric test never saw (its
+    # clearance stayed at 2 cm), episode 2 touched by the geometric test and still succeeded.
+    outcome = np.array([C_O, C_W, S, T])
+    clear = np.array([0.02, -0.01, -0.003, 0.1])
+    s = summarize(outcome, np.zeros(4), np.ones(4), np.ones(4), clear)
+    assert s["collision_unseen_by_geometric_rate"] == pytest.approx(1 / 4)
+    assert s["geometric_touch_without_collision_rate"] == pytest.approx(1 / 4)
+    assert "the geometric test did not see 0.250" in format_summary(s)
+    agreed = summarize(np.array([C_O, S]), np.zeros(2), np.ones(2), np.ones(2), np.array([-0.01, 0.1]))
+    assert agreed["collision_unseen_by_geometric_rate"] == 0 and agreed["geometric_touch_without_collision_rate"] == 0
+    assert "geometric test" not in format_summary(agreed)
+
+
 def test_spl_terms_and_edge_cases():
     terms = spl_terms([True, True, False, True], [2.0, 2.0, 2.0, np.inf], [2.0, 4.0, 1.0, 3.0])
     np.testing.assert_allclose(terms[:3], [1.0, 0.5, 0.0])

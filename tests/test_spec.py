@@ -70,7 +70,7 @@ def test_each_numeric_field_out_of_bounds_is_refused_with_one_line(algorithm, pa
 
 @pytest.mark.parametrize("change, needle", [
     (dict(algorithm="a2c"), "algorithm='a2c'; allowed: td3, ddpg, sac, ppo, dqn"),
-    (dict(run=RunOptions(eval_dynamics=("kinematic", "rigid"))), "dynamics 'rigid'; allowed: kinematic, wheels"),
+    (dict(run=RunOptions(eval_dynamics=("kinematic", "rigid"))), "dynamics 'rigid'; allowed: kinematic, wheels, contact"),
     (dict(run=RunOptions(finetune_dynamics="wheels")), "--finetune-steps=0; a --finetune-dynamics stage needs >= 1"),
     (dict(learner=learner_class("td3")(optimizer="sgd")), "--optimizer='sgd'; allowed: adam, adamw"),
     (dict(learner=learner_class("sac")()), "learner: a SACConfig; td3 takes TD3Config"),

@@ -54,6 +54,8 @@ def summarize(outcome: np.ndarray, episode_return: np.ndarray, path_length: np.n
     outcome = np.asarray(outcome)
     n = len(outcome)
     success = outcome == Outcome.SUCCESS
+    collided = (outcome == Outcome.COLLISION_WALL) | (outcome == Outcome.COLLISION_OBSTACLE)
+    min_clearance = np.asarray(min_clearance)
     rate = lambda o: float(np.mean(outcome == o)) if n else float("nan")  # noqa: E731
     low, high = wilson_interval(int(success.sum()), n)
     summary = {
@@ -69,6 +71,12 @@ def summarize(outcome: np.ndarray, episode_return: np.ndarray, path_length: np.n
         "travel_time_success": _mean(travel_time, success),
         "mean_return": float(np.mean(episode_return)) if n else float("nan"),
         "mean_min_clearance": float(np.mean(min_clearance)) if n else float("nan"),
+        # The two collision tests against each other (they differ only under the `contact` dynamics,
+        # whose collisions are MJX's contacts): episodes that ended in a collision while the
+        # geometric test never saw the footprint touch anything, and episodes in which it did but
+        # that did not end in a collision.
+        "collision_unseen_by_geometric_rate": float(np.mean(collided & (min_clearance > 0))) if n else float("nan"),
+        "geometric_touch_without_collision_rate": float(np.mean(~collided & (min_clearance <= 0))) if n else float("nan"),
     }
     if min_obstacle_distance is not None:
         summary["mean_min_obstacle_distance"] = _mean(min_obstacle_distance)

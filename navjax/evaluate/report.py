@@ -24,6 +24,11 @@ def format_summary(summary: dict) -> str:
         extra.append(f"min obstacle distance {summary['mean_min_obstacle_distance']:.3f} m")
     if extra:
         lines.append("  " + ", ".join(extra))
+    unseen, untouched = (summary.get(k, 0.0) for k in ("collision_unseen_by_geometric_rate",
+                                                        "geometric_touch_without_collision_rate"))
+    if unseen or untouched:  # `contact` dynamics: MJX's collisions against the geometric test
+        lines.append(f"  collisions the geometric test did not see {unseen:.3f}, "
+                     f"geometric touches that were no collision {untouched:.3f}")
     if "policy_latency_ms" in summary:
         lines.append(f"  policy step {summary['policy_step_ms']:.3f} ms for {summary['policy_step_batch']} worlds, "
                      f"{1e3 * summary['policy_latency_ms']:.1f} us for one observation")
