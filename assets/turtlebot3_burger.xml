@@ -38,9 +38,10 @@
       <geom contype="0" conaffinity="0" material="burger_body"/>
       <default class="wheel">
         <!-- solimp 0.99: a stiff tyre. MuJoCo keeps a contact's time constant at least twice the
-             timestep, so at navjax's 0.04 s timestep the default impedance (0.9-0.95) would let the
+             timestep, so at a 0.04 s timestep the default impedance (0.9-0.95) would let the
              sphere sink 2.8 mm into the floor and roll on a 8 % smaller radius; at 0.99 it sinks
-             0.6 mm (0.04 mm at the 1 ms of the converged reference, navjax/robot/reference.py).
+             0.6 mm there and 0.24 mm at navjax's 0.025 s (0.04 mm at the 1 ms of the converged
+             reference, navjax/robot/reference.py).
              [chosen: for the coarse step, not from a tyre measurement; solref is MuJoCo's default
              0.02 s, 1.] The contact pairs the world builder writes take solimp/solref from these geoms. -->
         <geom type="sphere" size="0.033" mass="0.0285" condim="3" friction="1.0 0.005 0.0001"
@@ -48,7 +49,7 @@
         <!-- armature: rotor inertia reflected through the servo gearbox (258.5:1 [xl430]):
              a 1.5e-8 kg m^2 rotor gives 1e-3 kg m^2 at the wheel. [chosen: the rotor inertia is
              not in the datasheet; 1.5e-8 kg m^2 is a plausible value for a motor of that size,
-             picked so that timestep * kv / wheel inertia is 0.99 at the 0.04 s step (the
+             picked so that timestep * kv / wheel inertia stays below 1 up to a 0.04 s step (the
              actuator comment below), not measured.]
              damping: the gearbox's viscous friction, which the real servo's speed loop hides;
              kept small because with the P-only velocity servo below it costs a steady-state
@@ -101,8 +102,9 @@
          1.8 kg: about 0.85 m/s^2) stays well below the 3.3 m/s^2 at which braking would tip the
          robot over its caster-less front, as the TurtleBot3 firmware's velocity profile does.
          kv: as stiff as the explicit (Euler) integration allows with margin: timestep * kv over
-         the wheel's own inertia (armature + wheel, 1.01e-3 kg m^2) is 0.99 at navjax's 0.04 s
-         timestep, below 1 (no overshoot) even for a wheel off the ground, and half that while it rolls.
+         the wheel's own inertia (armature + wheel, 1.01e-3 kg m^2) is 0.62 at navjax's 0.025 s
+         timestep (0.99 at 0.04 s), below 1 (no overshoot) even for a wheel off the ground, and
+         about half that while it rolls.
          Load (turning) costs load / kv of wheel speed: under 5 % of the commanded speeds.
          kv 0.025 N m s/rad [chosen: for the explicit step, as above; not the real servo's gain,
          whose PI loop [xl430] holds the speed with no steady-state error]. forcerange 0.04 N m

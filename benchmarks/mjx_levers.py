@@ -42,9 +42,9 @@ import sys
 from host_devices import child_env
 
 VARIANTS = {
-    "base": {},  # navjax's defaults: Euler at 0.04 s (5 substeps), Newton 4 / 1, tolerance 1e-3
+    "base": {},  # navjax's defaults: Euler at 0.025 s (8 substeps), Newton 4 / 1, tolerance 1e-3
     "tol6": {"tolerance": 1e-6},  # the Newton tolerance before
-    "dt25": {"physics_dt": 0.025},  # 8 substeps
+    "dt40": {"physics_dt": 0.04},  # the default until 2026-12-24 (5 substeps)
     "dt20": {"physics_dt": 0.02},  # the timestep before (10 substeps)
     "dt10": {"physics_dt": 0.01},  # 20 substeps
     "iterations1": {"solver_iterations": 1},
@@ -193,7 +193,7 @@ def native_alternatives() -> list[dict]:
     config = configure("base")
     ref, ref_settled = _native_scores_input(pi_servo_model(config, reference.REFERENCE_DT, "implicitfast", 1e-10), config)
     rows = []
-    for name, timestep in (("PI servo, Euler 0.04 s", config.physics_dt), ("PI servo, Euler 0.02 s", 0.02)):
+    for name, timestep in ((f"PI servo, Euler {config.physics_dt} s", config.physics_dt), ("PI servo, Euler 0.02 s", 0.02)):
         run, settled = _native_scores_input(pi_servo_model(config, timestep), config)
         scores = reference.budget(run, ref, settled, ref_settled)
         commanded = np.stack([[v, omega] for v, omega in reference.CONSTANT])

@@ -369,16 +369,16 @@ class EnvConfig:
     between them and the robot's footprint collider (`navjax.robot.dynamics.ContactDynamics`)."""
     control_dt: float = 0.2
     """Period of one env step (s); 5 Hz is the LDS-01 scan rate."""
-    physics_dt: float = 0.04
-    """MuJoCo timestep of the `wheels` and `contact` dynamics (s); control_dt must be a multiple of it. At 0.04 s
-    (5 substeps) the explicitly integrated wheel servo does not overshoot: timestep * kv / inertia
-    is 0.99 for a wheel off the floor and about half that for a rolling one, which drives the
-    robot's mass too (see assets/turtlebot3_burger.xml); speeds track within 5 % and MJX equals
-    native MuJoCo on this model (tests/test_physics.py). Against a converged reference (native
-    MuJoCo at 1 ms, navjax/robot/reference.py) it is 0.9 cm / 1.3 degrees off after 10 s of random
-    commands in the median but 4.2 cm / 3.6 degrees on the worst of 8 sequences, missing the 2 cm /
-    2 degree budget; 0.025 s (8 substeps) and 0.02 s meet it (tests/test_converged.py,
-    benchmarks/mjx_levers.py)."""
+    physics_dt: float = 0.025
+    """MuJoCo timestep of the `wheels` and `contact` dynamics (s); control_dt must be a multiple of
+    it. 0.025 s (8 substeps) is the coarsest step that meets the error budget against a converged
+    reference (native MuJoCo at 1 ms, navjax/robot/reference.py): at most 2 cm and 2 degrees off
+    after 10 s of random commands, speeds within 3 % (1.8 cm and 1.6 degrees on the worst of 8
+    sequences; tests/test_converged.py, benchmarks/mjx_levers.py). The explicitly integrated wheel
+    servo is stable with margin: timestep * kv / inertia is 0.62 for a wheel off the floor (below 1:
+    no overshoot; see assets/turtlebot3_burger.xml). 0.04 s (5 substeps, the default until
+    2026-12-24) ran the MJX physics about 1.6x faster but missed the budget on its worst sequence
+    (4.2 cm, 3.6 degrees)."""
     time_limit: float = 50.0
     """Episode timeout (s), as in turtlebot3_drlnav. A timeout is a truncation."""
     goal_radius: float = 0.2

@@ -182,7 +182,7 @@ def test_the_chassis_floor_contact_bounds_the_pitch():
     without.delete([p for p in without.pairs if p.geomname2 == "chassis"][0])
     bounded, free = _peak_tilt(with_chassis.compile()), _peak_tilt(without.compile())
     # The front edge meets the floor near 10 degrees of pitch (1 cm under the chassis, 5.7 cm ahead
-    # of the axle); the contact's softness at the 0.04 s step lets it sink a little further (15 degrees
-    # measured). Without it the robot flips onto its nose (170 degrees measured).
+    # of the axle); the contact's softness at the 0.025 s step lets it sink a little further (12 degrees
+    # measured). Without it the robot flips onto its nose (169 degrees measured).
     assert bounded < 0.3, bounded
     assert free > 1.0, free

@@ -1,16 +1,15 @@
 """The `wheels` dynamics against a converged reference (`navjax.robot.reference`).
 
 The reference is native MuJoCo on the same MJCF at 1 ms, implicitfast, Newton to 1e-10; the
-production model (Euler at 0.04 s, 5 substeps) runs in native MuJoCo here, which MJX equals to
+production model (Euler at 0.025 s, 8 substeps) runs in native MuJoCo here, which MJX equals to
 0.1 mm over 1 s (tests/test_physics.py; `benchmarks/mjx_levers.py` scores the MJX runs themselves).
 Both run the same 8 sequences of 10 s of random commands with full-speed straights, turns, spins
 in place and stops, and 6 constant commands for settled speeds.
 
-The budget is 2 cm and 2 degrees after 10 s and speeds within 3 %. The production model meets
-the speed budget and the median position and heading budgets; its worst sequence misses the
-position and heading budgets (4.2 cm, 3.6 degrees measured). Those tests assert the measured
-bounds, and `test_production_meets_the_whole_budget` is a strict xfail that says so; a 0.02 s
-step (10 substeps) meets the whole budget.
+The budget is 2 cm and 2 degrees after 10 s and speeds within 3 %. The production model meets it
+(1.8 cm and 1.6 degrees on the worst sequence); the 0.04 s step that was the default until
+2026-12-24 misses it on its worst sequence (4.2 cm, 3.6 degrees), which shows the budget test
+telling the two apart.
 """
 
 import dataclasses
@@ -81,30 +80,28 @@ def test_production_speed_within_budget(production):
 
 
 def test_production_pose_error_after_10s(production):
-    """Median over the sequences within the budget (0.9 cm, 1.3 degrees measured); the worst
-    sequence misses it: 4.2 cm and 3.6 degrees measured, asserted here with a little margin."""
-    assert production["position_m"]["median"] <= reference.BUDGET["position_m"]
-    assert production["heading_deg"]["median"] <= reference.BUDGET["heading_deg"]
-    assert production["position_m"]["max"] <= 0.045, production["position_m"]
-    assert production["heading_deg"]["max"] <= 4.0, production["heading_deg"]
+    """Within the budget on every sequence: 0.4 cm and 0.7 degrees in the median, 1.8 cm and 1.6
+    degrees on the worst (measured in MJX, benchmarks/mjx_levers.py)."""
+    assert production["position_m"]["median"] <= reference.BUDGET["position_m"] / 2
+    assert production["heading_deg"]["median"] <= reference.BUDGET["heading_deg"] / 2
+    assert production["position_m"]["max"] <= reference.BUDGET["position_m"], production["position_m"]
+    assert production["heading_deg"]["max"] <= reference.BUDGET["heading_deg"], production["heading_deg"]
 
 
 def test_production_sink(production):
-    """At 0.04 s MuJoCo's safeguard doubles the tyre contact's time constant to 0.08 s: the tyres
-    sink 0.6 mm (the reference's: 0.04 mm), 1.8 % of the wheel radius."""
-    assert production["sink_m"]["max"] <= 1e-3, production["sink_m"]
+    """At 0.025 s MuJoCo's safeguard raises the tyre contact's time constant from 0.02 s to 0.05 s:
+    the tyres sink 0.24 mm (the reference's: 0.04 mm; 0.6 mm at 0.04 s)."""
+    assert production["sink_m"]["max"] <= 5e-4, production["sink_m"]
 
 
-@pytest.mark.xfail(strict=True, reason="the production step (Euler, 0.04 s) misses the 2 cm / 2 degree budget "
-                                       "on its worst sequence (4.2 cm, 3.6 degrees); see docs/benchmarks.md")
 def test_production_meets_the_whole_budget(production):
     assert all(reference.meets(production).values()), reference.meets(production)
 
 
-def test_smaller_step_meets_the_budget(config, sequences, ref):
-    """The lever that meets the whole budget: Euler at 0.02 s (10 substeps): 1.0 cm, 1.1 degrees,
-    0.6 % measured."""
-    fine = dataclasses.replace(config, physics_dt=0.02).validate()
-    run, settled = _run(build_model(fine, lidar=False, scene=False), fine, sequences)
-    scores = reference.budget(run, ref[0], settled, ref[1])
-    assert all(reference.meets(scores).values()), {k: (v["median"], v["max"]) for k, v in scores.items()}
+def test_the_previous_coarser_step_misses_the_budget(config, sequences, ref):
+    """Euler at 0.04 s (5 substeps, the default until 2026-12-24) misses the position and heading
+    budgets on its worst sequence (4.2 cm, 3.6 degrees measured) while meeting the speed budget."""
+    coarse = dataclasses.replace(config, physics_dt=0.04).validate()
+    run, settled = _run(build_model(coarse, lidar=False, scene=False), coarse, sequences)
+    met = reference.meets(reference.budget(run, ref[0], settled, ref[1]))
+    assert not met["position_m"] and not met["heading_deg"], met

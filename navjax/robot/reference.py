@@ -1,6 +1,6 @@
 """A converged reference for the `wheels` dynamics, and its error budget.
 
-The `wheels` dynamics step the robot's MJCF with explicit Euler at `physics_dt` (0.04 s: 5
+The `wheels` dynamics step the robot's MJCF with explicit Euler at `physics_dt` (0.025 s: 8
 substeps per 0.2 s control step). That step is coarse next to the wheel servo's time constant
 (wheel inertia / kv, 0.04-0.06 s), and at it MuJoCo's contact safeguard (a contact's time
 constant is at least twice the timestep) softens the tyres. The reference here is native MuJoCo
