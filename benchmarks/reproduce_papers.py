@@ -136,6 +136,9 @@ PAPER000_OWN = ("000-paper-", "000-random-")
 PAPER000_SETTING = (("env2", "Env2, paper's setting (`maze000`: one maze, 0.6 m doors, grid state, paper reward)",
                      "maze000"),
                     ("env3", "Env3, paper's setting (`maze000_dynamic`: `maze000` and three movers)", "maze000_dynamic"))
+PAPER000_VALIDATION = {"--validate-every": "50000"}
+"""The paper-setting rows validate ten times in their 500 000 steps: after every 5 000-step chunk
+(the default), 200 validation episodes of up to 2 000 steps in the maze cost twice the training."""
 PLANNERS000_PAPER = {"env2": (("astar", "A* (true map)"), ("rrt_star", "RRT* (true map)"),
                                 ("astar_seen", "A* (seen map, re-planned)")),
                      "env3": (("astar", "A* (true map, planned once)"), ("rrt_replanned", "RRT* (re-planned)"),
@@ -188,14 +191,15 @@ def rows() -> list[Row]:
             out.append(_train(f"000-paper-{key}-{algorithm}", "000", group,
                               f"{algorithm.upper()} (paper's setting: `--preset paper000-{algorithm}{suffix}`)", algorithm,
                               scenario, PAPER000.get((key, algorithm), "-"),
-                              {"--preset": f"paper000-{algorithm}{suffix}"}))
+                              {"--preset": f"paper000-{algorithm}{suffix}", **PAPER000_VALIDATION}))
         out.append(_train(f"000-paper-{key}-ddpg-navjax-reward", "000", group,
                           f"DDPG (paper's setting, navjax's reward instead of `ddpg_000`)", "ddpg", scenario, "-",
-                          {"--preset": f"paper000-ddpg{suffix}", "--env": "reward=navjax"}))
+                          {"--preset": f"paper000-ddpg{suffix}", "--env": "reward=navjax", **PAPER000_VALIDATION}))
         out.append(_train(f"000-paper-{key}-ddpg-navjax-budget", "000", group,
                           f"DDPG (paper's setting at navjax's budget: 256 worlds, 4.096 M steps)", "ddpg", scenario,
                           PAPER000.get((key, "ddpg"), "-"),
-                          {"--preset": f"paper000-ddpg{suffix}", "--num-envs": "256", "--total-steps": "4096000"}))
+                          {"--preset": f"paper000-ddpg{suffix}", "--num-envs": "256", "--total-steps": "4096000",
+                           "--validate-every": "409600"}))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))
