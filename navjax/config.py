@@ -366,7 +366,7 @@ class EnvConfig:
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction; collisions with
     walls and obstacles are the geometric test's. `contact`: `wheels` with the arena walls and the
     obstacles (mocap bodies, movers included) in MJX too, and a collision is a contact MJX reports
-    between them and the robot's footprint collider (`navjax.robot.dynamics.ContactDynamics`)."""
+    between them and the robot's footprint collider (`navjax.world.contact.ContactDynamics`)."""
     control_dt: float = 0.2
     """Period of one env step (s); 5 Hz is the LDS-01 scan rate."""
     physics_dt: float = 0.025

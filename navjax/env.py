@@ -29,11 +29,11 @@ from navjax import randomization
 from navjax.config import EnvConfig
 from navjax.rewards import RewardInput, make_reward
 from navjax.robot.actions import ACTION_SETS, discrete_to_continuous, to_velocity, to_wheel_speeds
-from navjax.robot.dynamics import make_dynamics
 from navjax.robot.model import check_fits, geometry
 from navjax.scenarios import DEFAULT_SCENARIO, configure
 from navjax.sensors import lidar, occupancy
 from navjax.world import maze, motion
+from navjax.world.contact import make_dynamics
 from navjax.world.layout import Layout, Obstacles, check_room, clearance, sample_layout
 
 
