@@ -21,7 +21,7 @@ import navjax
 from navjax.env import NavEnv, Outcome
 from navjax.robot.model import geometry
 from navjax.world import layout as layouts
-from navjax.world.builder import build_model, set_obstacles, set_pose
+from navjax.world.builder import build_model, set_pose
 from navjax.world.layout import Obstacles
 
 pytestmark = pytest.mark.usefixtures("fast_compiles")
@@ -117,9 +117,8 @@ def test_mjx_and_native_mujoco_push_against_a_wall_alike():
     mjx_xy, mjx_touch = map(np.asarray, run())
     model = build_model(config, lidar=False)
     data = mujoco.MjData(model)
-    set_pose(model, data, config, x, 0.0, 0.0)
+    set_pose(model, data, config, x, 0.0, 0.0)  # at the resting height, as dyn.init spawns it
     mujoco.mj_forward(model, data)
-    data.qpos[2] = float(dyn.spawn_height)
     wall = model.geom("wall_east").id
     native_xy, native_touch = [], []
     for _ in range(steps):

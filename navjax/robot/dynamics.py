@@ -33,6 +33,13 @@ def _rot_z(yaw: jax.Array) -> jax.Array:
     return jnp.stack([jnp.stack([c, -s, zero]), jnp.stack([s, c, zero]), jnp.stack([zero, zero, one])])
 
 
+def yaw_quaternion(yaw: jax.Array) -> jax.Array:
+    """(..., 4) MuJoCo quaternion (w, x, y, z) of a turn by `yaw` (...,) about z."""
+    half = jnp.asarray(yaw) / 2
+    zero = jnp.zeros_like(half)
+    return jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], axis=-1)
+
+
 def _lidar_offset(config: EnvConfig) -> jax.Array:
     """The `lidar` site relative to the axle midpoint, read from the MJCF."""
     return jnp.array(geometry(config.robot).lidar_offset)
@@ -123,7 +130,7 @@ class WheelDynamics:
         if perturbation is not None:
             radius = geometry(self.config.robot).wheel_radius
             height = radius * perturbation.wheel_radius_scale - (radius - height) * perturbation.mass_scale
-        quat = jnp.stack([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+        quat = yaw_quaternion(yaw)
         # Kinematics only (`init`), not a full forward pass: until the first step only the base's
         # frame (xpos, xmat) is read, and `mjx.step` recomputes everything else from qpos, qvel and
         # ctrl, so the trajectories are bit-identical. A reset without the contact solver compiles

@@ -15,7 +15,7 @@ from mujoco import mjx
 
 from navjax.config import EnvConfig
 from navjax.robot import dynamics as robot_dynamics
-from navjax.robot.dynamics import KinematicDynamics, WheelDynamics
+from navjax.robot.dynamics import KinematicDynamics, WheelDynamics, yaw_quaternion
 from navjax.robot.floor import FOOTPRINT_COLLIDER
 from navjax.world.builder import build_model
 from navjax.world.geometry import arena_walls
@@ -57,11 +57,8 @@ class ContactDynamics(WheelDynamics):
             return data
         k = len(self.obstacle_mocap)
         pos = jnp.concatenate([obstacles.pos, jnp.full((k, 1), self.obstacle_z)], axis=-1)
-        half = obstacles.yaw / 2
-        zero = jnp.zeros_like(half)
-        quat = jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], axis=-1)
         return data.replace(mocap_pos=data.mocap_pos.at[self.obstacle_mocap].set(pos),
-                            mocap_quat=data.mocap_quat.at[self.obstacle_mocap].set(quat))
+                            mocap_quat=data.mocap_quat.at[self.obstacle_mocap].set(yaw_quaternion(obstacles.yaw)))
 
     def gaps(self, data: mjx.Data) -> jax.Array:
         """(2,) the smallest contact distance (m) MJX found between the footprint collider and (the
