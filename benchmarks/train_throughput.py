@@ -36,18 +36,21 @@ the median of `--repeats` timed chunks of `--iterations` iterations (PPO: iterat
 
 `--cnn` measures one gradient update of each off-policy learner (`--cnn-algos`, TD3 DDPG SAC DQN)
 with `--encoder cnn` on the `grid40` observation (4804 entries), batch `--batch-size`, its own
-default config otherwise: `learner.update` compiled twice in one process, with the encoder's
-convolutions as XLA convolutions (`networks.CONV_IMPLEMENTATION="lax"`, what navjax ran before)
-and as it runs now (`"auto"`, which on the CPU is `"patches"`: channels-first patches @ kernel),
-timed alternately (`--repeats` calls
-of two updates each, so TD3's delayed actor step is averaged; the median per update), with the
-256 x 256 matmul reference timed between them to show the machine's speed during the run. With
-`--torch PYTHON` (an interpreter with torch, e.g. /work/venv-bench/bin/python) the same TD3
-update in PyTorch runs right after (`benchmarks/torch_cnn_update.py`). It also prints the replay
-bytes per transition of the grid observation, stored as float32 and compactly (`GridCodec`).
+default config otherwise: `learner.update` compiled once per variant in one process and timed
+alternately (`--repeats` calls of two updates each, so TD3's delayed actor step is averaged; the
+median per update), with the 256 x 256 matmul reference timed between rounds to show the
+machine's speed during the run. The variants: the encoder's convolutions as XLA convolutions
+(`networks.CONV_IMPLEMENTATION="lax"`) or as navjax runs them (`"auto"`, which on the CPU is
+`"patches"`: channels-first patches @ kernel, the fixed channels once per batch), and for TD3 and
+SAC each `--critic-encoders` value (`separate`: a CNN per critic, the default; `shared`: one). With
+`--torch PYTHON` (an interpreter with torch) the same TD3 update in PyTorch runs right after
+(`benchmarks/torch_cnn_update.py`), for each critic encoder, with and without the fixed channels
+convolved once per batch. It also prints the replay bytes per transition of the grid
+observation, stored as float32 and compactly (`GridCodec`).
 
     python benchmarks/train_throughput.py --cnn [--encoder-channels 8 16 16] [--encoder-features 64]
-        [--batch-size 256] [--repeats 7] [--torch /work/venv-bench/bin/python] [--json PATH]
+        [--batch-size 256] [--repeats 7] [--critic-encoders separate shared]
+        [--torch /work/venv-bench/bin/python] [--json PATH]
 """
 
 from __future__ import annotations
@@ -95,6 +98,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--batch-size", type=int, default=256)
     parser.add_argument("--implementations", nargs="+", default=["lax", "auto"], choices=["lax", "patches", "auto"],
                         help="networks.CONV_IMPLEMENTATION values to compare (--cnn)")
+    parser.add_argument("--critic-encoders", nargs="+", default=["separate", "shared"], choices=["separate", "shared"],
+                        help="critic_encoder values to compare for TD3 and SAC (--cnn)")
     parser.add_argument("--torch", default="", help="python with torch for the PyTorch TD3 baseline (--cnn)")
     parser.add_argument("--compile-cache", default="", help=argparse.SUPPRESS)
     parser.add_argument("--no-xla-flops", dest="xla_flops", action="store_false", help=argparse.SUPPRESS)
@@ -385,9 +390,9 @@ def measure_seeds(args) -> dict:
 # -- one CNN update (--cnn) ---------------------------------------------------------------------------
 
 
-def cnn_learner(algo: str, args):
+def cnn_learner(algo: str, args, critic_encoder: str = "separate"):
     """(the learner's module, a fresh learner state, a batch of random grid40 transitions, the env)
-    of `algo` with the CNN encoder."""
+    of `algo` with the CNN encoder (and, for TD3 and SAC, `critic_encoder`)."""
     import jax
     import jax.numpy as jnp
 
@@ -402,6 +407,8 @@ def cnn_learner(algo: str, args):
     configs = {"td3": td3.TD3Config, "ddpg": ddpg.DDPGConfig, "sac": sac.SACConfig, "dqn": dqn.DQNConfig}
     config = dataclasses.replace(configs[algo](), encoder="cnn", encoder_channels=tuple(args.encoder_channels),
                                  encoder_features=args.encoder_features, batch_size=args.batch_size)
+    if algo in ("td3", "sac"):
+        config = dataclasses.replace(config, critic_encoder=critic_encoder)
     b = args.batch_size
     module = {"td3": td3, "ddpg": ddpg, "sac": sac, "dqn": dqn}[algo]
     init_key = jax.random.PRNGKey(2)
@@ -431,62 +438,88 @@ def replay_bytes(vec) -> dict:
             "compact": replay.bytes_per_transition(replay.init(example, 8, codec=occupancy.replay_codec(vec)))}
 
 
+def cnn_variants(algo: str, args) -> list[tuple[str, str]]:
+    """(convolution implementation, critic encoder) pairs to time for `algo`; only TD3 and SAC have
+    two critics to share an encoder."""
+    sharing = args.critic_encoders if algo in ("td3", "sac") else ["separate"]
+    return [(impl, c) for c in sharing for impl in args.implementations]
+
+
+def torch_baseline(args) -> list[dict]:
+    """The PyTorch TD3 update (`torch_cnn_update.py`) with each critic encoder, with and without the
+    fixed channels convolved once per batch."""
+    rows = []
+    for sharing in args.critic_encoders:
+        for fixed in (True, False):
+            cmd = [args.torch, str(Path(__file__).with_name("torch_cnn_update.py")), "--channels",
+                   *map(str, args.encoder_channels), "--features", str(args.encoder_features), "--batch-size",
+                   str(args.batch_size), "--repeats", str(args.repeats)]
+            cmd += ["--shared-critic-encoder"] if sharing == "shared" else []
+            cmd += [] if fixed else ["--no-fixed-channels"]
+            result = subprocess.run(cmd, capture_output=True, text=True)
+            if result.returncode != 0:
+                print(f"  the PyTorch baseline failed: {result.stderr.strip().splitlines()[-1:]}", file=sys.stderr)
+                continue
+            rows.append(json.loads(result.stdout.strip().splitlines()[-1]) | {"critic_encoder": sharing})
+            print(f"  td3   torch {sharing:<8} fixed={fixed!s:<5} {rows[-1]['ms_per_update']:>7.1f} ms/update",
+                  file=sys.stderr, flush=True)
+    return rows
+
+
 def measure_cnn(args) -> dict:
     import jax
     import jax.numpy as jnp
 
     from navjax.agents import networks
 
+    if args.torch and not Path(args.torch).is_file():
+        raise SystemExit(f"--torch {args.torch!r}: no such interpreter; give a python with torch installed")
     reference = MatmulReference(256, args.matmul_steps, False)
     rows, rates = [], []
     for algo in args.cnn_algos:
-        learner, state, batch, vec = cnn_learner(algo, args)
-        weights, key = jnp.ones(args.batch_size), jax.random.PRNGKey(3)
-        compiled = {}
-        for impl in args.implementations:
+        compiled, mine = {}, []
+        for impl, sharing in cnn_variants(algo, args):
+            learner, state, batch, vec = cnn_learner(algo, args, sharing)
+            weights, key = jnp.ones(args.batch_size), jax.random.PRNGKey(3)
             networks.CONV_IMPLEMENTATION = impl  # read while tracing; a fresh function per implementation
             tick = time.perf_counter()
-            compiled[impl] = jax.jit(lambda *a: learner.update(*a)).lower(state, batch, key, weights).compile()
+            fn = jax.jit(lambda *a, learner=learner: learner.update(*a)).lower(state, batch, key, weights).compile()
             compile_s = time.perf_counter() - tick
-            cost = compiled[impl].cost_analysis()
+            cost = fn.cost_analysis()
             cost = cost[0] if isinstance(cost, (list, tuple)) else cost
-            rows.append({"algo": algo, "conv": impl, "compile_s": round(compile_s, 1),
-                         "xla_flops_per_update": float(cost["flops"]) if cost and "flops" in cost else None,
-                         "times": []})
+            row = {"algo": algo, "conv": impl, "critic_encoder": sharing, "compile_s": round(compile_s, 1),
+                   "xla_flops_per_update": float(cost["flops"]) if cost and "flops" in cost else None, "times": []}
+            compiled[impl, sharing] = (fn, state, batch, key, weights)
+            rows.append(row)
+            mine.append(row)
         networks.CONV_IMPLEMENTATION = "auto"
 
-        def two_updates(impl):
+        def two_updates(variant):
+            fn, _, batch, key, weights = compiled[variant]
+
             def run(s):
-                s, metrics, _ = compiled[impl](s, batch, key, weights)
-                s, metrics, _ = compiled[impl](s, batch, key, weights)
+                s, metrics, _ = fn(s, batch, key, weights)
+                s, metrics, _ = fn(s, batch, key, weights)
                 return s, metrics
             return run
 
-        mine = rows[-len(args.implementations):]
         for row in mine:  # warm-up
-            jax.block_until_ready(two_updates(row["conv"])(state))
-        for _ in range(args.repeats):
+            variant = (row["conv"], row["critic_encoder"])
+            jax.block_until_ready(two_updates(variant)(compiled[variant][1]))
+        for _ in range(args.repeats):  # the variants alternate, so the machine's drifts hit all of them
             for row in mine:
-                _, times, _ = _time_calls(two_updates(row["conv"]), state, 1)
+                variant = (row["conv"], row["critic_encoder"])
+                _, times, _ = _time_calls(two_updates(variant), compiled[variant][1], 1)
                 row["times"].append(times[0] / 2)
             rates.append(reference.measure(1)["flops_per_s"])
         for row in mine:
             row["ms_per_update"] = 1e3 * statistics.median(row["times"])
             row["ms_per_update_min"] = 1e3 * min(row["times"])
-            print(f"  {algo:<5} {row['conv']:<8} {row['ms_per_update']:>9.1f} ms/update (min "
+            print(f"  {algo:<5} {row['conv']:<8} {row['critic_encoder']:<9}{row['ms_per_update']:>9.1f} ms/update (min "
                   f"{row['ms_per_update_min']:.1f}, compile {row['compile_s']:.0f} s)", file=sys.stderr, flush=True)
-    torch_row = None
-    if args.torch:
-        cmd = [args.torch, str(Path(__file__).with_name("torch_cnn_update.py")), "--channels",
-               *map(str, args.encoder_channels), "--features", str(args.encoder_features), "--batch-size",
-               str(args.batch_size), "--repeats", str(args.repeats)]
-        result = subprocess.run(cmd, capture_output=True, text=True)
-        if result.returncode == 0:
-            torch_row = json.loads(result.stdout.strip().splitlines()[-1])
-        else:
-            print(f"  the PyTorch baseline failed: {result.stderr.strip().splitlines()[-1:]}", file=sys.stderr)
+    torch_rows = torch_baseline(args) if args.torch else []
     return {"channels": list(args.encoder_channels), "features": args.encoder_features,
-            "batch_size": args.batch_size, "repeats": args.repeats, "updates": rows, "torch_td3": torch_row,
+            "batch_size": args.batch_size, "repeats": args.repeats, "updates": rows, "torch_td3": torch_rows,
             "matmul_flops_per_s_median": statistics.median(rates), "matmul_flops_per_s": rates,
             "replay_bytes_per_transition": replay_bytes(vec)}
 
@@ -495,20 +528,21 @@ def print_cnn(result: dict) -> None:
     print(f"\none update, batch {result['batch_size']}, grid40 + CNN (channels {result['channels']}, features "
           f"{result['features']}); median of {result['repeats']} (min); matmul reference "
           f"{result['matmul_flops_per_s_median'] / 1e9:.1f} GFLOP/s in JAX during the run")
-    print(f"{'algo':<6}{'convolutions':<26}{'ms/update':>11}{'min':>9}{'XLA GFLOP':>11}{'speed-up':>10}")
-    by = {(r["algo"], r["conv"]): r for r in result["updates"]}
-    names = {"lax": "XLA conv (before)", "patches": "patches @ kernel (now)", "auto": "auto (now)"}
+    print(f"{'algo':<6}{'convolutions':<22}{'critic CNN':<12}{'ms/update':>11}{'min':>9}{'XLA GFLOP':>11}"
+          f"{'vs XLA conv':>13}")
+    by = {(r["algo"], r["conv"], r["critic_encoder"]): r for r in result["updates"]}
+    names = {"lax": "XLA conv", "patches": "patches @ kernel", "auto": "auto"}
     for r in result["updates"]:
-        before = by.get((r["algo"], "lax"))
-        speedup = f"{before['ms_per_update'] / r['ms_per_update']:>9.1f}x" if before else f"{'':>10}"
+        before = by.get((r["algo"], "lax", r["critic_encoder"]))
+        speedup = f"{before['ms_per_update'] / r['ms_per_update']:>12.1f}x" if before else f"{'':>13}"
         flops = f"{r['xla_flops_per_update'] / 1e9:>11.2f}" if r["xla_flops_per_update"] else f"{'n/a':>11}"
-        print(f"{r['algo']:<6}{names[r['conv']]:<26}{r['ms_per_update']:>11.1f}{r['ms_per_update_min']:>9.1f}"
-              f"{flops}{speedup}")
-    t = result["torch_td3"]
-    if t:
-        print(f"{'td3':<6}{'PyTorch ' + t['torch'] + ' (CPU)':<26}{t['ms_per_update']:>11.1f}"
-              f"{t['ms_per_update_min']:>9.1f}{'':>11}{'':>10}   ({t['threads']} threads, matmul "
-              f"{t['matmul_flops_per_s'] / 1e9:.1f} GFLOP/s)")
+        print(f"{r['algo']:<6}{names[r['conv']]:<22}{r['critic_encoder']:<12}{r['ms_per_update']:>11.1f}"
+              f"{r['ms_per_update_min']:>9.1f}{flops}{speedup}")
+    for t in result["torch_td3"]:
+        fixed = "fixed once" if t["fixed_channels"] else "all channels"
+        print(f"{'td3':<6}{'PyTorch, ' + fixed:<22}{t['critic_encoder']:<12}{t['ms_per_update']:>11.1f}"
+              f"{t['ms_per_update_min']:>9.1f}{'':>11}{'':>13}   (torch {t['torch']}, {t['threads']} threads, "
+              f"matmul {t['matmul_flops_per_s'] / 1e9:.1f} GFLOP/s)")
     b = result["replay_bytes_per_transition"]
     print(f"replay bytes per transition (grid40): float32 {b['float32']:,}, compact {b['compact']:,} "
           f"({b['float32'] / b['compact']:.1f}x less)")

@@ -160,7 +160,7 @@ BOUNDS: dict[str, Bound] = {
 
 CHOICES: dict[str, tuple[str, ...]] = {
     "optimizer": ("adam", "adamw"), "critic_loss": ("mse", "huber"), "exploration": ("gaussian", "ou"),
-    "encoder": ("mlp", "cnn"),
+    "encoder": ("mlp", "cnn"), "critic_encoder": ("separate", "shared"),
 }
 
 

@@ -83,6 +83,90 @@ def test_strided_conv_has_nn_conv_parameters_and_gradients(channels_first):
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4), ours_grad, theirs_grad)
 
 
+def _fixed_channel_obs(rows: int, key: int) -> np.ndarray:
+    """Observations (rows, 2 + 9 * 10 * 3 + 3) whose image channels 1 and 2 are the same in every
+    row (as the grid's distance and angle), channel 0 and the other entries random."""
+    k1, k2, k3 = jax.random.split(jax.random.PRNGKey(key), 3)
+    image = np.array(jax.random.normal(k1, (rows, 9, 10, 3)), np.float32)
+    image[..., 1:] = np.asarray(jax.random.normal(k2, (9, 10, 2)), np.float32)
+    rest = np.asarray(jax.random.normal(k3, (rows, 5)), np.float32)
+    return np.concatenate([rest[:, :2], image.reshape(rows, -1), rest[:, 2:]], axis=-1)
+
+
+def test_fixed_channels_are_convolved_once_per_batch_with_the_same_result():
+    """`fixed_channels`: the first convolution takes the fixed channels' share from the batch's first
+    image; on images whose fixed channels agree, outputs and parameter gradients are the full
+    convolution's (the explicit float64 reference), and they differ where the channels do not agree."""
+    full = CNNEncoder(grid=(2, 9, 10, 3), channels=(4, 5), features=6)
+    split = CNNEncoder(grid=(2, 9, 10, 3), channels=(4, 5), features=6, fixed_channels=(1, 2))
+    obs = jnp.asarray(_fixed_channel_obs(4, 5))
+    params = jax.tree.map(lambda p: p + 0.1, GridEncoder(full).init(jax.random.PRNGKey(1), obs))
+    out = np.asarray(jax.jit(GridEncoder(split).apply)(params, obs))
+    np.testing.assert_allclose(out, reference_encoder(params["params"], np.asarray(obs), full), rtol=1e-5, atol=1e-5)
+    loss = lambda config: lambda p: jnp.sum(jnp.sin(GridEncoder(config).apply(p, obs)))  # noqa: E731
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5),
+                 jax.grad(loss(split))(params), jax.grad(loss(full))(params))
+    varied = np.array(obs)
+    varied[1:, 2 + 1:2 + 270:3] += 1.0  # rows 1.. get another channel 1: the split no longer applies
+    assert np.abs(np.asarray(GridEncoder(split).apply(params, jnp.asarray(varied)))[1:]
+                  - reference_encoder(params["params"], varied, full)[1:]).max() > 1e-3
+
+
+def test_encoded_critics_are_applied_one_by_one_with_vmaps_parameters():
+    """The CNN critics keep the parameters `nn.vmap` stacks (older checkpoints load), and applying
+    them one by one gives what the vmapped ensemble computes, outputs and gradients."""
+    from navjax.agents.networks import EncodedQ, QEnsemble
+
+    config = CNNEncoder(grid=(2, 9, 10, 3), channels=(4,), features=6)
+    obs, action = jnp.asarray(_fixed_channel_obs(3, 7)), jax.random.normal(jax.random.PRNGKey(8), (3, 2))
+    ensemble = QEnsemble(hidden=(8,), num_critics=2, encoder=config)
+    params = ensemble.init(jax.random.PRNGKey(9), obs, action)
+    vmapped = nn.vmap(EncodedQ, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
+                      out_axes=0, axis_size=2)((8, 1), False, config)
+    inner = {"params": params["params"]["VmapEncodedQ_0"]}
+    jax.tree.map(lambda a, b: np.testing.assert_array_equal(a.shape, b.shape), inner,
+                 vmapped.init(jax.random.PRNGKey(9), obs, action))
+    expected = vmapped.apply(inner, obs, action)[..., 0]
+    np.testing.assert_allclose(ensemble.apply(params, obs, action), expected, rtol=1e-5, atol=1e-6)
+    assert expected.shape == (2, 3) and np.abs(np.asarray(expected[0] - expected[1])).max() > 1e-4
+    ours = jax.grad(lambda p: jnp.sum(ensemble.apply(p, obs, action) ** 2))(params)["params"]["VmapEncodedQ_0"]
+    theirs = jax.grad(lambda p: jnp.sum(vmapped.apply(p, obs, action) ** 2))(inner)["params"]
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6), ours, theirs)
+
+
+def test_shared_critic_encoder_is_one_cnn_under_two_heads():
+    """`critic_encoder="shared"`: one GridEncoder's features feed both critics' MLPs, so the two Q
+    values differ only through their heads, and a TD3 update trains the encoder and both heads."""
+    import dataclasses
+
+    from navjax.agents import td3
+    from navjax.agents.networks import QEnsemble
+    from navjax.agents.replay import Transition
+
+    config = CNNEncoder(grid=(2, 9, 10, 3), channels=(4,), features=6)
+    obs, action = jnp.asarray(_fixed_channel_obs(3, 7)), jax.random.normal(jax.random.PRNGKey(8), (3, 2))
+    shared = QEnsemble(hidden=(8,), num_critics=2, encoder=config, shared_encoder=True)
+    params = shared.init(jax.random.PRNGKey(9), obs, action)["params"]
+    assert set(params) == {"GridEncoder_0", "VmapMLP_0"}
+    assert params["GridEncoder_0"]["Conv_0"]["kernel"].shape == (3, 3, 3, 4)  # one encoder, not stacked
+    features = GridEncoder(config).apply({"params": params["GridEncoder_0"]}, obs)
+    heads = networks.MLP((8, 1))
+    for i in range(2):
+        head = jax.tree.map(lambda p: p[i], params["VmapMLP_0"])
+        np.testing.assert_allclose(shared.apply({"params": params}, obs, action)[i],
+                                   heads.apply({"params": head}, jnp.concatenate([features, action], -1))[:, 0],
+                                   rtol=1e-5, atol=1e-6)
+    layout = navjax.agents.policy.ObservationLayout(size=obs.shape[1], grid=(2, 9, 10, 3), fixed_channels=(1, 2))
+    td3_config = dataclasses.replace(td3.TD3Config(actor_hidden=(8,), critic_hidden=(8,)), encoder="cnn",
+                                     encoder_channels=(4,), encoder_features=6, critic_encoder="shared")
+    state = td3.init(jax.random.PRNGKey(0), td3_config, obs.shape[1], 2, observation=layout)
+    batch = Transition(obs=obs, action=action, reward=jnp.ones(3), discount=jnp.ones(3), next_obs=obs[::-1])
+    new, metrics, _ = jax.jit(td3.update)(state, batch, jax.random.PRNGKey(1))
+    moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), new.critic["params"], state.critic["params"])
+    assert moved["GridEncoder_0"]["Conv_0"]["kernel"] > 0 and moved["VmapMLP_0"]["Dense_1"]["kernel"] > 0
+    assert np.isfinite(float(metrics["critic_loss"]))
+
+
 def test_occupancy_levels_are_the_noisy_or():
     table = occupancy.levels(0.5, 400)
     assert table.dtype == np.float32 and table.shape == (401,)

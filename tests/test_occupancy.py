@@ -82,7 +82,7 @@ def test_layout_sizes_and_fixed_channels():
     state = reset(jax.random.PRNGKey(0))
     assert state.obs.shape == (4804,) and state.pipeline_state.scan_points.shape == (SCANS, 8, 3)
     observation, _ = layouts_of(env)
-    assert observation.grid == (0, 40, 40, 3)
+    assert observation.grid == (0, 40, 40, 3) and observation.fixed_channels == (1, 2)
     assert dict((n, (a, b)) for n, a, b in observation.slices)["occupancy_grid"] == (0, 4800)
     assert observation.to_json()["goal_distance"] == 4800 and observation.to_json()["previous_omega"] == 4803
     grid = grid_of(state)

@@ -73,6 +73,7 @@ def test_each_numeric_field_out_of_bounds_is_refused_with_one_line(algorithm, pa
     (dict(run=RunOptions(eval_dynamics=("kinematic", "rigid"))), "dynamics 'rigid'; allowed: kinematic, wheels, contact"),
     (dict(run=RunOptions(finetune_dynamics="wheels")), "--finetune-steps=0; a --finetune-dynamics stage needs >= 1"),
     (dict(learner=learner_class("td3")(optimizer="sgd")), "--optimizer='sgd'; allowed: adam, adamw"),
+    (dict(learner=learner_class("td3")(critic_encoder="both")), "--critic-encoder='both'; allowed: separate, shared"),
     (dict(learner=learner_class("sac")()), "learner: a SACConfig; td3 takes TD3Config"),
 ])
 def test_bad_choices_are_refused(change, needle):

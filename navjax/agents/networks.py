@@ -45,6 +45,11 @@ class CNNEncoder:
     """Output channels of the 3 x 3, stride-2 convolutions (ReLU after each): 40 x 40 -> 20 -> 10 -> 5."""
     features: int = 128
     """Width of the dense layer (ReLU) after the flattened convolutions."""
+    fixed_channels: tuple[int, ...] = ()
+    """Image channels that are the same in every observation of a batch (`ObservationLayout.fixed_channels`:
+    the grid's cell distance and angle). On the CPU the first convolution computes their share once,
+    from the batch's first image, and adds it to every image's: the same function for such inputs,
+    with a third of the first layer's work for the 3-channel grid."""
 
 
 CONV_IMPLEMENTATION = "auto"
@@ -95,14 +100,26 @@ class StridedConv(nn.Module):
     features: int
 
     @nn.compact
-    def __call__(self, x: jax.Array, channels_first: bool = False) -> jax.Array:
+    def __call__(self, x: jax.Array, channels_first: bool = False, fixed: tuple[int, ...] = ()) -> jax.Array:
+        """`fixed` (channels-first only): channels whose values are the same in every image of the
+        batch; their part of the product is computed on the first image alone and broadcast."""
         channels = x.shape[0] if channels_first else x.shape[-1]
         kernel = self.param("kernel", nn.initializers.lecun_normal(), (3, 3, channels, self.features))
         bias = self.param("bias", nn.initializers.zeros_init(), (self.features,))
         if channels_first:
             _, n, height, width = x.shape
-            y = kernel.reshape(9 * channels, self.features).T @ patches(x) + bias[:, None]
-            return y.reshape(self.features, n, -(-height // 2), -(-width // 2))
+            shape = (self.features, n, -(-height // 2), -(-width // 2))
+            if not fixed:
+                y = kernel.reshape(9 * channels, self.features).T @ patches(x) + bias[:, None]
+                return y.reshape(shape)
+            varying = tuple(c for c in range(channels) if c not in fixed)
+            taps = jnp.reshape(kernel, (9, channels, self.features))  # params may arrive as numpy arrays
+
+            def part(which, images):
+                k = jnp.stack([taps[:, c] for c in which], axis=1).reshape(9 * len(which), self.features)
+                return k.T @ patches(jnp.concatenate([images[c:c + 1] for c in which]))
+            y = part(varying, x).reshape(shape) + part(fixed, x[:, :1]).reshape(shape[:1] + (1,) + shape[2:])
+            return y + bias[:, None, None, None]
         y = jax.lax.conv_general_dilated(x, kernel, (2, 2), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"))
         return y + bias
 
@@ -123,7 +140,8 @@ class GridEncoder(nn.Module):
         if channels_first:
             x = x.transpose(3, 0, 1, 2)
         for i, width_out in enumerate(self.config.channels):  # named as nn.Conv was: older checkpoints load
-            x = nn.relu(StridedConv(width_out, name=f"Conv_{i}")(x, channels_first))
+            fixed = self.config.fixed_channels if channels_first and i == 0 else ()
+            x = nn.relu(StridedConv(width_out, name=f"Conv_{i}")(x, channels_first, fixed))
         if channels_first:
             x = x.transpose(1, 2, 3, 0)  # back to (N, H, W, C): the dense layer reads the HWC flattening
         x = nn.relu(nn.Dense(self.config.features)(x.reshape((x.shape[0], -1))))
@@ -166,14 +184,27 @@ class QEnsemble(nn.Module):
     num_critics: int = 2
     layer_norm: bool = False
     encoder: CNNEncoder | None = None
-    """Each critic gets its own encoder (none is shared with the actor)."""
+    """Each critic gets its own encoder (none is shared with the actor)..."""
+    shared_encoder: bool = False
+    """... or, with `shared_encoder`, the critics read one encoder's features, each through its own MLP."""
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
-        if self.encoder is not None:
+        if self.encoder is not None and self.shared_encoder:
+            obs = GridEncoder(self.encoder)(obs)
+        elif self.encoder is not None:
             q = nn.vmap(EncodedQ, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
-                        out_axes=0, axis_size=self.num_critics)((*self.hidden, 1), self.layer_norm, self.encoder)
-            return q(obs, action)[..., 0]
+                        out_axes=0, axis_size=self.num_critics)((*self.hidden, 1), self.layer_norm, self.encoder,
+                                                                  name="VmapEncodedQ_0")
+            if self.is_initializing():
+                return q(obs, action)[..., 0]
+            # The params stay stacked (as vmap made them), but each critic is applied on its own slice:
+            # under vmap every convolution becomes a batched (grouped) product, which XLA's CPU runs
+            # several times slower; unrolled, a loss that reads one critic (the actor's Q_1) skips the other.
+            single = EncodedQ((*self.hidden, 1), self.layer_norm, self.encoder)
+            stacked = self.variables["params"]["VmapEncodedQ_0"]
+            return jnp.stack([single.apply({"params": jax.tree.map(lambda p: p[i], stacked)}, obs, action)[..., 0]
+                              for i in range(self.num_critics)])
         q = nn.vmap(
             MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
             out_axes=0, axis_size=self.num_critics,

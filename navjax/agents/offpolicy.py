@@ -116,6 +116,10 @@ class ActorCriticConfig(OffPolicyConfig):
 
     actor_hidden: tuple[int, ...] = (256, 256)
     actor_lr: float = 3e-4
+    critic_encoder: str = "separate"
+    """With `encoder=cnn`: `separate` gives each critic its own CNN; `shared` gives the critics one
+    CNN, trained by their summed loss, with a head each (as DrQ-v2 does): a TD3 or SAC update then
+    runs two encoders fewer, at the price of critics whose features are no longer independent."""
 
 
 def actor_spec(kind: str, config: ActorCriticConfig, obs_size: int, action_size: int,
@@ -130,7 +134,8 @@ def actor_spec(kind: str, config: ActorCriticConfig, obs_size: int, action_size:
 def actor_and_critics(config: ActorCriticConfig, network: NetworkSpec) -> tuple[nn.Module, QEnsemble]:
     """(actor, critics) of a config and its actor spec; the critics read the observation as the actor does."""
     return build_module(network), QEnsemble(hidden=config.critic_hidden, num_critics=config.num_critics,
-                                            layer_norm=config.critic_layer_norm, encoder=encoder_of(network))
+                                            layer_norm=config.critic_layer_norm, encoder=encoder_of(network),
+                                            shared_encoder=config.critic_encoder == "shared")
 
 
 @struct.dataclass

@@ -105,8 +105,9 @@ def encoder_options(encoder: str, observation: "ObservationLayout | None", chann
     if not channels or min(channels) < 1 or features < 1:
         raise ValueError(f"encoder-channels={list(channels)}, encoder-features={features}; need at least one "
                          f"conv layer, every width >= 1")
+    fixed = (("fixed_channels", tuple(int(c) for c in observation.fixed_channels)),) if observation.fixed_channels else ()
     return (("conv_channels", channels), ("conv_features", int(features)), ("encoder", "cnn"),
-            ("grid", tuple(int(g) for g in observation.grid)))
+            *fixed, ("grid", tuple(int(g) for g in observation.grid)))
 
 
 def encoder_of(spec: "NetworkSpec") -> CNNEncoder | None:
@@ -115,7 +116,8 @@ def encoder_of(spec: "NetworkSpec") -> CNNEncoder | None:
     if spec.option("encoder", "mlp") != "cnn":
         return None
     return CNNEncoder(grid=tuple(spec.option("grid")), channels=tuple(spec.option("conv_channels", (16, 32, 32))),
-                      features=int(spec.option("conv_features", 128)))
+                      features=int(spec.option("conv_features", 128)),
+                      fixed_channels=tuple(spec.option("fixed_channels", ())))
 
 
 POLICY_KINDS: dict[str, PolicyKind] = {
@@ -171,12 +173,17 @@ class ObservationLayout:
     grid: tuple[int, int, int, int] | None = None
     """(start, height, width, channels) of an image inside the vector, stored row-major (H, W, C):
     the occupancy grid of `observation_kind="grid40"`, which a CNN encoder reads."""
+    fixed_channels: tuple[int, ...] = ()
+    """Channels of `grid` that hold the same values in every observation (the grid's cell distance
+    and angle with `polar_channels="fixed"`): a CNN encoder convolves them once per batch."""
 
     def to_json(self) -> dict:
         out = {"size": self.size, **{name: [a, b] if b - a > 1 else a for name, a, b in self.slices},
                "scaling": self.scaling, "lidar_fov": self.lidar_fov, "lidar_range_max": self.lidar_range_max}
         if self.grid is not None:
             out["grid"] = list(self.grid)
+        if self.fixed_channels:
+            out["fixed_channels"] = list(self.fixed_channels)
         return out
 
 
@@ -226,7 +233,8 @@ def layouts_of(env: Any) -> tuple[ObservationLayout, ActionLayout]:
             size=obs_size, slices=(("occupancy_grid", 0, lead),) + features,
             scaling=f"occupancy grid {cells} x {cells} x {grid.channels} (x ahead, y left, channel; row-major): "
                     f"{channels} (navjax.sensors.occupancy); " + scaling,
-            lidar_fov=float(lidar.fov), lidar_range_max=float(lidar.range_max), grid=(0, cells, cells, grid.channels))
+            lidar_fov=float(lidar.fov), lidar_range_max=float(lidar.range_max), grid=(0, cells, cells, grid.channels),
+            fixed_channels=(grid.channels - 2, grid.channels - 1) if grid.polar_channels == "fixed" else ())
     else:
         observation = ObservationLayout(
             size=obs_size, slices=(("lidar", 0, lead),) + features, scaling="lidar / range_max, " + scaling,
@@ -278,7 +286,7 @@ def layouts_from_json(observation: dict | None, action: dict | None, network: Ne
                       ) -> tuple[ObservationLayout, ActionLayout]:
     """Inverse of the layouts' `to_json` (for bundles restored from a checkpoint)."""
     observation = observation or {}
-    reserved = {"size", "scaling", "lidar_fov", "lidar_range_max", "grid"}
+    reserved = {"size", "scaling", "lidar_fov", "lidar_range_max", "grid", "fixed_channels"}
     slices = []
     for name, where in observation.items():
         if name in reserved:
@@ -289,7 +297,8 @@ def layouts_from_json(observation: dict | None, action: dict | None, network: Ne
     obs = ObservationLayout(size=network.observation_size, slices=tuple(sorted(slices, key=lambda s: s[1])),
                             scaling=observation.get("scaling", ""), lidar_fov=observation.get("lidar_fov"),
                             lidar_range_max=observation.get("lidar_range_max"),
-                            grid=None if grid is None else tuple(int(g) for g in grid))
+                            grid=None if grid is None else tuple(int(g) for g in grid),
+                            fixed_channels=tuple(int(c) for c in observation.get("fixed_channels", ())))
     action = action or {}
     names = tuple(k for k, v in action.items() if isinstance(v, dict))
     act = ActionLayout(size=network.action_size, names=names,
