@@ -30,12 +30,13 @@ Times are the median of `--repeats` runs. Example:
     python benchmarks/env_throughput.py --worlds 64 1024 --dynamics kinematic --json out.json
     python benchmarks/env_throughput.py --worlds 1024 --dynamics wheels --devices 2   # worlds over both cores
 
-`--observation-kinds lidar grid40` measures navjax alone (no native baselines) once per
-observation kind (`EnvConfig.observation_kind`): the lidar observation against paper 000's
-occupancy grid (`navjax.sensors.occupancy`), e.g.
+`--observation-kinds lidar grid40 grid40-implicit` measures navjax alone (no native baselines)
+once per observation kind (`EnvConfig.observation_kind`): the lidar observation against paper
+000's occupancy grid (`navjax.sensors.occupancy`), with its constant distance and angle channels
+and without them (`polar_channels="implicit"`), the kinds timed in turn, e.g.
 
-    python benchmarks/env_throughput.py --worlds 512 --dynamics kinematic --observation-kinds lidar grid40 \
-        --json benchmarks/env_throughput_grid40.json
+    python benchmarks/env_throughput.py --worlds 512 --dynamics kinematic \
+        --observation-kinds lidar grid40 grid40-implicit --json benchmarks/env_throughput_grid40.json
 """
 
 from __future__ import annotations
@@ -312,34 +313,51 @@ def python_loop_rate(config: EnvConfig, layouts: dict, steps: int, repeats: int,
 
 # -- observation kinds ------------------------------------------------------------------------
 
+OBSERVATION_KINDS = {"lidar": {"observation_kind": "lidar"}, "grid40": {"observation_kind": "grid40"},
+                     "grid40-implicit": {"observation_kind": "grid40", "polar_channels": "implicit"}}
+"""`--observation-kinds` names and the env overrides each stands for (`grid40-implicit`: the grid
+without its two constant channels, `OccupancyConfig.polar_channels="implicit"`)."""
+
+
 def observation_rates(args) -> dict:
-    """navjax steps/s for each dynamics x world count x observation kind (no native baselines)."""
+    """navjax steps/s for each dynamics x world count x observation kind (no native baselines); the
+    kinds of one dynamics and world count are compiled first, then timed in turn, one run each per
+    repeat, so that the machine's drifts hit them alike."""
     rows = []
-    print(f"{'worlds':>7} {'dynamics':>9} {'observation':>12} {'obs size':>9} {'navjax/s':>10} {'vs lidar':>9} "
+    print(f"{'worlds':>7} {'dynamics':>9} {'observation':>16} {'obs size':>9} {'navjax/s':>10} {'vs lidar':>9} "
           f"{'compile s':>9}", flush=True)
     for dynamics in args.dynamics:
         for n in args.worlds:
-            base = None
+            steps = args.steps or auto_steps(dynamics, n)
+            runs = {}
             for kind in args.observation_kinds:
-                env = navjax.make_env(args.scenario, dynamics=dynamics, observation_kind=kind)
+                env = navjax.make_env(args.scenario, dynamics=dynamics, **OBSERVATION_KINDS[kind])
                 vec = navjax.VecEnv(env, n)
-                steps = args.steps or auto_steps(dynamics, n)
                 state = jax.jit(vec.reset)(jax.random.PRNGKey(args.seed))
                 compiled, compile_s = compile_navjax(vec, state, steps)
-                rate = navjax_rate(compiled, state, n, steps, args.repeats, args.seed)
-                base = rate["steps_per_s"] if kind == "lidar" else base
+                state = jax.device_put(state, world_shardings(state, n)[0])
+                state = jax.block_until_ready(compiled(state, jax.random.PRNGKey(args.seed)))  # warm-up
+                runs[kind] = (env, compiled, state, compile_s, [])
+            for r in range(args.repeats):
+                for kind, (_, compiled, state, _, rates) in runs.items():
+                    start = time.perf_counter()
+                    jax.block_until_ready(compiled(state, jax.random.PRNGKey(args.seed + 1 + r)))
+                    rates.append(n * steps / (time.perf_counter() - start))
+            base = statistics.median(runs["lidar"][4]) if "lidar" in runs else None
+            for kind, (env, _, _, compile_s, rates) in runs.items():
+                rate = statistics.median(rates)
                 row = {"worlds": n, "dynamics": dynamics, "observation_kind": kind, "steps": steps,
-                       "observation_size": env.observation_size, "navjax_steps_per_s": rate["steps_per_s"],
-                       "relative_to_lidar": rate["steps_per_s"] / base if base else None,
-                       "compile_s": compile_s, "navjax": rate}
+                       "observation_size": env.observation_size, "navjax_steps_per_s": rate,
+                       "relative_to_lidar": rate / base if base else None, "compile_s": compile_s,
+                       "navjax": {"steps_per_s": rate, "runs": rates}}
                 rows.append(row)
                 rel = f"{row['relative_to_lidar']:>9.2f}" if base else f"{'-':>9}"
-                print(f"{n:>7} {dynamics:>9} {kind:>12} {env.observation_size:>9} {rate['steps_per_s']:>10.0f} {rel} "
+                print(f"{n:>7} {dynamics:>9} {kind:>16} {env.observation_size:>9} {rate:>10.0f} {rel} "
                       f"{compile_s:>9.1f}", flush=True)
     return {"scenario": args.scenario, "repeats": args.repeats, "navjax_devices": jax.device_count(),
             "unit": "control steps (worlds x steps) per second",
             "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "jax": jax.__version__,
-                        "jax_backend": jax.default_backend()},
+                        "jax_backend": jax.default_backend(), "load_average_end": list(os.getloadavg())},
             "occupancy": dataclasses.asdict(navjax.configure(args.scenario).occupancy), "results": rows}
 
 
@@ -374,7 +392,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--native-threads", type=int, default=0,
                         help="threads of the native rollout (default: as many as navjax's devices, so both "
                              "sides use the same number of cores)")
-    parser.add_argument("--observation-kinds", nargs="+", choices=["lidar", "grid40"], default=None,
+    parser.add_argument("--observation-kinds", nargs="+", choices=list(OBSERVATION_KINDS), default=None,
                         help="measure navjax alone, once per observation kind (no native baselines)")
     args = parser.parse_args(argv)
     if jax.device_count() != args.devices:

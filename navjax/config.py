@@ -304,11 +304,14 @@ class OccupancyConfig:
     hit_probability: float = 0.5
     """Occupancy probability of a cell holding one lidar return; n returns (over all kept scans)
     give 1 - (1 - hit_probability)^n (0.5: 1, 2, 4 returns give 0.5, 0.75, 0.94)."""
-    polar_channels: Literal["fixed", "masked"] = "fixed"
+    polar_channels: Literal["fixed", "masked", "implicit"] = "fixed"
     """`fixed`: the distance and angle channels hold each cell's centre in polar coordinates
     relative to the robot, the same in every step (paper 000). `masked`: the same values times the
     cell's occupancy probability, so they vary with what is seen (a per-feature observation
-    normaliser maps constant inputs to 0)."""
+    normaliser maps constant inputs to 0). `implicit`: the observation leaves the two constant
+    channels out (a third of the floats per step to move and store); a CNN encoder appends them
+    to every image itself, so it computes what it computes on `fixed` (to an MLP a constant input
+    is only a bias)."""
     memory: Literal["scans", "episode"] = "scans"
     """`scans`: the grid holds the returns of the last `scans` scans (paper 000's variant; what the
     robot turned away from drops out). `episode`: every return of the episode accumulates in a
@@ -323,8 +326,9 @@ class OccupancyConfig:
 
     @property
     def channels(self) -> int:
-        """Channels per cell: occupancy, (visited, with episode memory,) distance, angle."""
-        return 4 if self.memory == "episode" else 3
+        """Channels per cell in the observation: occupancy, (visited, with episode memory,) distance,
+        angle (these two not with `polar_channels="implicit"`)."""
+        return (2 if self.memory == "episode" else 1) + (0 if self.polar_channels == "implicit" else 2)
 
     def problems(self) -> list[str]:
         """One line per invalid setting (empty when the config is valid)."""
@@ -333,8 +337,8 @@ class OccupancyConfig:
             (self.resolution > 0, f"occupancy.resolution={self.resolution}; must be > 0 (m)"),
             (self.scans >= 1, f"occupancy.scans={self.scans}; must be >= 1"),
             (0 < self.hit_probability <= 1, f"occupancy.hit_probability={self.hit_probability}; must be in (0, 1]"),
-            (self.polar_channels in ("fixed", "masked"),
-             f"occupancy.polar_channels={self.polar_channels!r}; allowed: 'fixed', 'masked'"),
+            (self.polar_channels in ("fixed", "masked", "implicit"),
+             f"occupancy.polar_channels={self.polar_channels!r}; allowed: 'fixed', 'masked', 'implicit'"),
             (self.memory in ("scans", "episode"), f"occupancy.memory={self.memory!r}; allowed: 'scans', 'episode'"),
         ]
         return [message for ok, message in checks if not ok]
@@ -353,7 +357,7 @@ class EnvConfig:
     """The occupancy grid of `observation_kind="grid40"` (unused otherwise)."""
     observation_kind: ObservationKind = "lidar"
     """`lidar`: the scan's ranges lead the observation (num_rays + 4 entries). `grid40`: paper
-    000's egocentric occupancy grid (`occupancy`, cells^2 * 3 entries, flattened row-major
+    000's egocentric occupancy grid (`occupancy`, cells^2 x `occupancy.channels` entries, flattened row-major
     (x ahead, y left, channel)) takes the ranges' place; the four goal and motion entries follow
     either (`navjax.env`)."""
     observation_tail: Literal["navjax", "paper000"] = "navjax"

@@ -4,6 +4,7 @@ of `grid40` observations (`navjax.sensors.occupancy.GridCodec`): exact round tri
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import flax.linen as nn
@@ -191,12 +192,14 @@ def grid_observations(steps: int = 12, **overrides):
 
 
 @pytest.mark.parametrize("overrides, dtype", [({}, np.uint8),
-                                              ({"polar_channels": "masked", "hit_probability": 0.02}, np.uint16)])
+                                              ({"polar_channels": "masked", "hit_probability": 0.02}, np.uint16),
+                                              ({"polar_channels": "implicit"}, np.uint8)])
 def test_compact_replay_round_trips_grid_observations_exactly(overrides, dtype):
     obs, env = grid_observations(**overrides)
     codec = occupancy.replay_codec(env)
     assert codec is not None and codec.dtype == dtype
-    occupied = obs[:, 0:4800:3]
+    channels = env.config.occupancy.channels
+    occupied = obs[:, 0:1600 * channels:channels]
     assert len(np.unique(occupied)) > 3  # cells with different numbers of returns
     packed = jax.jit(codec.pack)(obs)
     assert packed.level.dtype == dtype and packed.level.shape == (len(obs), 1600) and packed.rest.shape == (len(obs), 4)
@@ -215,7 +218,7 @@ def test_compact_replay_round_trips_grid_observations_exactly(overrides, dtype):
     np.testing.assert_array_equal(np.asarray(out.next_obs), obs[n + rows])
     per = replay.bytes_per_transition(buffer)
     assert per == 2 * (1600 * np.dtype(dtype).itemsize + 4 * 4) + 2 * 4 + 4 + 4
-    assert replay.bytes_per_transition(replay.init(example, 128)) == 2 * 4804 * 4 + 16
+    assert replay.bytes_per_transition(replay.init(example, 128)) == 2 * env.observation_size * 4 + 16
 
 
 def test_only_grid_observations_get_a_codec():
@@ -224,3 +227,36 @@ def test_only_grid_observations_get_a_codec():
     assert codec.size == 4804 and codec.returns == 10 * 40 and math.isclose(codec.config.hit_probability, 0.5)
     assert codec.bytes_per_observation() == 1600 + 16
     assert OccupancyConfig() == codec.config
+
+
+@pytest.mark.parametrize("implementation", ["patches", "lax"])
+def test_implicit_polar_channels_leave_the_constants_out_and_the_encoder_puts_them_back(monkeypatch, implementation):
+    """`polar_channels="implicit"`: the same worlds give the `fixed` observation's occupancy and tail
+    without the distance and angle channels (1604 entries, not 4804), and a CNN encoder with
+    `implicit_polar` computes from them what it computes from the `fixed` observation, same params."""
+    from navjax.agents.policy import encoder_of, encoder_options, layouts_of, NetworkSpec
+
+    fixed_obs, fixed_env = grid_observations(steps=3)
+    implicit_obs, implicit_env = grid_observations(steps=3, polar_channels="implicit")
+    assert implicit_env.observation_size == 1604 and fixed_env.observation_size == 4804
+    np.testing.assert_array_equal(implicit_obs[:, :1600], fixed_obs[:, 0:4800:3])
+    np.testing.assert_array_equal(implicit_obs[:, 1600:], fixed_obs[:, 4800:])
+    assert np.count_nonzero(implicit_obs[:, :1600]) > 100
+
+    def encoder(env):
+        layout = layouts_of(env)[0]
+        options = encoder_options("cnn", layout, (4, 5), 6)
+        return layout, encoder_of(NetworkSpec(kind="deterministic_tanh_mlp", hidden=(8,), observation_size=layout.size,
+                                              action_size=2, options=options))
+
+    fixed_layout, fixed_encoder = encoder(fixed_env)
+    implicit_layout, implicit_encoder = encoder(implicit_env)
+    assert fixed_layout.fixed_channels == (1, 2) and not fixed_layout.implicit_polar
+    assert implicit_layout.grid == (0, 40, 40, 1) and implicit_layout.implicit_polar and not implicit_layout.fixed_channels
+    monkeypatch.setattr(networks, "CONV_IMPLEMENTATION", implementation)
+    params = GridEncoder(fixed_encoder).init(jax.random.PRNGKey(1), jnp.asarray(fixed_obs[:2]))
+    params = jax.tree.map(lambda p: p + 0.05, params)
+    expected = reference_encoder(params["params"], fixed_obs[:40], dataclasses.replace(fixed_encoder, fixed_channels=()))
+    out = np.asarray(jax.jit(GridEncoder(implicit_encoder).apply)(params, jnp.asarray(implicit_obs[:40])))
+    assert np.abs(expected[:, :6]).max() > 0.1
+    np.testing.assert_allclose(out, expected, rtol=1e-5, atol=1e-5)

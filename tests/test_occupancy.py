@@ -253,7 +253,7 @@ def test_cnn_policy_survives_checkpoint_inference_and_export(tmp_path):
     (dict(cells=0), r"occupancy.cells=0; must be >= 1"),
     (dict(resolution=-0.1), r"occupancy.resolution=-0.1; must be > 0"),
     (dict(hit_probability=1.5), r"occupancy.hit_probability=1.5; must be in \(0, 1\]"),
-    (dict(polar_channels="polar"), "polar_channels='polar'; allowed: 'fixed', 'masked'"),
+    (dict(polar_channels="polar"), "polar_channels='polar'; allowed: 'fixed', 'masked', 'implicit'"),
 ])
 def test_bad_occupancy_config_is_one_line(overrides, match):
     with pytest.raises(ValueError, match=match) as error:

@@ -11,11 +11,13 @@ were, so older checkpoints load unchanged.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Sequence
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 class MLP(nn.Module):
@@ -46,10 +48,13 @@ class CNNEncoder:
     features: int = 128
     """Width of the dense layer (ReLU) after the flattened convolutions."""
     fixed_channels: tuple[int, ...] = ()
-    """Image channels that are the same in every observation of a batch (`ObservationLayout.fixed_channels`:
-    the grid's cell distance and angle). On the CPU the first convolution computes their share once,
-    from the batch's first image, and adds it to every image's: the same function for such inputs,
-    with a third of the first layer's work for the 3-channel grid."""
+    """The image's last channels, if they are the same in every observation of a batch
+    (`ObservationLayout.fixed_channels`: the grid's cell distance and angle). The first convolution
+    takes them from the batch's first image and, on the CPU, computes their share once for all: the
+    same function for such inputs, with a third of the first layer's work for the 3-channel grid."""
+    implicit_polar: bool = False
+    """The observation left the grid's distance and angle channels out (`polar_channels="implicit"`):
+    the encoder appends them (`polar_image`) after the image's channels, as `fixed` would hold them."""
 
 
 CONV_IMPLEMENTATION = "auto"
@@ -100,28 +105,40 @@ class StridedConv(nn.Module):
     features: int
 
     @nn.compact
-    def __call__(self, x: jax.Array, channels_first: bool = False, fixed: tuple[int, ...] = ()) -> jax.Array:
-        """`fixed` (channels-first only): channels whose values are the same in every image of the
-        batch; their part of the product is computed on the first image alone and broadcast."""
-        channels = x.shape[0] if channels_first else x.shape[-1]
+    def __call__(self, x: jax.Array, channels_first: bool = False, constant: jax.Array | None = None) -> jax.Array:
+        """`constant`: more input channels, after x's, whose values are the same in every image of the
+        batch, given once ((K, 1, H, W) channels-first, (1, H, W, K) otherwise); channels-first, their
+        part of the product is computed on that one image and broadcast over the batch."""
+        k = 0 if constant is None else constant.shape[0 if channels_first else -1]
+        channels = (x.shape[0] if channels_first else x.shape[-1]) + k
         kernel = self.param("kernel", nn.initializers.lecun_normal(), (3, 3, channels, self.features))
         bias = self.param("bias", nn.initializers.zeros_init(), (self.features,))
         if channels_first:
             _, n, height, width = x.shape
             shape = (self.features, n, -(-height // 2), -(-width // 2))
-            if not fixed:
-                y = kernel.reshape(9 * channels, self.features).T @ patches(x) + bias[:, None]
-                return y.reshape(shape)
-            varying = tuple(c for c in range(channels) if c not in fixed)
             taps = jnp.reshape(kernel, (9, channels, self.features))  # params may arrive as numpy arrays
-
-            def part(which, images):
-                k = jnp.stack([taps[:, c] for c in which], axis=1).reshape(9 * len(which), self.features)
-                return k.T @ patches(jnp.concatenate([images[c:c + 1] for c in which]))
-            y = part(varying, x).reshape(shape) + part(fixed, x[:, :1]).reshape(shape[:1] + (1,) + shape[2:])
+            mine = taps[:, :channels - k].reshape(-1, self.features)
+            y = (mine.T @ patches(x)).reshape(shape)
+            if k:
+                theirs = taps[:, channels - k:].reshape(-1, self.features)
+                y = y + (theirs.T @ patches(constant)).reshape(shape[:1] + (1,) + shape[2:])
             return y + bias[:, None, None, None]
+        if k:
+            x = jnp.concatenate([x, jnp.broadcast_to(constant, x.shape[:-1] + (k,))], axis=-1)
         y = jax.lax.conv_general_dilated(x, kernel, (2, 2), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC"))
         return y + bias
+
+
+@functools.lru_cache(maxsize=None)
+def polar_image(height: int, width: int) -> np.ndarray:
+    """(height, width, 2) float32: each cell centre's distance from the image centre / half its
+    diagonal and its angle / pi, row i along x and column j along y: the occupancy grid's fixed
+    distance and angle channels (`navjax.sensors.occupancy.polar`), which depend on the cell counts alone."""
+    x = (np.arange(height) + 0.5) / height - 0.5
+    y = (np.arange(width) + 0.5) / width - 0.5
+    x, y = np.meshgrid(x * height, y * width, indexing="ij")
+    half_diagonal = np.hypot(height, width) / 2
+    return np.stack([np.hypot(x, y) / half_diagonal, np.arctan2(y, x) / np.pi], -1).astype(np.float32)
 
 
 class GridEncoder(nn.Module):
@@ -136,12 +153,21 @@ class GridEncoder(nn.Module):
         stop = start + height * width * channels
         lead = obs.shape[:-1]
         x = obs[..., start:stop].reshape((-1, height, width, channels))
+        fixed = len(self.config.fixed_channels)
+        if tuple(self.config.fixed_channels) != tuple(range(channels - fixed, channels)):
+            raise ValueError(f"fixed_channels={self.config.fixed_channels}: must be the image's last channels "
+                             f"(of {channels})")
+        constant = x[:1, ..., channels - fixed:] if fixed else None  # (1, H, W, K): the same in every image
+        x = x[..., :channels - fixed]
+        if self.config.implicit_polar:  # the distance and angle channels the observation left out
+            polar = jnp.asarray(polar_image(height, width))[None]
+            constant = polar if constant is None else jnp.concatenate([constant, polar], axis=-1)
         channels_first = conv_implementation() == "patches"
         if channels_first:
             x = x.transpose(3, 0, 1, 2)
+            constant = None if constant is None else constant.transpose(3, 0, 1, 2)
         for i, width_out in enumerate(self.config.channels):  # named as nn.Conv was: older checkpoints load
-            fixed = self.config.fixed_channels if channels_first and i == 0 else ()
-            x = nn.relu(StridedConv(width_out, name=f"Conv_{i}")(x, channels_first, fixed))
+            x = nn.relu(StridedConv(width_out, name=f"Conv_{i}")(x, channels_first, constant if i == 0 else None))
         if channels_first:
             x = x.transpose(1, 2, 3, 0)  # back to (N, H, W, C): the dense layer reads the HWC flattening
         x = nn.relu(nn.Dense(self.config.features)(x.reshape((x.shape[0], -1))))

@@ -106,8 +106,9 @@ def encoder_options(encoder: str, observation: "ObservationLayout | None", chann
         raise ValueError(f"encoder-channels={list(channels)}, encoder-features={features}; need at least one "
                          f"conv layer, every width >= 1")
     fixed = (("fixed_channels", tuple(int(c) for c in observation.fixed_channels)),) if observation.fixed_channels else ()
+    implicit = (("implicit_polar", True),) if observation.implicit_polar else ()
     return (("conv_channels", channels), ("conv_features", int(features)), ("encoder", "cnn"),
-            *fixed, ("grid", tuple(int(g) for g in observation.grid)))
+            *fixed, ("grid", tuple(int(g) for g in observation.grid)), *implicit)
 
 
 def encoder_of(spec: "NetworkSpec") -> CNNEncoder | None:
@@ -117,7 +118,8 @@ def encoder_of(spec: "NetworkSpec") -> CNNEncoder | None:
         return None
     return CNNEncoder(grid=tuple(spec.option("grid")), channels=tuple(spec.option("conv_channels", (16, 32, 32))),
                       features=int(spec.option("conv_features", 128)),
-                      fixed_channels=tuple(spec.option("fixed_channels", ())))
+                      fixed_channels=tuple(spec.option("fixed_channels", ())),
+                      implicit_polar=bool(spec.option("implicit_polar", False)))
 
 
 POLICY_KINDS: dict[str, PolicyKind] = {
@@ -176,6 +178,9 @@ class ObservationLayout:
     fixed_channels: tuple[int, ...] = ()
     """Channels of `grid` that hold the same values in every observation (the grid's cell distance
     and angle with `polar_channels="fixed"`): a CNN encoder convolves them once per batch."""
+    implicit_polar: bool = False
+    """The grid's distance and angle channels are left out (`polar_channels="implicit"`): a CNN
+    encoder appends them."""
 
     def to_json(self) -> dict:
         out = {"size": self.size, **{name: [a, b] if b - a > 1 else a for name, a, b in self.slices},
@@ -184,6 +189,8 @@ class ObservationLayout:
             out["grid"] = list(self.grid)
         if self.fixed_channels:
             out["fixed_channels"] = list(self.fixed_channels)
+        if self.implicit_polar:
+            out["implicit_polar"] = True
         return out
 
 
@@ -227,14 +234,17 @@ def layouts_of(env: Any) -> tuple[ObservationLayout, ActionLayout]:
     features = tuple((name, lead + i, lead + i + 1) for i, name in enumerate(names))
     if getattr(config, "observation_kind", "lidar") == "grid40":
         cells, grid = config.occupancy.cells, config.occupancy
-        channels = "occupancy probability, " + ("visited (0 / 1), " if grid.channels == 4 else "") + \
-            "cell distance / half diagonal, cell angle / pi"
+        implicit = grid.polar_channels == "implicit"
+        channels = "occupancy probability" + (", visited (0 / 1)" if grid.memory == "episode" else "") + \
+            ("" if implicit else ", cell distance / half diagonal, cell angle / pi")
         observation = ObservationLayout(
             size=obs_size, slices=(("occupancy_grid", 0, lead),) + features,
             scaling=f"occupancy grid {cells} x {cells} x {grid.channels} (x ahead, y left, channel; row-major): "
-                    f"{channels} (navjax.sensors.occupancy); " + scaling,
+                    f"{channels} (navjax.sensors.occupancy" + ("; distance and angle left out" if implicit else "") + "); "
+                    + scaling,
             lidar_fov=float(lidar.fov), lidar_range_max=float(lidar.range_max), grid=(0, cells, cells, grid.channels),
-            fixed_channels=(grid.channels - 2, grid.channels - 1) if grid.polar_channels == "fixed" else ())
+            fixed_channels=(grid.channels - 2, grid.channels - 1) if grid.polar_channels == "fixed" else (),
+            implicit_polar=implicit)
     else:
         observation = ObservationLayout(
             size=obs_size, slices=(("lidar", 0, lead),) + features, scaling="lidar / range_max, " + scaling,
@@ -286,7 +296,7 @@ def layouts_from_json(observation: dict | None, action: dict | None, network: Ne
                       ) -> tuple[ObservationLayout, ActionLayout]:
     """Inverse of the layouts' `to_json` (for bundles restored from a checkpoint)."""
     observation = observation or {}
-    reserved = {"size", "scaling", "lidar_fov", "lidar_range_max", "grid", "fixed_channels"}
+    reserved = {"size", "scaling", "lidar_fov", "lidar_range_max", "grid", "fixed_channels", "implicit_polar"}
     slices = []
     for name, where in observation.items():
         if name in reserved:
@@ -298,7 +308,8 @@ def layouts_from_json(observation: dict | None, action: dict | None, network: Ne
                             scaling=observation.get("scaling", ""), lidar_fov=observation.get("lidar_fov"),
                             lidar_range_max=observation.get("lidar_range_max"),
                             grid=None if grid is None else tuple(int(g) for g in grid),
-                            fixed_channels=tuple(int(c) for c in observation.get("fixed_channels", ())))
+                            fixed_channels=tuple(int(c) for c in observation.get("fixed_channels", ())),
+                            implicit_polar=bool(observation.get("implicit_polar", False)))
     action = action or {}
     names = tuple(k for k, v in action.items() if isinstance(v, dict))
     act = ActionLayout(size=network.action_size, names=names,

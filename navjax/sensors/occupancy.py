@@ -20,7 +20,9 @@ Channels 1 and 2 are fixed per cell, as in paper 000 (`polar_channels="fixed"`):
 network where each cell lies (like CoordConv's coordinate channels). A per-feature observation
 normaliser (`normalize_obs`) sees them constant and maps them to 0, so `polar_channels="masked"`
 multiplies them by the occupancy probability instead: the distance and bearing of what is
-occupied, which do vary.
+occupied, which do vary. `polar_channels="implicit"` leaves them out of the observation (the
+grid is then (cells, cells, 1), or 2 with episode memory), and the CNN encoder appends `polar` to
+every image itself (`navjax.agents.networks.CNNEncoder.implicit_polar`).
 
 Accumulation: the env keeps the world-frame hit points of the last `scans` observed scans in
 `NavState.scan_points` ((scans, R, 3): x, y and 1 for a return, 0 for a miss; newest first) and
@@ -62,7 +64,9 @@ MEMORY_CAP = 255
 
 
 def channel_names(config: OccupancyConfig) -> tuple[str, ...]:
-    return MEMORY_CHANNELS if config.memory == "episode" else CHANNELS
+    """The observation's channels per cell, in order."""
+    names = MEMORY_CHANNELS if config.memory == "episode" else CHANNELS
+    return names[:-2] if config.polar_channels == "implicit" else names
 
 
 def max_returns(config: OccupancyConfig, num_rays: int) -> int:
@@ -161,10 +165,19 @@ def grid(points: jax.Array, origin: jax.Array, yaw: jax.Array, config: Occupancy
     seen from a lidar at `origin` (xy) facing `yaw`."""
     returns = points.shape[0] * points.shape[1]
     occupancy = jnp.asarray(levels(config.hit_probability, returns))[counts(points, origin, yaw, config)]
+    return jnp.concatenate([occupancy[..., None], *polar_part(occupancy, config)], axis=-1)
+
+
+def polar_part(occupancy: jax.Array, config: OccupancyConfig, flat: bool = False) -> list[jax.Array]:
+    """The distance and angle channels the observation holds beside these occupancies ((cells, cells),
+    or (..., cells^2) with `flat`): [`polar`], times the occupancy with `masked`; [] with `implicit`."""
+    if config.polar_channels == "implicit":
+        return []
     fixed = jnp.asarray(polar(config))
+    fixed = fixed.reshape(config.cells ** 2, 2) if flat else fixed
     if config.polar_channels == "masked":
         fixed = fixed * occupancy[..., None]
-    return jnp.concatenate([occupancy[..., None], fixed], axis=-1)
+    return [jnp.broadcast_to(fixed, occupancy.shape + (2,))]
 
 
 def observe(points: jax.Array, origin: jax.Array, rot: jax.Array, beams: np.ndarray, ranges: jax.Array,
@@ -226,10 +239,7 @@ def recall(memory: jax.Array, origin: jax.Array, yaw: jax.Array, config: Occupan
     count = jnp.where(inside, flat[0], 0).astype(jnp.int32)
     visited = jnp.where(inside, flat[1], 0).astype(jnp.float32)
     occupancy = jnp.asarray(levels(config.hit_probability, MEMORY_CAP))[count]
-    fixed = jnp.asarray(polar(config))
-    if config.polar_channels == "masked":
-        fixed = fixed * occupancy[..., None]
-    return jnp.concatenate([occupancy[..., None], visited[..., None], fixed], axis=-1)
+    return jnp.concatenate([occupancy[..., None], visited[..., None], *polar_part(occupancy, config)], axis=-1)
 
 
 def observe_memory(memory: jax.Array, origin: jax.Array, rot: jax.Array, beams: np.ndarray, ranges: jax.Array,
@@ -301,12 +311,9 @@ class GridCodec:
         """The float observations (..., size) `pack` was given."""
         cells = self.config.cells
         occupancy = jnp.asarray(self.values)[packed.level.astype(jnp.int32)]  # (..., cells^2)
-        fixed = jnp.asarray(polar(self.config)).reshape(cells * cells, 2)
-        if self.config.polar_channels == "masked":
-            fixed = fixed * occupancy[..., None]
-        fixed = jnp.broadcast_to(fixed, occupancy.shape + (2,))
         varying = [occupancy[..., None]] + ([packed.visited[..., None].astype(occupancy.dtype)] if self.memory else [])
-        image = jnp.concatenate(varying + [fixed], axis=-1).reshape(occupancy.shape[:-1] + (-1,))
+        image = jnp.concatenate(varying + polar_part(occupancy, self.config, flat=True), axis=-1)
+        image = image.reshape(occupancy.shape[:-1] + (-1,))
         rest = packed.rest
         return jnp.concatenate([rest[..., :self.start], image, rest[..., self.start:]], axis=-1)
 
