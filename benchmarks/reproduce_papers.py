@@ -136,6 +136,11 @@ PAPER000_OWN = ("000-paper-", "000-random-")
 PAPER000_SETTING = (("env2", "Env2, paper's setting (`maze000`: one maze, 0.6 m doors, grid state, paper reward)",
                      "maze000"),
                     ("env3", "Env3, paper's setting (`maze000_dynamic`: `maze000` and three movers)", "maze000_dynamic"))
+CNN000 = {"--env": "polar_channels=implicit", "--encoder": "cnn", "--critic-encoder": "shared",
+          "--encoder-channels": ["8", "16", "16"], "--encoder-features": "64"}
+"""The CNN rows' network: the grid read by the CNN `train_throughput.py --cnn` times (one TD3 update at
+batch 256 in about 40 ms), with the constant distance and angle channels appended by the encoder
+(`polar_channels=implicit`: the same function as on the paper's 3-channel grid, a third of the floats)."""
 PAPER000_VALIDATION = {"--validate-every": "50000"}
 """The paper-setting rows validate ten times in their 500 000 steps: after every 5 000-step chunk
 (the default), 200 validation episodes of up to 2 000 steps in the maze cost twice the training."""
@@ -200,13 +205,17 @@ def rows() -> list[Row]:
                           PAPER000.get((key, "ddpg"), "-"),
                           {"--preset": f"paper000-ddpg{suffix}", "--num-envs": "256", "--total-steps": "4096000",
                            "--validate-every": "409600"}))
+        out.append(_train(f"000-paper-{key}-td3-cnn", "000", group,
+                          "TD3, the paper's state read by a CNN (shared critic CNN; navjax's budget and TD3 defaults: "
+                          "512 worlds, 4.096 M steps, 5-step returns)", "td3", scenario, "-",
+                          {**CNN000, "--validate-every": "409600"}))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))
     # navjax's generalisation: held-out random narrow mazes, no route, the episode-memory grid read by a CNN
-    out.append(_train("000-random-sac-memory", "000", "random narrow mazes, held out (`maze000_random`, episode memory)",
-                      "SAC, CNN encoder (navjax's defaults otherwise)", "sac", "maze000_random", "- (no anchor)",
-                      {"--encoder": "cnn"}))
+    out.append(_train("000-random-td3-memory", "000", "random narrow mazes, held out (`maze000_random`, episode memory)",
+                      "TD3, CNN encoder (shared critic CNN; navjax's TD3 defaults otherwise)", "td3", "maze000_random",
+                      "- (no anchor)", {**CNN000, "--validate-every": "409600"}))
     out.append(_planner("000-random-astar_seen", "000",
                         "random narrow mazes, held out (`maze000_random`, episode memory)", "A* (seen map, re-planned)",
                         "astar_seen", "maze000_random"))
