@@ -198,10 +198,10 @@ def rows() -> list[Row]:
                               scenario, PAPER000.get((key, algorithm), "-"),
                               {"--preset": f"paper000-{algorithm}{suffix}", **PAPER000_VALIDATION}))
         out.append(_train(f"000-paper-{key}-ddpg-navjax-reward", "000", group,
-                          f"DDPG (paper's setting, navjax's reward instead of `ddpg_000`)", "ddpg", scenario, "-",
+                          "DDPG (paper's setting, navjax's reward instead of `ddpg_000`)", "ddpg", scenario, "-",
                           {"--preset": f"paper000-ddpg{suffix}", "--env": "reward=navjax", **PAPER000_VALIDATION}))
         out.append(_train(f"000-paper-{key}-ddpg-navjax-budget", "000", group,
-                          f"DDPG (paper's setting at navjax's budget: 256 worlds, 4.096 M steps)", "ddpg", scenario,
+                          "DDPG (paper's setting at navjax's budget: 256 worlds, 4.096 M steps)", "ddpg", scenario,
                           PAPER000.get((key, "ddpg"), "-"),
                           {"--preset": f"paper000-ddpg{suffix}", "--num-envs": "256", "--total-steps": "4096000",
                            "--validate-every": "409600"}))

@@ -309,7 +309,6 @@ class GridCodec:
 
     def unpack(self, packed: "PackedGrid") -> jax.Array:
         """The float observations (..., size) `pack` was given."""
-        cells = self.config.cells
         occupancy = jnp.asarray(self.values)[packed.level.astype(jnp.int32)]  # (..., cells^2)
         varying = [occupancy[..., None]] + ([packed.visited[..., None].astype(occupancy.dtype)] if self.memory else [])
         image = jnp.concatenate(varying + polar_part(occupancy, self.config, flat=True), axis=-1)
