@@ -137,9 +137,10 @@ def compile_navjax(vec: navjax.VecEnv, state, steps: int):
     return compiled, time.perf_counter() - start
 
 
-def navjax_rate(run, state, worlds: int, steps: int, repeats: int, seed: int) -> dict:
+def navjax_rate(run, state, worlds: int, steps: int, repeats: int, seed: int, warm_up: bool = True) -> dict:
     state = jax.device_put(state, world_shardings(state, worlds)[0])
-    state = jax.block_until_ready(run(state, jax.random.PRNGKey(seed)))  # warm-up, not timed
+    if warm_up:
+        state = jax.block_until_ready(run(state, jax.random.PRNGKey(seed)))  # not timed
     runs, cpu = [], []
     for r in range(repeats):
         start, start_cpu = time.perf_counter(), time.process_time()
@@ -340,9 +341,7 @@ def observation_rates(args) -> dict:
                 runs[kind] = (env, compiled, state, compile_s, [])
             for r in range(args.repeats):
                 for kind, (_, compiled, state, _, rates) in runs.items():
-                    start = time.perf_counter()
-                    jax.block_until_ready(compiled(state, jax.random.PRNGKey(args.seed + 1 + r)))
-                    rates.append(n * steps / (time.perf_counter() - start))
+                    rates.append(navjax_rate(compiled, state, n, steps, 1, args.seed + r, warm_up=False)["runs"][0])
             base = statistics.median(runs["lidar"][4]) if "lidar" in runs else None
             for kind, (env, _, _, compile_s, rates) in runs.items():
                 rate = statistics.median(rates)

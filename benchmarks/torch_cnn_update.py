@@ -31,9 +31,6 @@ from torch import nn
 GRID, CELLS, REST, ACTION = 4800, 40, 4, 2
 
 
-FIXED_CHANNELS = True
-
-
 def same_pad(x):
     h = x.shape[-1]
     pad = max(2 * (-(-h // 2) - 1) + 3 - h, 0)  # XLA's SAME: the extra row / column at the end
@@ -41,8 +38,9 @@ def same_pad(x):
 
 
 class Encoder(nn.Module):
-    def __init__(self, channels, features):
+    def __init__(self, channels, features, fixed_channels):
         super().__init__()
+        self.fixed_channels = fixed_channels
         sizes, self.convs, size = [3, *channels], nn.ModuleList(), CELLS
         for cin, cout in zip(sizes[:-1], sizes[1:]):
             self.convs.append(nn.Conv2d(cin, cout, 3, stride=2))
@@ -53,7 +51,7 @@ class Encoder(nn.Module):
         x = obs[:, :GRID].reshape(-1, CELLS, CELLS, 3).permute(0, 3, 1, 2)  # HWC -> NCHW
         for i, conv in enumerate(self.convs):
             x = same_pad(x)
-            if i == 0 and FIXED_CHANNELS:  # channels 1, 2 are the same in every image: once per batch
+            if i == 0 and self.fixed_channels:  # channels 1, 2 are the same in every image: once per batch
                 y = F.conv2d(x[:, :1], conv.weight[:, :1], conv.bias, stride=2)
                 x = F.relu(y + F.conv2d(x[:1, 1:], conv.weight[:, 1:], None, stride=2))
             else:
@@ -69,9 +67,10 @@ def mlp(sizes):
 
 
 class Actor(nn.Module):
-    def __init__(self, channels, features):
+    def __init__(self, channels, features, fixed_channels):
         super().__init__()
-        self.encoder, self.mlp = Encoder(channels, features), mlp([features + REST, 128, 128, ACTION])
+        self.encoder = Encoder(channels, features, fixed_channels)
+        self.mlp = mlp([features + REST, 128, 128, ACTION])
 
     def forward(self, obs):
         return torch.tanh(self.mlp(self.encoder(obs)))
@@ -80,9 +79,9 @@ class Actor(nn.Module):
 class Critics(nn.Module):
     """Two Q heads, each with its own encoder or both on one."""
 
-    def __init__(self, channels, features, shared):
+    def __init__(self, channels, features, fixed_channels, shared):
         super().__init__()
-        self.encoders = nn.ModuleList([Encoder(channels, features) for _ in range(1 if shared else 2)])
+        self.encoders = nn.ModuleList([Encoder(channels, features, fixed_channels) for _ in range(1 if shared else 2)])
         self.heads = nn.ModuleList([mlp([features + REST + ACTION, 256, 256, 1]) for _ in range(2)])
 
     def forward(self, obs, action, heads=2):
@@ -102,13 +101,12 @@ def main() -> None:
     parser.add_argument("--no-fixed-channels", action="store_true",
                         help="convolve the fixed channels of every image, not once per batch")
     args = parser.parse_args()
-    global FIXED_CHANNELS
-    FIXED_CHANNELS = not args.no_fixed_channels
+    fixed = not args.no_fixed_channels
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    actor, critics = Actor(args.channels, args.features), Critics(args.channels, args.features,
-                                                                  args.shared_critic_encoder)
+    actor = Actor(args.channels, args.features, fixed)
+    critics = Critics(args.channels, args.features, fixed, args.shared_critic_encoder)
     target_actor, target_critics = copy.deepcopy(actor), copy.deepcopy(critics)
     actor_opt, critic_opt = torch.optim.Adam(actor.parameters(), 1e-3), torch.optim.Adam(critics.parameters(), 1e-3)
     b = args.batch_size
@@ -152,7 +150,7 @@ def main() -> None:
             y = y @ w
         matmul.append(time.perf_counter() - tick)
     print(json.dumps({"torch": torch.__version__, "threads": torch.get_num_threads(),
-                      "shared_critic_encoder": args.shared_critic_encoder, "fixed_channels": FIXED_CHANNELS,
+                      "shared_critic_encoder": args.shared_critic_encoder, "fixed_channels": fixed,
                       "ms_per_update": 1e3 * statistics.median(times), "ms_per_update_min": 1e3 * min(times),
                       "update_times_s": times,
                       "matmul_flops_per_s": 2 * 256 ** 3 * 100 / statistics.median(matmul)}))

@@ -11,13 +11,13 @@ were, so older checkpoints load unchanged.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import Sequence
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
-import numpy as np
+
+from navjax.sensors import occupancy
 
 
 class MLP(nn.Module):
@@ -54,7 +54,7 @@ class CNNEncoder:
     same function for such inputs, with a third of the first layer's work for the 3-channel grid."""
     implicit_polar: bool = False
     """The observation left the grid's distance and angle channels out (`polar_channels="implicit"`):
-    the encoder appends them (`polar_image`) after the image's channels, as `fixed` would hold them."""
+    the encoder appends them (`occupancy.polar_cells`) after the image's channels, as `fixed` would hold them."""
 
 
 CONV_IMPLEMENTATION = "auto"
@@ -129,18 +129,6 @@ class StridedConv(nn.Module):
         return y + bias
 
 
-@functools.lru_cache(maxsize=None)
-def polar_image(height: int, width: int) -> np.ndarray:
-    """(height, width, 2) float32: each cell centre's distance from the image centre / half its
-    diagonal and its angle / pi, row i along x and column j along y: the occupancy grid's fixed
-    distance and angle channels (`navjax.sensors.occupancy.polar`), which depend on the cell counts alone."""
-    x = (np.arange(height) + 0.5) / height - 0.5
-    y = (np.arange(width) + 0.5) / width - 0.5
-    x, y = np.meshgrid(x * height, y * width, indexing="ij")
-    half_diagonal = np.hypot(height, width) / 2
-    return np.stack([np.hypot(x, y) / half_diagonal, np.arctan2(y, x) / np.pi], -1).astype(np.float32)
-
-
 class GridEncoder(nn.Module):
     """Flat observation (..., O) -> (..., features + O - H*W*C): the image slice through the conv
     net and a dense layer, then the observation's entries before and after the image."""
@@ -160,7 +148,7 @@ class GridEncoder(nn.Module):
         constant = x[:1, ..., channels - fixed:] if fixed else None  # (1, H, W, K): the same in every image
         x = x[..., :channels - fixed]
         if self.config.implicit_polar:  # the distance and angle channels the observation left out
-            polar = jnp.asarray(polar_image(height, width))[None]
+            polar = jnp.asarray(occupancy.polar_cells(height, width))[None]
             constant = polar if constant is None else jnp.concatenate([constant, polar], axis=-1)
         channels_first = conv_implementation() == "patches"
         if channels_first:

@@ -152,11 +152,18 @@ def polar_centres(config: OccupancyConfig) -> np.ndarray:
     return np.stack(_centres(config), -1).astype(np.float32)
 
 
-@functools.lru_cache(maxsize=None)
 def polar(config: OccupancyConfig) -> np.ndarray:
     """(cells, cells, 2) fixed channels: each cell centre's distance / (E / sqrt 2) and angle / pi."""
-    x, y = _centres(config)
-    distance = np.hypot(x, y) / (config.extent / np.sqrt(2))
+    return polar_cells(config.cells, config.cells)
+
+
+@functools.lru_cache(maxsize=None)
+def polar_cells(height: int, width: int) -> np.ndarray:
+    """(height, width, 2) float32 distance of each cell centre from the grid's centre / half the
+    grid's diagonal, and its angle / pi (row i along x, column j along y): `polar` of any grid, in
+    cell units, so it needs the cell counts alone (a CNN encoder rebuilds the channels from them)."""
+    x, y = np.meshgrid(np.arange(height) + 0.5 - height / 2, np.arange(width) + 0.5 - width / 2, indexing="ij")
+    distance = np.hypot(x, y) / (np.hypot(height, width) / 2)
     return np.stack([distance, np.arctan2(y, x) / np.pi], axis=-1).astype(np.float32)
 
 
