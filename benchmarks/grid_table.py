@@ -78,21 +78,32 @@ SETTINGS = {
     "navjax": Setting(TabularConfig(), learn.GRID_DQN, -1.0, "corners", GridConfig.walk_bias),
     "paper": Setting(tabular.PAPER, learn.PAPER_DQN, learn.PAPER_DQN_REWARD, "paper", 0.3),
 }
-PAPER_SILENT = (
-    "epsilon: 0.1, constant, for both (Algorithm 1 asks for epsilon > 0); step size beta: 0.5 for both "
-    "(Algorithm 1: beta in (0, 1]); epsilon 0.1 and beta 0.5 are Sutton and Barto's grid-world examples'; "
-    "gamma: 0.99; reward: -1 per move (DQN: -0.1, the same greedy path), a blocked move stays put; start values: "
-    "0; episodes: 32 walkers share a table for 16 000 steps, restarting at the start on reaching the goal "
-    "or after 400 moves; DQN's network: one-hot cell -> 64 -> 64 ReLU -> 4 moves, Adam 1e-3 falling to "
-    "1e-5, replay 16 384, Polyak target 0.05, batch 128, 64 worlds x 800 iterations of 8 updates, uniformly "
-    "random exploring 20-move episodes from random free cells; start and goal: placed so the BFS optimum "
-    "is the row's smallest Len (as near as 128 random instances get); obstacles: uniform among the cells "
-    "off a random start-goal walk (walk bias 0.3); the grid is 4-connected; path length: the greedy "
-    "policy's moves from the start; Time(s): one run timed alone, compile excluded, on this machine's CPU")
-"""Every place where paper 002 is silent about Table I and what the `paper` setting chose."""
 CANDIDATES = 128
 """Instances drawn per placed instance in the `paper` setting (`aimed_instance`); the one whose
 BFS optimum is nearest the target is kept."""
+
+
+def _spaced(number: int) -> str:
+    return f"{number:,}".replace(",", " ")
+
+
+_T, _D = tabular.PAPER, learn.PAPER_DQN
+PAPER_SILENT = (
+    f"epsilon: {_T.epsilon_start:g}, constant, for both (Algorithm 1 asks for epsilon > 0); step size beta: "
+    f"{_T.beta:g} for both (Algorithm 1: beta in (0, 1]); epsilon {_T.epsilon_start:g} and beta {_T.beta:g} are "
+    f"Sutton and Barto's grid-world examples'; gamma: {_T.gamma:g}; reward: -1 per move (DQN: "
+    f"{learn.PAPER_DQN_REWARD:g}, the same greedy path), a blocked move stays put; start values: 0; episodes: "
+    f"{_T.walkers} walkers share a table for {_spaced(_T.steps)} steps, restarting at the start on reaching the "
+    f"goal or after {_T.max_episode_steps} moves; DQN's network: one-hot cell -> "
+    f"{' -> '.join(str(width) for width in _D.critic_hidden)} ReLU -> 4 moves, Adam {_D.critic_lr:g} falling to "
+    f"{_D.critic_lr * _D.lr_final_fraction:g}, replay {_spaced(_D.buffer_capacity)}, Polyak target {_D.tau:g}, "
+    f"batch {_D.batch_size}, {_D.num_envs} worlds x {_spaced(_D.iterations)} iterations of {_D.updates_per_step} "
+    f"updates, uniformly random exploring {learn.DQN_EPISODE}-move episodes from random free cells; start and goal: "
+    f"placed so the BFS optimum is the row's smallest Len (as near as {CANDIDATES} random instances get); "
+    f"obstacles: uniform among the cells off a random start-goal walk (walk bias {SETTINGS['paper'].walk_bias:g}); "
+    f"the grid is {_T.connectivity}-connected; path length: the greedy policy's moves from the start; Time(s): one "
+    "run timed alone, compile excluded, on this machine's CPU")
+"""Every place where paper 002 is silent about Table I and what the `paper` setting chose."""
 
 
 def target_length(row: tuple) -> int:

@@ -180,6 +180,17 @@ PAPER003_TRANSFER = {"ddpg": "trained on from the empty-arena model (no success 
                      "sac": "converged within ~500 episodes (no success rate reported)"}
 
 
+def preset_updates(name: str, updates_per_step: int) -> str:
+    """The gradient updates a run of preset `name` makes at `updates_per_step`, as '15 680'."""
+    from navjax.agents.offpolicy import OffPolicyConfig
+    from navjax.presets import PRESETS
+
+    fields = {field.name for field in dataclasses.fields(OffPolicyConfig)}
+    learner = {k: v for k, v in PRESETS[name].settings["learner"].items() if k in fields}
+    updates = dataclasses.replace(OffPolicyConfig(), **{**learner, "updates_per_step": updates_per_step}).total_updates
+    return f"{updates:,}".replace(",", " ")
+
+
 def rows() -> list[Row]:
     out = []
     for key, group, scenario, state in ENV000:
@@ -228,9 +239,16 @@ def rows() -> list[Row]:
                           f"{algorithm.upper()} (paper's setting: `--preset paper001-{algorithm}`)", algorithm,
                           "paper001_room", PAPER001_TEXT[algorithm][0], {"--preset": f"paper001-{algorithm}"},
                           kind="targets"))
-    out.append(_train("001-paper-dqn-16k", "001", "paper's room (`paper001_room`)",
-                      "DQN (paper's setting, 8 updates per step: 16 000 updates)", "dqn", "paper001_room",
-                      PAPER001_TEXT["dqn"][0], {"--preset": "paper001-dqn", "--updates-per-step": "8"}, kind="targets"))
+    for algorithm in ("dqn", "ddpg", "td3"):  # the same at eight times the updates (2000 are few for tau 3e-4)
+        out.append(_train(f"001-paper-{algorithm}-16k", "001", "paper's room (`paper001_room`)",
+                          f"{algorithm.upper()} (paper's setting, 8 updates per step: "
+                          f"{preset_updates(f'paper001-{algorithm}', 8)} updates)", algorithm,
+                          "paper001_room", PAPER001_TEXT[algorithm][0],
+                          {"--preset": f"paper001-{algorithm}", "--updates-per-step": "8"}, kind="targets"))
+    out.append(_train("001-paper-td3-navjax-settings", "001", "paper's room (`paper001_room`)",
+                      "TD3 (the paper's room, pedestrians and reward A; navjax's TD3 settings: 512 worlds, 4.096 M "
+                      "steps, 5-step returns, lr 1e-3, normalised inputs)", "td3", "paper001_room",
+                      PAPER001_TEXT["td3"][0], {"--env": "reward=drlnav_a_001"}, kind="targets"))
     out.append(Row("002-table1", "002", "grid worlds, navjax setting (`--setting navjax`)", "Q-learning, SARSA, DQN",
                    "grid", quick=True))
     out.append(Row("002-table1-paper", "002", "grid worlds, paper setting (`--setting paper`)",
@@ -253,6 +271,12 @@ def rows() -> list[Row]:
             out.append(_train(f"003-paper-env2-{algorithm}-{reward}", "003", "then the paper's env2 (`paper003_env2`)",
                               method.replace("-env1", "-env2"), algorithm, "paper003_env2", PAPER003_TRANSFER[algorithm],
                               {"--preset": f"paper003-{algorithm}-{reward}-env2"}, parent=first))
+            first_preset = f"paper003-{algorithm}-{reward}-env1"
+            out.append(_train(f"{first}-16k", "003", "paper's env1 (`paper003_env1`)",  # 2000 updates are few for tau 1e-3
+                              method.replace(": `", f" at 8 updates per step, {preset_updates(first_preset, 8)} "
+                                             "updates: `"), algorithm,
+                              "paper003_env1", PAPER003[algorithm],
+                              {"--preset": first_preset, "--updates-per-step": "8"}))
     for key, group in (("static", "cylinders"), ("dynamic", "dynamic")):
         out.append(_train(f"004-paper-{key}-ddpg", "004", f"{key} obstacles (`{group}`)",
                           f"DDPG, progress reward (paper's setting: `--preset paper004-ddpg-{key}`: 0.7 m/s, 1.5 rad/s, lr 1e-4)",

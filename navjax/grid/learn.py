@@ -52,12 +52,14 @@ DQN_EPISODE = 20
 """Moves per DQN training episode on the grids (then a new random start)."""
 PAPER_DQN = dataclasses.replace(
     GRID_DQN, critic_hidden=(64, 64), initial_q=0.0, optimizer="adam", critic_lr=1e-3, lr_final_fraction=0.01,
-    tau=0.05)
+    tau=0.2, total_steps=GRID_DQN.num_envs * 3200)
 """A neural-network DQN for Table I's paper setting: the one-hot cell (an embedding lookup, the
 same as a Dense layer on the one-hot code) -> 64 -> 64 (ReLU) -> 4 moves, Adam at 1e-3 falling
-linearly to 1e-5, replay (16 384), a Polyak target network (0.05 per update), double-DQN 1-step
+linearly to 1e-5, replay (16 384), a Polyak target network (0.2 per update), double-DQN 1-step
 targets, trained on `PAPER_DQN_REWARD` per move; the behaviour and the exploring 20-move
-episodes are `GRID_DQN`'s."""
+episodes are `GRID_DQN`'s, for four times its iterations (3200 of 8 updates): the values must
+travel back up to 80 moves from the goal, and at `GRID_DQN`'s 800 iterations and a 0.05 target
+no greedy path from 20 x 20 up reached the goal (docs/results.md)."""
 PAPER_DQN_REWARD = -0.1
 """Reward per move for `PAPER_DQN`: -1 scaled by 0.1 (values within [-10, 0], which an
 MLP's initial outputs reach sooner; the greedy path does not change with the scale)."""
