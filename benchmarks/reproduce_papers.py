@@ -249,6 +249,9 @@ def rows() -> list[Row]:
                       "TD3 (the paper's room, pedestrians and reward A; navjax's TD3 settings: 512 worlds, 4.096 M "
                       "steps, 5-step returns, lr 1e-3, normalised inputs)", "td3", "paper001_room",
                       PAPER001_TEXT["td3"][0], {"--env": "reward=drlnav_a_001"}, kind="targets"))
+    out.append(_train("001-paper-td3-navjax-reward", "001", "paper's room (`paper001_room`)",
+                      "TD3 (the paper's room and pedestrians; navjax's reward and TD3 settings)", "td3", "paper001_room",
+                      PAPER001_TEXT["td3"][0], {}, kind="targets"))
     out.append(Row("002-table1", "002", "grid worlds, navjax setting (`--setting navjax`)", "Q-learning, SARSA, DQN",
                    "grid", quick=True))
     out.append(Row("002-table1-paper", "002", "grid worlds, paper setting (`--setting paper`)",
