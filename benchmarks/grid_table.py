@@ -83,7 +83,8 @@ CANDIDATES = 128
 BFS optimum is nearest the target is kept."""
 
 
-def _spaced(number: int) -> str:
+def spaced(number: int) -> str:
+    """`number` with a space between thousands: 15 680."""
     return f"{number:,}".replace(",", " ")
 
 
@@ -93,11 +94,11 @@ PAPER_SILENT = (
     f"{_T.beta:g} for both (Algorithm 1: beta in (0, 1]); epsilon {_T.epsilon_start:g} and beta {_T.beta:g} are "
     f"Sutton and Barto's grid-world examples'; gamma: {_T.gamma:g}; reward: -1 per move (DQN: "
     f"{learn.PAPER_DQN_REWARD:g}, the same greedy path), a blocked move stays put; start values: 0; episodes: "
-    f"{_T.walkers} walkers share a table for {_spaced(_T.steps)} steps, restarting at the start on reaching the "
+    f"{_T.walkers} walkers share a table for {spaced(_T.steps)} steps, restarting at the start on reaching the "
     f"goal or after {_T.max_episode_steps} moves; DQN's network: one-hot cell -> "
     f"{' -> '.join(str(width) for width in _D.critic_hidden)} ReLU -> 4 moves, Adam {_D.critic_lr:g} falling to "
-    f"{_D.critic_lr * _D.lr_final_fraction:g}, replay {_spaced(_D.buffer_capacity)}, Polyak target {_D.tau:g}, "
-    f"batch {_D.batch_size}, {_D.num_envs} worlds x {_spaced(_D.iterations)} iterations of {_D.updates_per_step} "
+    f"{_D.critic_lr * _D.lr_final_fraction:g}, replay {spaced(_D.buffer_capacity)}, Polyak target {_D.tau:g}, "
+    f"batch {_D.batch_size}, {_D.num_envs} worlds x {spaced(_D.iterations)} iterations of {_D.updates_per_step} "
     f"updates, uniformly random exploring {learn.DQN_EPISODE}-move episodes from random free cells; start and goal: "
     f"placed so the BFS optimum is the row's smallest Len (as near as {CANDIDATES} random instances get); "
     f"obstacles: uniform among the cells off a random start-goal walk (walk bias {SETTINGS['paper'].walk_bias:g}); "

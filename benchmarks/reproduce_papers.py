@@ -182,13 +182,14 @@ PAPER003_TRANSFER = {"ddpg": "trained on from the empty-arena model (no success 
 
 def preset_updates(name: str, updates_per_step: int) -> str:
     """The gradient updates a run of preset `name` makes at `updates_per_step`, as '15 680'."""
+    import grid_table
     from navjax.agents.offpolicy import OffPolicyConfig
     from navjax.presets import PRESETS
 
     fields = {field.name for field in dataclasses.fields(OffPolicyConfig)}
     learner = {k: v for k, v in PRESETS[name].settings["learner"].items() if k in fields}
     updates = dataclasses.replace(OffPolicyConfig(), **{**learner, "updates_per_step": updates_per_step}).total_updates
-    return f"{updates:,}".replace(",", " ")
+    return grid_table.spaced(updates)
 
 
 def rows() -> list[Row]:
@@ -734,7 +735,7 @@ def write_paper(paper: str, done: list[tuple[Row, dict]], missing: list[Row], ar
             lines += targets_table(navjax_rows)
         if paper_rows:
             lines += ["", "## The paper's setting (reward A, Table 1's hyperparameters, one room, pedestrians that "
-                      "walk into the robot)", ""]
+                      "walk into the robot), and TD3 in the same room at navjax's settings (each row says which)", ""]
             lines += paper001_setting_tables(paper_rows, args.seeds, runs)
     elif paper == "000" and any(row.id.startswith(PAPER000_OWN) for row, _ in done):
         paper_rows = [(row, record) for row, record in done if row.id.startswith(PAPER000_OWN)]

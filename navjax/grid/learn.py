@@ -59,7 +59,7 @@ linearly to 1e-5, replay (16 384), a Polyak target network (0.2 per update), dou
 targets, trained on `PAPER_DQN_REWARD` per move; the behaviour and the exploring 20-move
 episodes are `GRID_DQN`'s, for four times its iterations (3200 of 8 updates): the values must
 travel back up to 80 moves from the goal, and at `GRID_DQN`'s 800 iterations and a 0.05 target
-no greedy path from 20 x 20 up reached the goal (docs/results.md)."""
+1 of 30 greedy paths from 20 x 20 up reached it (docs/results.md)."""
 PAPER_DQN_REWARD = -0.1
 """Reward per move for `PAPER_DQN`: -1 scaled by 0.1 (values within [-10, 0], which an
 MLP's initial outputs reach sooner; the greedy path does not change with the scale)."""
