@@ -136,6 +136,20 @@ def test_time_outs_are_stored_with_discount_one_and_the_true_last_observation():
     np.testing.assert_array_equal(next_obs[:-1][~ends[:-1]], obs[1:][~ends[:-1]])
 
 
+def test_reward_scale_scales_the_replay_but_not_the_logged_returns():
+    # Warm-up only (random actions drawn from the same keys), so both runs step the same worlds.
+    env = navjax.make_env("empty", time_limit=1.0)
+    config = dataclasses.replace(SMALL, num_envs=8, warmup_steps=8 * 20, chunk_iterations=20, buffer_capacity=1024,
+                                 n_step=1)
+    runs = [Program(td3.make_agent(env, dataclasses.replace(config, reward_scale=scale))) for scale in (1.0, 0.01)]
+    (plain, plain_metrics), (scaled, scaled_metrics) = [program.train_chunk(program.init(0)) for program in runs]
+    plain_reward = np.asarray(plain.buffer.data.reward[0, :160])
+    assert np.std(plain_reward) > 0.01  # the progress terms move, so a scale would show
+    np.testing.assert_allclose(np.asarray(scaled.buffer.data.reward[0, :160]), 0.01 * plain_reward, rtol=1e-5,
+                               atol=1e-9)
+    np.testing.assert_allclose(float(scaled_metrics["return"]), float(plain_metrics["return"]), rtol=1e-5)
+
+
 def test_best_policy_selection_survives_a_resume(tmp_path):
     env = navjax.make_env("empty")
     config = dataclasses.replace(SMALL, total_steps=32 * 40 * 4)

@@ -59,6 +59,9 @@ class OffPolicyConfig(EncoderConfig):
     buffer_capacity: int = 262_144
     """Replay capacity in transitions (fixed; older ones are overwritten)."""
     gamma: float = 0.99
+    reward_scale: float = 1.0
+    """Rewards enter the replay (so the critics' targets) multiplied by this; logged returns and
+    evaluation keep the env's own scale. For rewards in the thousands (paper 001's reward A)."""
     tau: float = 0.005
     """Polyak rate of the target networks."""
     critic_hidden: tuple[int, ...] = (256, 256)
@@ -261,12 +264,13 @@ def collect(state: TrainState, action: jax.Array) -> tuple[TrainState, Any]:
     next_obs = env_state.info.get("last_obs", env_state.obs)
     dropped = env_state.info.get("nan_reset", jnp.zeros_like(done))
     window = state.window
+    reward = env_state.reward * cfg.reward_scale
     if cfg.n_step == 1:
-        buffer = replay.add(state.buffer, Transition(obs=obs, action=action, reward=env_state.reward,
+        buffer = replay.add(state.buffer, Transition(obs=obs, action=action, reward=reward,
                                                      discount=1.0 - done * (1.0 - truncated), next_obs=next_obs),
                             valid=dropped == 0)
     else:  # the window's oldest step gets its n-step transition once the window is full
-        step = Step(obs=obs, action=action, reward=env_state.reward, terminated=done * (1.0 - truncated),
+        step = Step(obs=obs, action=action, reward=reward, terminated=done * (1.0 - truncated),
                     ended=done, next_obs=next_obs, dropped=dropped)
         window = jax.tree.map(lambda w, x: jnp.concatenate([w[:, 1:], x[:, None]], axis=1), window, step)
         batch, valid = nstep_transition(window, cfg.gamma)
