@@ -221,6 +221,11 @@ def rows() -> list[Row]:
                           "TD3, the paper's state read by a CNN (shared critic CNN; navjax's budget and TD3 defaults: "
                           "512 worlds, 4.096 M steps, 5-step returns)", "td3", scenario, "-",
                           {**CNN000, "--validate-every": "409600"}))
+        out.append(_train(f"000-paper-{key}-td3-cnn-navjax-reward", "000", group,
+                          "TD3 as the row above, with navjax's reward and the episode-memory grid (navjax's state "
+                          "and reward in the paper's maze; still no route)", "td3", scenario, "-",
+                          {**CNN000, "--env": ["polar_channels=implicit", "reward=navjax", "occupancy.memory=episode"],
+                           "--validate-every": "409600"}))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))
@@ -250,6 +255,11 @@ def rows() -> list[Row]:
                       "TD3 (the paper's room, pedestrians and reward A; navjax's TD3 settings: 512 worlds, 4.096 M "
                       "steps, 5-step returns, lr 1e-3, normalised inputs)", "td3", "paper001_room",
                       PAPER001_TEXT["td3"][0], {"--env": "reward=drlnav_a_001"}, kind="targets"))
+    out.append(_train("001-paper-td3-navjax-settings-scaled", "001", "paper's room (`paper001_room`)",
+                      "TD3 (as the row above, with reward A scaled by 0.01 in the replay: the critics learn values "
+                      "in tens, not thousands)", "td3", "paper001_room",
+                      PAPER001_TEXT["td3"][0], {"--env": "reward=drlnav_a_001", "--reward-scale": "0.01"},
+                      kind="targets"))
     out.append(_train("001-paper-td3-navjax-reward", "001", "paper's room (`paper001_room`)",
                       "TD3 (the paper's room and pedestrians; navjax's reward and TD3 settings)", "td3", "paper001_room",
                       PAPER001_TEXT["td3"][0], {}, kind="targets"))
@@ -527,6 +537,50 @@ def learner_table(selected: list[tuple[Row, dict]], seeds: int, quick: bool, run
     return lines
 
 
+REWARD_OPTIMUM = (("ddpg_000", "benchmarks/reward_optimum_maze000.json"),
+                  ("navjax", "benchmarks/reward_optimum_maze000_navjax.json"))
+"""`benchmarks/reward_optimum.py --scenario maze000 [--env reward=navjax] --json PATH`: what reaching the
+goal is worth in `maze000` under each reward, at the learners' discount."""
+
+
+def reward_optimum_lines() -> list[str]:
+    """Why the paper-setting learners wait: the discounted return of A* against standing still."""
+    found = [(name, json.loads((ROOT / path).read_text())) for name, path in REWARD_OPTIMUM if (ROOT / path).exists()]
+    if not found:
+        return []
+    first = found[0][1]
+    command = "`python benchmarks/reward_optimum.py --scenario maze000 [--env reward=navjax]`"
+    lines = ["", f"What reaching the goal is worth to a learner here ({command}, {first['episodes']} held-out worlds): "
+             f"the return discounted at the learners' gamma {first['gamma']}, of A* on the true map (it always "
+             "arrives) and of a robot that stands still, on the same worlds:", "",
+             "| reward | stand still | A* | A* beats standing still in | A* by path length: " +
+             ", ".join(f"{b['path_m'][0]:.0f}-{b['path_m'][1]:.0f} m" if math.isfinite(b["path_m"][1])
+                       else f">= {b['path_m'][0]:.0f} m" for b in first["by_path_length"]) + " |", "|---|---|---|---|---|"]
+    for name, data in found:
+        rows = {row["name"]: row for row in data["methods"]}
+        still, astar = rows["stand still"], rows["A*"]
+        bins = ", ".join(f"{b['A*']:.1f} against {b['stand still']:.1f}" for b in data["by_path_length"])
+        lines.append(f"| `{name}` | {still['mean_discounted_return']:.1f} | {astar['mean_discounted_return']:.1f} | "
+                     f"{100 * astar['beats_standing_still']:.0f} % of worlds | {bins} |")
+    from navjax.env import make_env
+    from navjax.rewards import Ddpg000Params
+    from navjax.robot.model import geometry
+
+    params, config = Ddpg000Params(), make_env("maze000").config
+    door_gap = config.world.maze_door / 2 - geometry(config.robot).radius
+    step = config.robot.v_max * config.control_dt
+    lines += ["", f"Under `ddpg_000` the proximity term (-{params.safety_weight:g} e^(-{params.safety_decay:g} d) per "
+              f"step within {params.safety_threshold:g} m of a wall: at least "
+              f"{params.safety_weight * math.exp(-params.safety_decay * params.safety_threshold):.1f} a step there, and "
+              f"a {config.world.maze_door:g} m door leaves the footprint at most {door_gap:.2f} m from its sides) "
+              f"outweighs the progress term (at most {params.progress_weight:g} x {step:.3f} m = "
+              f"{params.progress_weight * step:.3f} a step at {config.robot.v_max:g} m/s and a "
+              f"{config.control_dt:g} s control period, both unstated in the paper): beyond a few metres, reaching "
+              "the goal is worth less to a learner than waiting out the time limit, and the paper-setting learners' "
+              "time-outs are what that reward asks for in most worlds. Under navjax's reward the route pays."]
+    return lines
+
+
 def paper000_metrics_table(selected: list[tuple[Row, dict]]) -> list[str]:
     """Paper 000's five metrics per row, means over seeds, beside the paper's values."""
     def per_seed(record):
@@ -748,7 +802,8 @@ def write_paper(paper: str, done: list[tuple[Row, dict]], missing: list[Row], ar
         lines += paper000_metrics_table(paper_rows)
         from navjax.presets import PRESETS
 
-        lines += ["", f"Where the paper is silent, navjax chose: {PRESETS['paper000-ddpg'].chosen}.", ""]
+        lines += ["", f"Where the paper is silent, navjax chose: {PRESETS['paper000-ddpg'].chosen}."]
+        lines += reward_optimum_lines() + [""]
         rest = [(row, record) for row, record in done if not row.id.startswith(PAPER000_OWN)]
         if rest:
             lines += ["## navjax's settings (Env1; Env2 and Env3 as a local planner fed a global route in wide "

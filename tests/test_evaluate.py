@@ -19,8 +19,8 @@ from navjax.controllers import go_to_goal, scripted_policy
 from navjax.env import Outcome
 from navjax.evaluate import (evaluate, format_per_target, format_summary, optimal_lengths, per_target_table,
                              spl_terms, summarize, wilson_interval)
-from navjax.evaluate.baselines import PlannerController
-from navjax.evaluate.episodes import Episodes, World, batches, reset_worlds, worlds_of
+from navjax.evaluate.baselines import PlannerController, StandStill
+from navjax.evaluate.episodes import Episodes, World, batches, reset_worlds, rollout_host, worlds_of
 from navjax.planners import OccupancyGrid, astar, occupancy_grid, polyline_length
 from navjax.robot.actions import from_velocity
 from navjax.robot.model import geometry
@@ -287,6 +287,21 @@ def test_host_loop_and_jitted_runner_agree_and_records_are_consistent():
             assert np.linalg.norm(path[-1] - a.goal[i]) <= env.config.goal_radius + 1e-6
     assert np.all(a.min_obstacle_distance >= a.min_clearance - 1e-6)
     assert np.any(a.outcome == C_O)  # go_to_goal ignores the clutter
+
+
+def test_host_rollout_discounts_returns_as_a_learner_would():
+    env = env_of("arena")
+    keys = eval_keys(N, 2)
+    moving = rollout_host(env, HostGoToGoal(env.config), keys, gamma=1.0)
+    np.testing.assert_allclose(moving.info["discounted_return"], moving.episode_return, rtol=1e-5, atol=1e-5)
+    # Standing still in a static world earns the same reward every step until the time limit, so
+    # the discounted sum is a geometric series of the per-step reward.
+    still = rollout_host(env, StandStill(env.config), keys, gamma=0.9)
+    assert np.all(still.outcome == T) and np.all(still.path_length < 1e-6)
+    per_step = still.episode_return / env.config.max_steps
+    assert np.all(per_step < 0)
+    np.testing.assert_allclose(still.info["discounted_return"], per_step * (1 - 0.9**env.config.max_steps) / 0.1,
+                               rtol=1e-4)
 
 
 def test_rollout_stops_when_every_episode_has_ended_with_what_the_full_time_limit_gives():

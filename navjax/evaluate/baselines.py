@@ -24,6 +24,9 @@ as the true-map A*, treats every unseen cell as free, and re-plans A* from the r
 whenever a cell seen since the current plan lies on the rest of that path. Its re-planning time is
 spent inside `act`, so the reported ATS (controller ms per robot-step) includes it.
 
+`StandStill` commands zero velocity: the reference a learner's return is weighed against when it
+learns to wait (`benchmarks/reward_optimum.py`).
+
 Sizes scale with the world (`planner_defaults`): in the 4 x 4 m arenas a 5 cm A* grid and 1500
 RRT* iterations of 0.3 m steps; in the 20 x 20 m mazes a 10 cm grid (at most 200 cells a side)
 and 3000 iterations of 0.5 m steps. Unused obstacle slots parked outside the arena (a maze's
@@ -419,3 +422,20 @@ class SeenMapAStar(PlannerController):
             self.plans[i], self.followers[i] = plan, self._follower(plan)
         self._report()
         return super().act(xy, yaw, obs, active)
+
+
+class StandStill:
+    """A host controller that commands v = 0, omega = 0 in every world: the policy a learner falls
+    back to when its reward pays more for waiting than for reaching the goal
+    (`benchmarks/reward_optimum.py`)."""
+
+    name = "stand still"
+
+    def __init__(self, config: EnvConfig):
+        self.action = np.asarray(from_velocity(0.0, 0.0, config.robot), np.float32)
+
+    def reset(self, worlds: list[World]) -> None:
+        pass
+
+    def act(self, xy: np.ndarray, yaw: np.ndarray, obs: np.ndarray, active: np.ndarray, **world) -> np.ndarray:
+        return np.broadcast_to(self.action, (len(xy), 2)).copy()

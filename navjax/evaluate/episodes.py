@@ -319,11 +319,13 @@ def _host_start(env: NavEnv, state: State):
 
 
 def rollout_host(env: NavEnv, controller: HostController, keys: jax.Array, goals: Any = None,
-                 record: bool = True) -> Episodes:
+                 record: bool = True, gamma: float | None = None) -> Episodes:
     """Run a host controller on the worlds of `keys`: the jitted, vmapped env steps all worlds while
     the controller computes each world's action in NumPy. `timing` holds the controller's own time
     (planning in `reset`, control in `act`, re-planning included), excluding the env. A controller
-    that `wants_obstacles` also reads every obstacle's current centre each step (moving ones)."""
+    that `wants_obstacles` also reads every obstacle's current centre each step (moving ones).
+    With `gamma`, `info["discounted_return"]` (N,) is each episode's sum_t gamma^t r_t: the
+    objective a learner at that discount maximises, where `episode_return` is undiscounted."""
     first = reset_worlds(env, keys, goals)
     gap, xy, yaw = _host_start(env, first)
     probe = _records(env, first, first, gap, None)
@@ -331,9 +333,9 @@ def rollout_host(env: NavEnv, controller: HostController, keys: jax.Array, goals
     controller.reset(worlds_of(env, probe))
     plan_seconds = time.perf_counter() - tick
     state, act_seconds, path = first, 0.0, [np.asarray(xy)]
-    active_steps = 0
+    active_steps, discounted = 0, np.zeros(len(keys))
     wants_obstacles = bool(getattr(controller, "wants_obstacles", False))
-    for _ in range(env.config.max_steps):
+    for t in range(env.config.max_steps):
         active = np.asarray(state.done) == 0
         if not active.any():
             path.extend([path[-1]] * (env.config.max_steps + 1 - len(path)))
@@ -346,10 +348,14 @@ def rollout_host(env: NavEnv, controller: HostController, keys: jax.Array, goals
         active_steps += int(active.sum())
         state, gap, xy, yaw = _host_step(env, state, jnp.asarray(action), gap)
         path.append(np.asarray(xy))
+        if gamma is not None:
+            discounted += gamma**t * np.where(active, np.asarray(state.reward, np.float64), 0.0)
     trajectory = np.stack(path, axis=1) if record else None
     episodes = _records(env, first, state, gap, trajectory)
     episodes.timing.update(plan_seconds=plan_seconds, act_seconds=act_seconds, active_steps=active_steps)
     info = getattr(controller, "info", None)
     if info:
         episodes.info.update(info)
+    if gamma is not None:
+        episodes.info["discounted_return"] = discounted
     return episodes
