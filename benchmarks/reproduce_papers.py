@@ -212,6 +212,11 @@ def rows() -> list[Row]:
         out.append(_train(f"000-paper-{key}-ddpg-navjax-reward", "000", group,
                           "DDPG (paper's setting, navjax's reward instead of `ddpg_000`)", "ddpg", scenario, "-",
                           {"--preset": f"paper000-ddpg{suffix}", "--env": "reward=navjax", **PAPER000_VALIDATION}))
+        out.append(_train(f"000-paper-{key}-ddpg-near-goals", "000", group,
+                          "DDPG (paper's setting with goals 1-2 rooms from the start, where `ddpg_000` pays for "
+                          "arriving; the paper's APL is 29.8 m)", "ddpg", scenario, "-",
+                          {"--preset": f"paper000-ddpg{suffix}", "--env": "world.maze_path_cells=[1,2]",
+                           **PAPER000_VALIDATION}))
         out.append(_train(f"000-paper-{key}-ddpg-navjax-budget", "000", group,
                           "DDPG (paper's setting at navjax's budget: 256 worlds, 4.096 M steps)", "ddpg", scenario,
                           PAPER000.get((key, "ddpg"), "-"),
@@ -537,48 +542,92 @@ def learner_table(selected: list[tuple[Row, dict]], seeds: int, quick: bool, run
     return lines
 
 
-REWARD_OPTIMUM = (("ddpg_000", "benchmarks/reward_optimum_maze000.json"),
-                  ("navjax", "benchmarks/reward_optimum_maze000_navjax.json"))
-"""`benchmarks/reward_optimum.py --scenario maze000 [--env reward=navjax] --json PATH`: what reaching the
-goal is worth in `maze000` under each reward, at the learners' discount."""
+REWARD_OPTIMUM = {
+    "000": ("maze000", (("`ddpg_000`", "benchmarks/reward_optimum_maze000.json"),
+                        ("`ddpg_000`, goals 1-2 rooms away (`world.maze_path_cells=[1,2]`)",
+                         "benchmarks/reward_optimum_maze000_near.json"),
+                        ("`navjax`", "benchmarks/reward_optimum_maze000_navjax.json"))),
+    "003": ("paper003_env1", (("`sac_r1_003`", "benchmarks/reward_optimum_paper003_env1_r1.json"),
+                              ("`sac_r2_003`", "benchmarks/reward_optimum_paper003_env1_r2.json")))}
+"""Per paper: the scenario and, per setting, the JSON of `benchmarks/reward_optimum.py --scenario S
+--env reward=R [...] --episodes 100 --json PATH` (the `--env` items are in the JSON): what reaching
+the goal is worth there."""
 
 
-def reward_optimum_lines() -> list[str]:
-    """Why the paper-setting learners wait: the discounted return of A* against standing still."""
-    found = [(name, json.loads((ROOT / path).read_text())) for name, path in REWARD_OPTIMUM if (ROOT / path).exists()]
+def reward_optimum_table(paper: str) -> list[str]:
+    """The discounted return of A* against standing still (and turning to the goal first), per reward."""
+    scenario, files = REWARD_OPTIMUM[paper]
+    found = [(name, json.loads((ROOT / path).read_text())) for name, path in files if (ROOT / path).exists()]
     if not found:
         return []
     first = found[0][1]
-    command = "`python benchmarks/reward_optimum.py --scenario maze000 [--env reward=navjax]`"
-    lines = ["", f"What reaching the goal is worth to a learner here ({command}, {first['episodes']} held-out worlds): "
-             f"the return discounted at the learners' gamma {first['gamma']}, of A* on the true map (it always "
-             "arrives) and of a robot that stands still, on the same worlds:", "",
-             "| reward | stand still | A* | A* beats standing still in | A* by path length: " +
-             ", ".join(f"{b['path_m'][0]:.0f}-{b['path_m'][1]:.0f} m" if math.isfinite(b["path_m"][1])
-                       else f">= {b['path_m'][0]:.0f} m" for b in first["by_path_length"]) + " |", "|---|---|---|---|---|"]
+    bins = first["by_path_length"] if len(first["by_path_length"]) > 1 else []
+    lines = [f"What reaching the goal is worth to a learner in `{scenario}` (`python benchmarks/reward_optimum.py "
+             f"--scenario {scenario} --env reward=R`, {first['episodes']} held-out worlds): the return discounted at "
+             f"the learners' gamma {first['gamma']}, of A* on the true map (it always arrives), of a robot that stands "
+             "still and of one that turns on the spot to face the goal and then stands, on the same worlds:", "",
+             "| setting | stand still | turn to the goal and stand | A* | A* beats standing still in |"
+             + "".join(f" A*, paths {b['path_m'][0]:.0f}-{b['path_m'][1]:.0f} m |" if math.isfinite(b["path_m"][1])
+                       else f" A*, paths >= {b['path_m'][0]:.0f} m |" for b in bins),
+             "|---|---|---|---|---|" + "---|" * len(bins)]
     for name, data in found:
         rows = {row["name"]: row for row in data["methods"]}
-        still, astar = rows["stand still"], rows["A*"]
-        bins = ", ".join(f"{b['A*']:.1f} against {b['stand still']:.1f}" for b in data["by_path_length"])
-        lines.append(f"| `{name}` | {still['mean_discounted_return']:.1f} | {astar['mean_discounted_return']:.1f} | "
-                     f"{100 * astar['beats_standing_still']:.0f} % of worlds | {bins} |")
+        astar = rows["A*"]
+        by_length = {tuple(b["path_m"]): b for b in data["by_path_length"]}
+        cells = "".join(f" {by_length[tuple(b['path_m'])]['A*']:.1f} against "
+                        f"{by_length[tuple(b['path_m'])]['stand still']:.1f} |" if tuple(b["path_m"]) in by_length
+                        else " - |" for b in bins)
+        lines.append(f"| {name} | {rows['stand still']['mean_discounted_return']:.1f} | "
+                     f"{rows['turn to the goal and stand']['mean_discounted_return']:.1f} | "
+                     f"{astar['mean_discounted_return']:.1f} | {100 * astar['beats_standing_still']:.0f} % of worlds |"
+                     + cells)
+    return lines
+
+
+def reward_optimum_lines() -> list[str]:
+    """Paper 000: why the paper-setting learners wait (the proximity term against the progress term)."""
+    table = reward_optimum_table("000")
+    if not table:
+        return []
     from navjax.env import make_env
     from navjax.rewards import Ddpg000Params
     from navjax.robot.model import geometry
 
+    paper_reward = json.loads((ROOT / REWARD_OPTIMUM["000"][1][0][1]).read_text())
+    losing = [b for b in paper_reward["by_path_length"] if b["A*"] < b["stand still"]]
+    still_return = next(row["mean_return"] for row in paper_reward["methods"] if row["name"] == "stand still")
+    worse = (f"for paths of {losing[0]['path_m'][0]:g} m and more ({sum(b['worlds'] for b in losing)} of the "
+             f"{paper_reward['episodes']} worlds) reaching the goal is worth less to a learner than waiting out the "
+             "time limit") if losing else "reaching the goal pays less than it costs near the walls"
     params, config = Ddpg000Params(), make_env("maze000").config
     door_gap = config.world.maze_door / 2 - geometry(config.robot).radius
     step = config.robot.v_max * config.control_dt
-    lines += ["", f"Under `ddpg_000` the proximity term (-{params.safety_weight:g} e^(-{params.safety_decay:g} d) per "
-              f"step within {params.safety_threshold:g} m of a wall: at least "
-              f"{params.safety_weight * math.exp(-params.safety_decay * params.safety_threshold):.1f} a step there, and "
-              f"a {config.world.maze_door:g} m door leaves the footprint at most {door_gap:.2f} m from its sides) "
-              f"outweighs the progress term (at most {params.progress_weight:g} x {step:.3f} m = "
-              f"{params.progress_weight * step:.3f} a step at {config.robot.v_max:g} m/s and a "
-              f"{config.control_dt:g} s control period, both unstated in the paper): beyond a few metres, reaching "
-              "the goal is worth less to a learner than waiting out the time limit, and the paper-setting learners' "
-              "time-outs are what that reward asks for in most worlds. Under navjax's reward the route pays."]
-    return lines
+    return ["", *table, "", f"Under `ddpg_000` the proximity term (-{params.safety_weight:g} e^(-{params.safety_decay:g} "
+            f"d) per step within {params.safety_threshold:g} m of a wall: at least "
+            f"{params.safety_weight * math.exp(-params.safety_decay * params.safety_threshold):.1f} a step there, and "
+            f"a {config.world.maze_door:g} m door leaves the footprint at most {door_gap:.2f} m from its sides) "
+            f"outweighs the progress term (at most {params.progress_weight:g} x {step:.3f} m = "
+            f"{params.progress_weight * step:.3f} a step at {config.robot.v_max:g} m/s and a "
+            f"{config.control_dt:g} s control period, both unstated in the paper): {worse}, and standing still "
+            f"returns {still_return:.0f} undiscounted (compare the ACR of the learners above, which time out: one "
+            "that leaves the walls and waits where the proximity term is zero returns more). Their time-outs are what "
+            "that reward asks for in most of this maze, not only a failure to explore. Under navjax's reward the "
+            "route pays at every length."]
+
+
+def paper003_reward_lines() -> list[str]:
+    """Paper 003: R2 as written pays more for facing the goal than for reaching it."""
+    table = reward_optimum_table("003")
+    if not table:
+        return []
+    from navjax.rewards import SacR2003Params
+
+    r2 = SacR2003Params()
+    return ["", *table, "", f"R2 as the paper writes it pays {r2.angle_weight:g} x ({r2.angle_full_scale:g} - "
+            f"|heading| in degrees) every step, up to {r2.angle_weight * r2.angle_full_scale:g}, beside "
+            f"{r2.goal_reward:g} for arriving, which ends the episode: a robot that faces the goal and never arrives "
+            "earns more than one that arrives, so R2's time-outs are that reward's optimum, not a failure to learn. "
+            "R1 pays only for arriving."]
 
 
 def paper000_metrics_table(selected: list[tuple[Row, dict]]) -> list[str]:
@@ -815,6 +864,8 @@ def write_paper(paper: str, done: list[tuple[Row, dict]], missing: list[Row], ar
             lines += learner_table(rest, args.seeds, args.quick, runs)
     elif done:
         lines += learner_table(done, args.seeds, args.quick, runs)
+        if paper == "003":
+            lines += paper003_reward_lines()
     if missing:
         lines += ["", f"Not run yet (`python benchmarks/reproduce_papers.py --papers {paper}` runs them; "
                   "rows already run are reused): " + "; ".join(f"{row.group} {row.method}" for row in missing) + "."]

@@ -10,6 +10,8 @@ that never moves, the reward's optimum at that discount is to stay, and a learne
 found it rather than failed to learn. The rows:
 
 - `stand still`: v = 0, omega = 0 for the whole episode (a time-out);
+- `turn to the goal and stand`: the same after turning on the spot to face the goal (the optimum
+  of a reward that pays for facing the goal every step, as paper 003's R2);
 - `A*`: A* on the true map followed by pure pursuit, as in `compare_planners.py` (0.06 m margin);
 - `A*, wide berth`: the same with `--wide-margin` (default 0.15 m) of inflation, a route that keeps
   further from the walls (less of a proximity penalty, where the reward has one).
@@ -73,6 +75,7 @@ def main(argv: list[str] | None = None) -> dict:
         raise SystemExit(2)
     keys = eval_keys(args.episodes, args.seed)
     methods = [("stand still", StandStill(env.config)),
+               ("turn to the goal and stand", StandStill(env.config, face_goal=True)),
                ("A*", PlannerController(env.config, "astar", seed=args.seed)),
                (f"A*, wide berth ({args.wide_margin} m)",
                 PlannerController(env.config, "astar", margin=args.wide_margin, seed=args.seed))]

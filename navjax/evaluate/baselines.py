@@ -427,15 +427,22 @@ class SeenMapAStar(PlannerController):
 class StandStill:
     """A host controller that commands v = 0, omega = 0 in every world: the policy a learner falls
     back to when its reward pays more for waiting than for reaching the goal
-    (`benchmarks/reward_optimum.py`)."""
+    (`benchmarks/reward_optimum.py`). With `face_goal`, it turns on the spot toward the goal first
+    (omega proportional to the heading error, v = 0): the optimum of a reward that pays for facing
+    the goal every step (paper 003's R2)."""
 
-    name = "stand still"
-
-    def __init__(self, config: EnvConfig):
-        self.action = np.asarray(from_velocity(0.0, 0.0, config.robot), np.float32)
+    def __init__(self, config: EnvConfig, face_goal: bool = False):
+        self.robot, self.face_goal = config.robot, face_goal
+        self.name = "turn to the goal and stand" if face_goal else "stand still"
+        self.goals = np.zeros((0, 2))
 
     def reset(self, worlds: list[World]) -> None:
-        pass
+        self.goals = np.stack([w.goal for w in worlds]) if worlds else np.zeros((0, 2))
 
     def act(self, xy: np.ndarray, yaw: np.ndarray, obs: np.ndarray, active: np.ndarray, **world) -> np.ndarray:
-        return np.broadcast_to(self.action, (len(xy), 2)).copy()
+        omega = np.zeros(len(xy))
+        if self.face_goal:
+            bearing = np.arctan2(self.goals[:, 1] - xy[:, 1], self.goals[:, 0] - xy[:, 0])
+            error = np.angle(np.exp(1j * (bearing - yaw)))
+            omega = np.clip(2.0 * error, -self.robot.omega_max, self.robot.omega_max)
+        return np.asarray(from_velocity(np.zeros(len(xy)), omega, self.robot), np.float32)
