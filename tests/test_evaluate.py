@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -22,7 +23,7 @@ from navjax.evaluate import (evaluate, format_per_target, format_summary, optima
 from navjax.evaluate.baselines import PlannerController, StandStill
 from navjax.evaluate.episodes import Episodes, World, batches, reset_worlds, rollout_host, worlds_of
 from navjax.planners import OccupancyGrid, astar, occupancy_grid, polyline_length
-from navjax.robot.actions import from_velocity
+from navjax.robot.actions import from_velocity, to_velocity
 from navjax.robot.model import geometry
 from navjax.world.layout import eval_keys
 
@@ -302,6 +303,18 @@ def test_host_rollout_discounts_returns_as_a_learner_would():
     assert np.all(per_step < 0)
     np.testing.assert_allclose(still.info["discounted_return"], per_step * (1 - 0.9**env.config.max_steps) / 0.1,
                                rtol=1e-4)
+
+
+def test_turning_to_the_goal_stands_and_turns_the_short_way():
+    env = env_of("arena")
+    episodes = rollout_host(env, StandStill(env.config, face_goal=True), eval_keys(N, 3), gamma=0.99)
+    assert np.all(episodes.outcome == T) and np.all(episodes.path_length < 1e-6)
+    controller = StandStill(env.config, face_goal=True)
+    controller.goals = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    action = controller.act(np.zeros((3, 2)), np.zeros(3), None, np.ones(3, bool))
+    v, omega = (np.asarray(x) for x in to_velocity(jnp.asarray(action), env.config.robot))
+    np.testing.assert_allclose(v, 0.0, atol=1e-6)
+    assert abs(omega[0]) < 1e-6 and omega[1] > 0 > omega[2]  # facing the first; left and right turns
 
 
 def test_rollout_stops_when_every_episode_has_ended_with_what_the_full_time_limit_gives():
