@@ -256,6 +256,11 @@ def rows() -> list[Row]:
                           f"{preset_updates(f'paper001-{algorithm}', 8)} updates)", algorithm,
                           "paper001_room", PAPER001_TEXT[algorithm][0],
                           {"--preset": f"paper001-{algorithm}", "--updates-per-step": "8"}, kind="targets"))
+    out.append(_train("001-paper-td3-16k-scaled", "001", "paper's room (`paper001_room`)",
+                      "TD3 (paper's setting, 8 updates per step, with reward A scaled by 0.01 in the replay: "
+                      f"{preset_updates('paper001-td3', 8)} updates)", "td3", "paper001_room", PAPER001_TEXT["td3"][0],
+                      {"--preset": "paper001-td3", "--updates-per-step": "8", "--reward-scale": "0.01"},
+                      kind="targets"))
     out.append(_train("001-paper-td3-navjax-settings", "001", "paper's room (`paper001_room`)",
                       "TD3 (the paper's room, pedestrians and reward A; navjax's TD3 settings: 512 worlds, 4.096 M "
                       "steps, 5-step returns, lr 1e-3, normalised inputs)", "td3", "paper001_room",
