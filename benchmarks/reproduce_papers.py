@@ -548,41 +548,43 @@ def learner_table(selected: list[tuple[Row, dict]], seeds: int, quick: bool, run
 
 
 REWARD_OPTIMUM = {
-    "000": ("maze000", (("`ddpg_000`", "benchmarks/reward_optimum_maze000.json"),
-                        ("`ddpg_000`, goals 1-2 rooms away (`world.maze_path_cells=[1,2]`)",
-                         "benchmarks/reward_optimum_maze000_near.json"),
-                        ("`navjax`", "benchmarks/reward_optimum_maze000_navjax.json"))),
-    "003": ("paper003_env1", (("`sac_r1_003`", "benchmarks/reward_optimum_paper003_env1_r1.json"),
-                              ("`sac_r2_003`", "benchmarks/reward_optimum_paper003_env1_r2.json")))}
-"""Per paper: the scenario and, per setting, the JSON of `benchmarks/reward_optimum.py --scenario S
---env reward=R [...] --episodes 100 --json PATH` (the `--env` items are in the JSON): what reaching
+    "000": ("maze000", ("benchmarks/reward_optimum_maze000.json", "benchmarks/reward_optimum_maze000_near.json",
+                        "benchmarks/reward_optimum_maze000_navjax.json")),
+    "003": ("paper003_env1", ("benchmarks/reward_optimum_paper003_env1_r1.json",
+                              "benchmarks/reward_optimum_paper003_env1_r2.json"))}
+"""Per paper: the scenario and the JSONs of `benchmarks/reward_optimum.py --scenario S --env ... --episodes
+100 --json PATH`, each written with that scenario (its reward and `--env` items are in it): what reaching
 the goal is worth there."""
 
 
-def reward_optimum_table(paper: str) -> list[str]:
-    """The discounted return of A* against standing still (and turning to the goal first), per reward."""
-    scenario, files = REWARD_OPTIMUM[paper]
-    found = [(name, json.loads((ROOT / path).read_text())) for name, path in files if (ROOT / path).exists()]
-    if not found:
-        return []
-    first = found[0][1]
+def reward_optimum_runs(paper: str) -> list[dict]:
+    """The paper's `reward_optimum.py` results that exist, in `REWARD_OPTIMUM`'s order."""
+    return [json.loads((ROOT / path).read_text()) for path in REWARD_OPTIMUM[paper][1] if (ROOT / path).exists()]
+
+
+def reward_optimum_table(paper: str, found: list[dict]) -> list[str]:
+    """The discounted return of A* against standing still (and turning to the goal first), per run."""
+    scenario = REWARD_OPTIMUM[paper][0]
+    first = found[0]
     bins = first["by_path_length"] if len(first["by_path_length"]) > 1 else []
     lines = [f"What reaching the goal is worth to a learner in `{scenario}` (`python benchmarks/reward_optimum.py "
-             f"--scenario {scenario} --env reward=R`, {first['episodes']} held-out worlds): the return discounted at "
-             f"the learners' gamma {first['gamma']}, of A* on the true map (it always arrives), of a robot that stands "
-             "still and of one that turns on the spot to face the goal and then stands, on the same worlds:", "",
-             "| setting | stand still | turn to the goal and stand | A* | A* beats standing still in |"
+             f"--scenario {scenario} --env reward=R ...`, {first['episodes']} held-out worlds): the return discounted "
+             f"at the learners' gamma {first['gamma']}, of A* on the true map (it always arrives), of a robot that "
+             "stands still and of one that turns on the spot to face the goal and then stands, on the same worlds:",
+             "", "| setting | stand still | turn to the goal and stand | A* | A* beats standing still in |"
              + "".join(f" A*, paths {b['path_m'][0]:.0f}-{b['path_m'][1]:.0f} m |" if math.isfinite(b["path_m"][1])
                        else f" A*, paths >= {b['path_m'][0]:.0f} m |" for b in bins),
              "|---|---|---|---|---|" + "---|" * len(bins)]
-    for name, data in found:
+    for data in found:
         rows = {row["name"]: row for row in data["methods"]}
         astar = rows["A*"]
         by_length = {tuple(b["path_m"]): b for b in data["by_path_length"]}
         cells = "".join(f" {by_length[tuple(b['path_m'])]['A*']:.1f} against "
                         f"{by_length[tuple(b['path_m'])]['stand still']:.1f} |" if tuple(b["path_m"]) in by_length
                         else " - |" for b in bins)
-        lines.append(f"| {name} | {rows['stand still']['mean_discounted_return']:.1f} | "
+        setting = ", ".join([f"`{data['reward']}`"] + [f"`{item}`" for item in data["env"]
+                                                         if not item.startswith("reward=")])
+        lines.append(f"| {setting} | {rows['stand still']['mean_discounted_return']:.1f} | "
                      f"{rows['turn to the goal and stand']['mean_discounted_return']:.1f} | "
                      f"{astar['mean_discounted_return']:.1f} | {100 * astar['beats_standing_still']:.0f} % of worlds |"
                      + cells)
@@ -591,14 +593,14 @@ def reward_optimum_table(paper: str) -> list[str]:
 
 def reward_optimum_lines() -> list[str]:
     """Paper 000: why the paper-setting learners wait (the proximity term against the progress term)."""
-    table = reward_optimum_table("000")
-    if not table:
+    found = reward_optimum_runs("000")
+    if not found:
         return []
     from navjax.env import make_env
     from navjax.rewards import Ddpg000Params
     from navjax.robot.model import geometry
 
-    paper_reward = json.loads((ROOT / REWARD_OPTIMUM["000"][1][0][1]).read_text())
+    paper_reward = found[0]  # the scenario as it is: its own reward, goals 2-10 rooms away
     losing = [b for b in paper_reward["by_path_length"] if b["A*"] < b["stand still"]]
     still_return = next(row["mean_return"] for row in paper_reward["methods"] if row["name"] == "stand still")
     worse = (f"for paths of {losing[0]['path_m'][0]:g} m and more ({sum(b['worlds'] for b in losing)} of the "
@@ -607,7 +609,7 @@ def reward_optimum_lines() -> list[str]:
     params, config = Ddpg000Params(), make_env("maze000").config
     door_gap = config.world.maze_door / 2 - geometry(config.robot).radius
     step = config.robot.v_max * config.control_dt
-    return ["", *table, "", f"Under `ddpg_000` the proximity term (-{params.safety_weight:g} e^(-{params.safety_decay:g} "
+    return ["", *reward_optimum_table("000", found), "", f"Under `ddpg_000` the proximity term (-{params.safety_weight:g} e^(-{params.safety_decay:g} "
             f"d) per step within {params.safety_threshold:g} m of a wall: at least "
             f"{params.safety_weight * math.exp(-params.safety_decay * params.safety_threshold):.1f} a step there, and "
             f"a {config.world.maze_door:g} m door leaves the footprint at most {door_gap:.2f} m from its sides) "
@@ -622,13 +624,13 @@ def reward_optimum_lines() -> list[str]:
 
 def paper003_reward_lines() -> list[str]:
     """Paper 003: R2 as written pays more for facing the goal than for reaching it."""
-    table = reward_optimum_table("003")
-    if not table:
+    found = reward_optimum_runs("003")
+    if not found:
         return []
     from navjax.rewards import SacR2003Params
 
     r2 = SacR2003Params()
-    return ["", *table, "", f"R2 as the paper writes it pays {r2.angle_weight:g} x ({r2.angle_full_scale:g} - "
+    return ["", *reward_optimum_table("003", found), "", f"R2 as the paper writes it pays {r2.angle_weight:g} x ({r2.angle_full_scale:g} - "
             f"|heading| in degrees) every step, up to {r2.angle_weight * r2.angle_full_scale:g}, beside "
             f"{r2.goal_reward:g} for arriving, which ends the episode: a robot that faces the goal and never arrives "
             "earns more than one that arrives, so R2's time-outs are that reward's optimum, not a failure to learn. "

@@ -24,8 +24,8 @@ as the true-map A*, treats every unseen cell as free, and re-plans A* from the r
 whenever a cell seen since the current plan lies on the rest of that path. Its re-planning time is
 spent inside `act`, so the reported ATS (controller ms per robot-step) includes it.
 
-`StandStill` commands zero velocity: the reference a learner's return is weighed against when it
-learns to wait (`benchmarks/reward_optimum.py`).
+`StandStill` commands zero velocity (with `face_goal`, after turning on the spot to the goal): the
+reference a learner's return is weighed against when it learns to wait (`benchmarks/reward_optimum.py`).
 
 Sizes scale with the world (`planner_defaults`): in the 4 x 4 m arenas a 5 cm A* grid and 1500
 RRT* iterations of 0.3 m steps; in the 20 x 20 m mazes a 10 cm grid (at most 200 cells a side)
