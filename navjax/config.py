@@ -281,7 +281,7 @@ class RandomizationConfig:
         return out
 
 
-OBSERVATION_TAILS = {"navjax": 4, "paper000": 7}
+OBSERVATION_TAILS = {"navjax": 4, "paper000": 7, "pose": 8}
 """`EnvConfig.observation_tail` names and how many entries each adds."""
 
 
@@ -360,11 +360,13 @@ class EnvConfig:
     000's egocentric occupancy grid (`occupancy`, cells^2 x `occupancy.channels` entries, flattened row-major
     (x ahead, y left, channel)) takes the ranges' place; the four goal and motion entries follow
     either (`navjax.env`)."""
-    observation_tail: Literal["navjax", "paper000"] = "navjax"
+    observation_tail: Literal["navjax", "paper000", "pose"] = "navjax"
     """The entries after the lidar ranges or the grid. `navjax` (4): goal distance / scale, heading
     error / pi, previous v / v_max, previous omega / omega_max. `paper000` (7, paper 000 sec. 4.2):
     goal distance / scale, sin and cos of the heading error, then the last two commands, each as
-    v / v_max, omega / omega_max (the newest first)."""
+    v / v_max, omega / omega_max (the newest first). `pose` (8): the robot's pose in the map (the
+    footprint centre's x and y / half_extent, cos and sin of the heading: what a localised robot
+    knows, and all that tells a reactive policy where it is in one fixed maze), then `navjax`'s four."""
     dynamics: Dynamics = "kinematic"
     """`kinematic`: exact differential-drive kinematics, no contacts (the TurtleBot3 fake node).
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction; collisions with
@@ -403,6 +405,13 @@ class EnvConfig:
     """Replace the goal in the observation (and in the reward's progress terms) by a look-ahead
     point on the shortest path through the maze to the goal (`navjax.world.maze.waypoint`): a
     global planner on the static map feeding the learned local planner. Mazes only."""
+    progress_distance: Literal["straight", "maze"] = "straight"
+    """The goal distance the reward's progress terms are scored by. `straight`: the straight line,
+    as every paper. `maze`: the length of the shortest route through the maze's doors
+    (`navjax.world.maze.route_distance`), so a robot is paid for heading to the right door, not
+    for pressing toward a goal behind a wall. It is training-time knowledge of the true maze for
+    the reward only: the observation keeps the straight-line goal, and no route reaches the policy.
+    Mazes with a fixed goal only."""
 
     @property
     def max_steps(self) -> int:
@@ -479,6 +488,11 @@ class EnvConfig:
             (not self.waypoints or not w.maze_door,
              f"waypoints=True steers through cell centres, not through doors; it needs maze_door=0 "
              f"(it is {w.maze_door})"),
+            (self.progress_distance in ("straight", "maze"),
+             f"progress_distance={self.progress_distance!r}; allowed: 'straight', 'maze'"),
+            (self.progress_distance != "maze" or (w.maze_cells and not self.waypoints and not w.goal_speed),
+             "progress_distance='maze' needs a maze (maze_cells > 0) with a fixed goal (goal_speed=0) and no "
+             "waypoints (they score progress toward the waypoint)"),
             (self.action_set in ACTION_TABLES,
              f"action_set={self.action_set!r}; allowed: {', '.join(map(repr, ACTION_TABLES))}"),
         ]

@@ -12,7 +12,8 @@ With `observation_kind="grid40"` the flattened egocentric occupancy grid (cells 
 with episode memory; `navjax.sensors.occupancy`) built from the observed scans takes the ranges'
 place. With `observation_tail="paper000"` the entries after them are paper 000's: goal distance /
 scale, sin and cos of the heading error, and the last two commands (v / v_max, omega / omega_max,
-the newest first).
+the newest first); with `observation_tail="pose"` the robot's pose in the map (footprint x and y /
+half_extent, cos and sin of the heading) comes before the four.
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ class NavState:
     scan_history: jax.Array  # (max latency, R) past observed scans, newest first; (0, R) without latency
     goal_velocity: jax.Array  # (2,) drift of the goal (m/s); zero unless world.goal_speed > 0
     route: jax.Array  # (cells^2,) next maze cell toward the goal from each cell; (0,) without a maze
+    exits: jax.Array  # (cells^2, 3) the route's exit point from each cell and its length on from there (`maze.exits`); (0, 3) without a maze
     waypoint: jax.Array  # (2,) the point the observation steers to: the goal, or a maze waypoint
     scan_points: jax.Array  # (scans, R, 3) world-frame lidar returns of the occupancy grid, newest first; (0, R, 3) without it
     memory: jax.Array  # (2, M, M) uint8 episode map of the grid's `memory="episode"` (return counts, visited); (0, 0, 0) without it
@@ -92,11 +94,12 @@ def goal_geometry(centre: jax.Array, heading: jax.Array, goal: jax.Array) -> tup
 
 def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_error: jax.Array, command: jax.Array,
                        config: EnvConfig, distance_scale: float, grid: jax.Array | None = None,
-                       earlier_command: jax.Array | None = None) -> jax.Array:
+                       earlier_command: jax.Array | None = None, pose: jax.Array | None = None) -> jax.Array:
     """The observation layout of the module docstring, from the scan (m) and the goal geometry;
     `navjax.deploy` builds real-robot observations with it too. With `observation_kind="grid40"`
     `grid` is the occupancy grid (cells, cells, channels) that leads the vector instead of the
-    ranges; `observation_tail="paper000"` needs `earlier_command`, the command before `command`."""
+    ranges; `observation_tail="paper000"` needs `earlier_command`, the command before `command`, and
+    `observation_tail="pose"` the footprint centre's `pose` (x, y, heading) in the map."""
     if config.observation_kind == "grid40":
         if grid is None:
             raise ValueError("observation_kind='grid40' builds its observation from the occupancy grid "
@@ -113,6 +116,11 @@ def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_erro
                 earlier_command / scale]
     else:
         tail = [jnp.stack([distance, heading_error / jnp.pi]), command / scale]
+    if config.observation_tail == "pose":
+        if pose is None:
+            raise ValueError("observation_tail='pose' holds the robot's pose in the map; pose was not given")
+        half = config.world.half_extent
+        tail = [jnp.stack([pose[0] / half, pose[1] / half, jnp.cos(pose[2]), jnp.sin(pose[2])])] + tail
     return jnp.concatenate([leading] + tail)
 
 
@@ -179,7 +187,7 @@ class NavEnv(Env):
             perturbation=perturbation,
             scan_history=jnp.zeros((int(rnd.latency[1]), self.config.lidar.num_rays)),
             goal_velocity=self.config.world.goal_speed * jnp.stack([jnp.cos(drift), jnp.sin(drift)]),
-            route=layout.route, waypoint=layout.goal,
+            route=layout.route, exits=layout.exits, waypoint=layout.goal,
             scan_points=occupancy.empty_points(self.config.occupancy, self.config.lidar.num_rays,
                                                self.config.observation_kind == "grid40"),
             memory=occupancy.empty_map(self.config.occupancy, self.config.world.half_extent,
@@ -223,11 +231,15 @@ class NavEnv(Env):
         nav = nav.replace(waypoint=self.target(nav))
         sense = self._sense(nav, noise_key)
         # Progress is scored toward the goal, or with waypoints toward the waypoint the robot was
-        # steering to (the next waypoint is one cell further on: its distance would jump).
+        # steering to (the next waypoint is one cell further on: its distance would jump), or
+        # along the maze's route to the goal (`progress_distance="maze"`).
         progress_to, progress_from = sense["goal_distance"], nav.goal_distance
         if cfg.waypoints:
             progress_to = jnp.linalg.norm(self.footprint(nav) - previous_waypoint)
             progress_from = jnp.linalg.norm(before - previous_waypoint)
+        elif cfg.progress_distance == "maze":
+            progress_to = maze.route_distance(self.footprint(nav), nav.exits, cfg.world)
+            progress_from = maze.route_distance(before, nav.exits, cfg.world)
 
         reached = sense["goal_distance"] <= cfg.goal_radius
         hit_wall = sense["wall_clearance"] <= 0
@@ -316,7 +328,7 @@ class NavEnv(Env):
             points, grid = occupancy.observe(points, origin, rot, self.beams, observed, cfg.lidar.range_max,
                                              cfg.occupancy)
         obs = observation_vector(observed, steer_distance, heading_error, nav.command, cfg, self.distance_scale, grid,
-                                 nav.earlier_command)
+                                 nav.earlier_command, jnp.append(centre, heading))
         return {"obs": obs, "ranges": ranges, "history": history, "points": points, "memory": memory,
                 "goal_distance": distance,
                 "heading_error": heading_error,

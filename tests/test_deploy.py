@@ -67,6 +67,23 @@ def test_observation_from_a_synthetic_scan_equals_the_env(trajectory, angle_min)
         np.testing.assert_allclose(obs, np.asarray(state.obs), atol=1e-4)
 
 
+def test_pose_tail_from_odometry_equals_the_env():
+    env = make_env("arena", observation_tail="pose")
+    bridge = Bridge(policy=None, config=env.config)
+    state, step = jax.jit(env.reset)(jax.random.PRNGKey(2)), jax.jit(env.step)
+    for t in range(4):
+        state = step(state, jnp.array([0.9, 0.6]))
+        nav = state.pipeline_state
+        bridge.last_command = np.asarray(nav.command)
+        pose = np.asarray(env.dynamics.pose(nav.robot))
+        obs = bridge.observation(synthetic_scan(env, nav), pose, np.asarray(nav.goal))
+        np.testing.assert_allclose(obs, np.asarray(state.obs), atol=1e-4)
+    # the pose entries: the footprint centre / half_extent and the heading's cos and sin
+    centre, yaw = np.asarray(env.footprint(nav)), float(pose[2])
+    np.testing.assert_allclose(obs[-8:-4], [*(centre / env.config.world.half_extent), math.cos(yaw), math.sin(yaw)],
+                               atol=1e-5)
+
+
 def test_readings_follow_rep_117_and_sector_min_is_conservative(trajectory):
     env, states = trajectory
     cfg = env.config.lidar

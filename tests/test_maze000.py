@@ -167,6 +167,73 @@ def test_episode_memory_grid_round_trips_through_the_replay_codec():
     assert codec.bytes_per_observation() == 1600 + 1600 + 4 * 7
 
 
+def test_door_points_are_the_middles_of_the_open_passages():
+    env, layouts = _layouts("maze000")
+    world = env.config.world
+    opened, doors, _, _ = maze.fixed_maze(world)
+    _, gap = clearance(maze.door_points(world, jnp.asarray(doors)), jax.tree.map(lambda x: x[0], layouts.obstacles),
+                       world)
+    # half a door from the door wall's end (and at least that from the corner's walls); inside a closed edge's wall
+    assert np.asarray(gap)[opened].min() == pytest.approx(world.maze_door / 2, abs=1e-3)
+    assert np.all(np.asarray(gap)[~opened] < 0)
+
+
+def test_route_distance_follows_the_doors_and_falls_by_the_distance_driven_along_them():
+    env, layouts = _layouts("maze000")
+    world = env.config.world
+    is_box, size = shape_arrays(world)
+    for i in range(3):
+        start, goal, exits = (np.asarray(x[i]) for x in (layouts.start[:, :2], layouts.goal, layouts.exits))
+        # the route: start, then each cell's exit (the door into the next cell on the route), then the goal
+        corners, cell, route = [start], int(maze.cell_of(jnp.asarray(start), world)), np.asarray(layouts.route[i])
+        while route[cell] != cell:
+            corners.append(exits[cell, :2])
+            cell = int(route[cell])
+        corners.append(goal)
+        corners = np.array(corners)
+        legs = np.linalg.norm(np.diff(corners, axis=0), axis=-1)
+        # points along every leg: what is left of the route from each is what is left of the legs
+        t = np.linspace(0.0, 1.0, 9)[:-1]
+        points = (corners[:-1, None] + t[None, :, None] * np.diff(corners, axis=0)[:, None]).reshape(-1, 2)
+        left = (np.cumsum(legs[::-1])[::-1][:, None] - t[None, :] * legs[:, None]).reshape(-1)
+        measured = jax.vmap(lambda p: maze.route_distance(p, jnp.asarray(exits), world))(jnp.asarray(points))
+        np.testing.assert_allclose(np.asarray(measured), left, atol=1e-3)
+        # it is a path around the walls: longer than the straight line, within 15 % of A* on the true map
+        shortest = optimal_path_length(world.half_extent, np.where(is_box, 0, 1), np.asarray(layouts.obstacles.pos[i]),
+                                       np.asarray(layouts.obstacles.yaw[i]), size, start, goal, resolution=0.1)
+        assert np.linalg.norm(goal - start) < left[0] and abs(left[0] - shortest) < 0.15 * shortest
+
+
+def test_maze_progress_pays_for_the_door_not_for_pressing_toward_a_goal_behind_a_wall():
+    no_safety = (("safety_weight", 0.0),)  # progress and the step cost only
+    straight, by_route = (make_env("maze000", reward="ddpg_000", reward_overrides=no_safety, progress_distance=d)
+                          for d in ("straight", "maze"))
+    world = by_route.config.world
+    for seed in range(20):  # a start whose way out is not toward the goal
+        state = jax.jit(by_route.reset)(jax.random.PRNGKey(seed))
+        nav = state.pipeline_state
+        here = by_route.footprint(nav)
+        exit_ = nav.exits[maze.cell_of(here, world)]
+        toward_goal = math.atan2(*np.asarray(nav.goal - here)[::-1])
+        toward_exit = math.atan2(*np.asarray(exit_[:2] - here)[::-1])
+        if abs(math.remainder(toward_goal - toward_exit, 2 * math.pi)) > 1.0:
+            break
+    else:
+        pytest.fail("every start faced its goal through its door")
+
+    def progress(env, heading):  # return of a second at full speed from the start, turned to `heading`
+        s = state.replace(pipeline_state=nav.replace(robot=nav.robot.replace(pose=nav.robot.pose.at[2].set(heading))))
+        step, total = jax.jit(env.step), 0.0
+        for _ in range(5):
+            s = step(s, jnp.array([1.0, 0.0]))
+            total += float(s.reward)
+        return total
+
+    # straight-line progress pays for heading at the goal; route progress for heading to the door
+    assert progress(straight, toward_goal) > progress(straight, toward_exit)
+    assert progress(by_route, toward_exit) > progress(by_route, toward_goal)
+
+
 def test_narrow_maze_options_are_validated():
     with pytest.raises(ValueError, match="maze_door=2.4"):
         navjax.configure("maze000", maze_door=2.4)
@@ -178,3 +245,10 @@ def test_narrow_maze_options_are_validated():
         navjax.configure("maze000", memory="all")
     with pytest.raises(ValueError, match="observation_tail='paper'"):
         navjax.configure("maze000", observation_tail="paper")
+    with pytest.raises(ValueError, match="observation_tail='pose' holds the robot's pose"):
+        navjax.env.observation_vector(jnp.ones(4), 1.0, 0.0, jnp.zeros(2), navjax.configure("arena",
+                                      observation_tail="pose"), 1.0)
+    with pytest.raises(ValueError, match="progress_distance='route'; allowed: 'straight', 'maze'"):
+        navjax.configure("maze000", progress_distance="route")
+    with pytest.raises(ValueError, match="progress_distance='maze' needs a maze"):
+        navjax.configure("cylinders", progress_distance="maze")

@@ -231,6 +231,9 @@ def layouts_of(env: Any) -> tuple[ObservationLayout, ActionLayout]:
         names = ("goal_distance", "heading_error", "previous_v", "previous_omega")
         scaling = ("goal distance / arena diagonal (clipped to 1), heading error / pi, previous v / v_max, "
                    "previous omega / omega_max")
+        if getattr(config, "observation_tail", "navjax") == "pose":
+            names = ("x", "y", "cos_heading", "sin_heading") + names
+            scaling = "footprint x and y / half_extent, cos and sin of the heading, " + scaling
     features = tuple((name, lead + i, lead + i + 1) for i, name in enumerate(names))
     if getattr(config, "observation_kind", "lidar") == "grid40":
         cells, grid = config.occupancy.cells, config.occupancy

@@ -162,8 +162,10 @@ class Bridge:
 
     def _observation_fn(self, readings, pose, goal, command, earlier_command):
         distance, error = self._geometry_fn(pose, goal)
+        x, y, yaw = pose[0], pose[1], pose[2]
+        centre = jnp.stack([x + self.footprint_offset * jnp.cos(yaw), y + self.footprint_offset * jnp.sin(yaw), yaw])
         return observation_vector(readings, distance, error, command, self.config, self.distance_scale,
-                                  earlier_command=earlier_command)
+                                  earlier_command=earlier_command, pose=centre)
 
     def goal_geometry(self, pose: Sequence[float], goal: Sequence[float]) -> tuple[float, float]:
         """(distance, heading error) from the footprint centre to the goal, as the env measures them."""

@@ -47,6 +47,7 @@ class Layout:
     start: jax.Array  # (3,) footprint-centre x, y and heading (rad)
     goal: jax.Array  # (2,)
     route: jax.Array  # (cells^2,) int32 next maze cell toward the goal from each cell; (0,) without a maze
+    exits: jax.Array  # (cells^2, 3) each cell's exit point on the route and the route's length on from it (`maze.exits`); (0, 3) without a maze
 
 
 def shape_arrays(world: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -133,11 +134,12 @@ def _attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
     goal_ok = (jnp.minimum(wall, obs) >= world.goal_clearance) & (distance >= dmin) & (distance <= dmax)
     goal, goal_ok = _first_valid(goal_ok, goals)
     heading = jax.random.uniform(heading_key, (), minval=-math.pi, maxval=math.pi)
-    layout = Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=NO_ROUTE)
+    layout = Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=NO_ROUTE, exits=NO_EXITS)
     return layout, start_ok & goal_ok
 
 
 NO_ROUTE = jnp.zeros((0,), jnp.int32)
+NO_EXITS = jnp.zeros((0, 3), jnp.float32)
 
 
 def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]:
@@ -186,7 +188,8 @@ def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]
     else:
         route = maze.next_cells(opened, maze.distances(opened, goal_cell, n), n)
     heading = jax.random.uniform(jax.random.fold_in(key, 9), (), minval=-math.pi, maxval=math.pi)
-    return Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=route), reachable.any()
+    return Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=route,
+                  exits=maze.exits(route, goal, world, doors)), reachable.any()
 
 
 def check_room(config: EnvConfig) -> None:
@@ -266,7 +269,7 @@ def sample_layout_with_goal(key: jax.Array, config: EnvConfig, goal: jax.Array) 
         start, start_ok = _first_valid((jnp.minimum(wall, obs) >= margin) & (distance >= dmin) & (distance <= dmax),
                                        starts)
         heading = jax.random.uniform(heading_key, (), minval=-math.pi, maxval=math.pi)
-        return (Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=NO_ROUTE),
+        return (Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=NO_ROUTE, exits=NO_EXITS),
                 goal_ok & start_ok)
 
     layout, ok = first_accepted(attempt, key, GOAL_ATTEMPTS)

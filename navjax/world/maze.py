@@ -20,7 +20,8 @@ neighbour (a wall along x).
 Routes: `distances` is a breadth-first search over the open edges (exact shortest paths in a grid
 graph with unit edges, the same as A* with any admissible heuristic), and `next_cells` the next
 cell on a shortest path to the goal from every cell; `waypoint` turns that into the look-ahead
-point the `waypoints` observation steers to.
+point the `waypoints` observation steers to, and `exits` / `route_distance` into the distance along
+that route (through the doors) that `progress_distance="maze"` scores progress by.
 """
 
 from __future__ import annotations
@@ -158,6 +159,46 @@ def waypoint(position: jax.Array, goal: jax.Array, route: jax.Array, world: Worl
     cell = cell_of(position, world)
     ahead = route[cell]
     return jnp.where(ahead == cell, goal, cell_centre(ahead, world))
+
+
+def door_points(world: WorldConfig, doors: jax.Array | None = None) -> jax.Array:
+    """(E, 2) the middle of the passage through each internal edge when it is open: the middle of
+    its door (`maze_door` > 0, at the end `doors` says), or of the edge (fully open edges)."""
+    centre, yaw = map(jnp.asarray, edge_walls(world))
+    if not world.maze_door:
+        return centre
+    along = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)], -1)
+    reach = (world.maze_cell - world.maze_wall_thickness - world.maze_door) / 2
+    return centre + reach * doors[:, None] * along
+
+
+def exits(route: jax.Array, goal: jax.Array, world: WorldConfig, doors: jax.Array | None = None) -> jax.Array:
+    """(n*n, 3) for each cell the point (x, y) it is left by on the route to `goal` (the passage
+    into `route`'s next cell; in the goal's cell the goal) and the route's length from that point
+    to the goal: the passages' middles joined by straight lines, each of which stays inside one
+    cell (a room is convex). `route_distance` reads it."""
+    n = world.maze_cells
+    cells, edges = map(jnp.asarray, neighbours(n))
+    here = jnp.arange(n * n)
+    side = jnp.argmax(cells == route[:, None], axis=-1)
+    edge = edges[here, side]
+    at_goal = route == here
+    point = jnp.where(at_goal[:, None], goal, door_points(world, doors)[jnp.maximum(edge, 0)])
+    hop = jnp.where(at_goal, 0.0, jnp.linalg.norm(point - point[route], axis=-1))
+
+    def relax(_, remaining):
+        return hop + jnp.where(at_goal, 0.0, remaining[route])
+
+    remaining = jax.lax.fori_loop(0, n * n - 1, relax, jnp.zeros(n * n))
+    return jnp.concatenate([point, remaining[:, None]], -1)
+
+
+def route_distance(position: jax.Array, exits_: jax.Array, world: WorldConfig) -> jax.Array:
+    """Length (m) of the route from `position` (2,) to the goal of `exits_` (`exits`): straight to
+    its cell's exit, then on along the route. Continuous across a route's doors; it jumps only
+    where the robot leaves a cell by a passage off the route."""
+    exit_ = exits_[cell_of(position, world)]
+    return jnp.linalg.norm(position - exit_[:2]) + exit_[2]
 
 
 def _parked(count: int, first: int = 0) -> jax.Array:
