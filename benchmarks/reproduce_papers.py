@@ -141,6 +141,16 @@ CNN000 = {"--env": "polar_channels=implicit", "--encoder": "cnn", "--critic-enco
 """The CNN rows' network: the grid read by the CNN `train_throughput.py --cnn` times (one TD3 update at
 batch 256 in about 40 ms), with the constant distance and angle channels appended by the encoder
 (`polar_channels=implicit`: the same function as on the paper's 3-channel grid, a third of the floats)."""
+POSE_ROUTE = {"--env": ["observation_kind=lidar", "observation_tail=pose", "reward=navjax", "progress_distance=maze"],
+              "--num-envs": "128", "--updates-per-step": "2", "--validate-every": "256000"}
+"""The pose-and-route rows: a lidar state with the robot's pose in the map (`observation_tail=pose`) and
+navjax's reward with its progress measured along the maze (`progress_distance=maze`); 128 worlds and
+two updates per step (about 16 000 updates per 1 M steps). Measured by hand on 2026-12-25, one seed:
+without the first stage's near goals, 3.2 M steps at these settings (or 2 M at 512 worlds and one
+update per step) reached no goal; after 2 M steps with goals 1-2 rooms away, 65.8 % of 500 held-out
+episodes after 4.1 M more (with the pose alone, before the tail held the goal's map position). Goals 1-2 rooms away left one seed of three standing still (0 % after 2 M
+steps, with the goal's map position in the observation too); with goals in its own room as well
+(`maze_path_cells=[0,2]`) that seed reached 88.5 % in validation."""
 PAPER000_VALIDATION = {"--validate-every": "50000"}
 """The paper-setting rows validate ten times in their 500 000 steps: after every 5 000-step chunk
 (the default), 200 validation episodes of up to 2 000 steps in the maze cost twice the training."""
@@ -231,6 +241,20 @@ def rows() -> list[Row]:
                           "and reward in the paper's maze; still no route)", "td3", scenario, "-",
                           {**CNN000, "--env": ["polar_channels=implicit", "reward=navjax", "occupancy.memory=episode"],
                            "--validate-every": "409600"}))
+        if key == "env2":  # what a learner needs in the paper's maze: where it is, and a reward along the route
+            for algorithm, name, flags in (("td3", "TD3", {}), ("ddpg", "DDPG with the paper's networks, batch, replay "
+                                                            "and learning rates", PAPER000_DDPG)):
+                near = f"000-paper-{key}-{algorithm}-pose-route-near"
+                out.append(_train(near, "000", group, f"{name}, stage 1 of the row below: goals 0-2 rooms from the "
+                                  "start (its own room included)", algorithm, scenario, "-",
+                                  {**flags, **POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "world.maze_path_cells=[0,2]"],
+                                   "--total-steps": "2048000"}))
+                out.append(_train(f"000-paper-{key}-{algorithm}-pose-route", "000", group,
+                                  f"{name}, navjax's state with the robot's pose (40 rays, goal, pose and goal in the "
+                                  "map), navjax's reward scored along the maze's route (the true maze in the reward "
+                                  "only, never in the observation), started from the stage above (goals 0-2 rooms "
+                                  "away)", algorithm, scenario, PAPER000.get((key, algorithm), "-"),
+                                  {**flags, **POSE_ROUTE, "--total-steps": "8192000"}, parent=near))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))

@@ -134,7 +134,8 @@ class WorldConfig:
     maze_loops: float = 0.2
     """Probability that each wall the spanning tree keeps is opened as well, giving the maze loops."""
     maze_path_cells: tuple[int, int] = (2, 10)
-    """Range of the start-to-goal path length through the maze, in cells."""
+    """Range of the start-to-goal path length through the maze, in cells (0: the goal may share the
+    start's cell, as in the first stage of a near-goals-first curriculum)."""
     maze_door: float = 0.0
     """Width (m) of the doorway through each open maze edge. 0: open edges are fully open, so the
     corridors are one cell minus the wall thickness wide (`maze`). > 0: an open edge keeps a wall
@@ -281,7 +282,7 @@ class RandomizationConfig:
         return out
 
 
-OBSERVATION_TAILS = {"navjax": 4, "paper000": 7, "pose": 8}
+OBSERVATION_TAILS = {"navjax": 4, "paper000": 7, "pose": 10}
 """`EnvConfig.observation_tail` names and how many entries each adds."""
 
 
@@ -364,9 +365,10 @@ class EnvConfig:
     """The entries after the lidar ranges or the grid. `navjax` (4): goal distance / scale, heading
     error / pi, previous v / v_max, previous omega / omega_max. `paper000` (7, paper 000 sec. 4.2):
     goal distance / scale, sin and cos of the heading error, then the last two commands, each as
-    v / v_max, omega / omega_max (the newest first). `pose` (8): the robot's pose in the map (the
-    footprint centre's x and y / half_extent, cos and sin of the heading: what a localised robot
-    knows, and all that tells a reactive policy where it is in one fixed maze), then `navjax`'s four."""
+    v / v_max, omega / omega_max (the newest first). `pose` (10): the robot's pose and its goal in the
+    map (the footprint centre's x and y / half_extent, cos and sin of the heading, the goal's x and
+    y / half_extent: what a localised robot with a goal in the map frame knows, and what tells a
+    reactive policy where it is in one fixed maze), then `navjax`'s four."""
     dynamics: Dynamics = "kinematic"
     """`kinematic`: exact differential-drive kinematics, no contacts (the TurtleBot3 fake node).
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction; collisions with
@@ -507,7 +509,7 @@ class EnvConfig:
                 (0 <= w.maze_door <= w.maze_cell - 2 * w.maze_wall_thickness,
                  f"maze_door={w.maze_door}; must be in [0, {w.maze_cell - 2 * w.maze_wall_thickness:.3f}] m "
                  f"(a cell of {w.maze_cell:.3f} m less two wall thicknesses)"),
-                (1 <= lo <= hi, f"maze_path_cells={w.maze_path_cells}; need 1 <= min <= max"),
+                (0 <= lo <= hi, f"maze_path_cells={w.maze_path_cells}; need 0 <= min <= max"),
                 (len(w.obstacles) <= w.maze_cells**2 - 2,
                  f"{len(w.obstacles)} obstacles need as many free maze cells; the maze has {w.maze_cells**2 - 2}"),
             ]

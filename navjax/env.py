@@ -12,8 +12,8 @@ With `observation_kind="grid40"` the flattened egocentric occupancy grid (cells 
 with episode memory; `navjax.sensors.occupancy`) built from the observed scans takes the ranges'
 place. With `observation_tail="paper000"` the entries after them are paper 000's: goal distance /
 scale, sin and cos of the heading error, and the last two commands (v / v_max, omega / omega_max,
-the newest first); with `observation_tail="pose"` the robot's pose in the map (footprint x and y /
-half_extent, cos and sin of the heading) comes before the four.
+the newest first); with `observation_tail="pose"` the robot's pose and goal in the map (footprint x and y /
+half_extent, cos and sin of the heading, goal x and y / half_extent) come before the four.
 """
 
 from __future__ import annotations
@@ -94,12 +94,13 @@ def goal_geometry(centre: jax.Array, heading: jax.Array, goal: jax.Array) -> tup
 
 def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_error: jax.Array, command: jax.Array,
                        config: EnvConfig, distance_scale: float, grid: jax.Array | None = None,
-                       earlier_command: jax.Array | None = None, pose: jax.Array | None = None) -> jax.Array:
+                       earlier_command: jax.Array | None = None, pose: jax.Array | None = None,
+                       goal: jax.Array | None = None) -> jax.Array:
     """The observation layout of the module docstring, from the scan (m) and the goal geometry;
     `navjax.deploy` builds real-robot observations with it too. With `observation_kind="grid40"`
     `grid` is the occupancy grid (cells, cells, channels) that leads the vector instead of the
     ranges; `observation_tail="paper000"` needs `earlier_command`, the command before `command`, and
-    `observation_tail="pose"` the footprint centre's `pose` (x, y, heading) in the map."""
+    `observation_tail="pose"` the footprint centre's `pose` (x, y, heading) and the `goal` (x, y) in the map."""
     if config.observation_kind == "grid40":
         if grid is None:
             raise ValueError("observation_kind='grid40' builds its observation from the occupancy grid "
@@ -117,10 +118,12 @@ def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_erro
     else:
         tail = [jnp.stack([distance, heading_error / jnp.pi]), command / scale]
     if config.observation_tail == "pose":
-        if pose is None:
-            raise ValueError("observation_tail='pose' holds the robot's pose in the map; pose was not given")
+        if pose is None or goal is None:
+            raise ValueError("observation_tail='pose' holds the robot's pose and goal in the map; pose or goal was "
+                             "not given")
         half = config.world.half_extent
-        tail = [jnp.stack([pose[0] / half, pose[1] / half, jnp.cos(pose[2]), jnp.sin(pose[2])])] + tail
+        tail = [jnp.stack([pose[0] / half, pose[1] / half, jnp.cos(pose[2]), jnp.sin(pose[2]), goal[0] / half,
+                           goal[1] / half])] + tail
     return jnp.concatenate([leading] + tail)
 
 
@@ -328,7 +331,7 @@ class NavEnv(Env):
             points, grid = occupancy.observe(points, origin, rot, self.beams, observed, cfg.lidar.range_max,
                                              cfg.occupancy)
         obs = observation_vector(observed, steer_distance, heading_error, nav.command, cfg, self.distance_scale, grid,
-                                 nav.earlier_command, jnp.append(centre, heading))
+                                 nav.earlier_command, jnp.append(centre, heading), nav.goal)
         return {"obs": obs, "ranges": ranges, "history": history, "points": points, "memory": memory,
                 "goal_distance": distance,
                 "heading_error": heading_error,

@@ -78,9 +78,9 @@ def test_pose_tail_from_odometry_equals_the_env():
         pose = np.asarray(env.dynamics.pose(nav.robot))
         obs = bridge.observation(synthetic_scan(env, nav), pose, np.asarray(nav.goal))
         np.testing.assert_allclose(obs, np.asarray(state.obs), atol=1e-4)
-    # the pose entries: the footprint centre / half_extent and the heading's cos and sin
-    centre, yaw = np.asarray(env.footprint(nav)), float(pose[2])
-    np.testing.assert_allclose(obs[-8:-4], [*(centre / env.config.world.half_extent), math.cos(yaw), math.sin(yaw)],
+    # the pose entries: the footprint centre / half_extent, the heading's cos and sin, the goal / half_extent
+    centre, yaw, half = np.asarray(env.footprint(nav)), float(pose[2]), env.config.world.half_extent
+    np.testing.assert_allclose(obs[-10:-4], [*(centre / half), math.cos(yaw), math.sin(yaw), *(np.asarray(nav.goal) / half)],
                                atol=1e-5)
 
 

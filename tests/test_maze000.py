@@ -167,6 +167,18 @@ def test_episode_memory_grid_round_trips_through_the_replay_codec():
     assert codec.bytes_per_observation() == 1600 + 1600 + 4 * 7
 
 
+def test_a_curriculum_stage_can_put_the_goal_in_the_start_room():
+    env = make_env("maze000", maze_path_cells=(0, 0))
+    layouts = jax.jit(jax.vmap(lambda k: sample_layout(k, env.config)))(KEYS)
+    world = env.config.world
+    np.testing.assert_array_equal(np.asarray(maze.cell_of(layouts.start[:, :2], world)),
+                                  np.asarray(maze.cell_of(layouts.goal, world)))
+    # in its own room the route is the straight line
+    np.testing.assert_allclose(np.asarray(jax.vmap(lambda p, e: maze.route_distance(p, e, world))(
+        layouts.start[:, :2], layouts.exits)), np.linalg.norm(np.asarray(layouts.goal - layouts.start[:, :2]), axis=-1),
+        rtol=1e-5)
+
+
 def test_door_points_are_the_middles_of_the_open_passages():
     env, layouts = _layouts("maze000")
     world = env.config.world
@@ -245,7 +257,7 @@ def test_narrow_maze_options_are_validated():
         navjax.configure("maze000", memory="all")
     with pytest.raises(ValueError, match="observation_tail='paper'"):
         navjax.configure("maze000", observation_tail="paper")
-    with pytest.raises(ValueError, match="observation_tail='pose' holds the robot's pose"):
+    with pytest.raises(ValueError, match="observation_tail='pose' holds the robot's pose and goal"):
         navjax.env.observation_vector(jnp.ones(4), 1.0, 0.0, jnp.zeros(2), navjax.configure("arena",
                                       observation_tail="pose"), 1.0)
     with pytest.raises(ValueError, match="progress_distance='route'; allowed: 'straight', 'maze'"):

@@ -232,8 +232,8 @@ def layouts_of(env: Any) -> tuple[ObservationLayout, ActionLayout]:
         scaling = ("goal distance / arena diagonal (clipped to 1), heading error / pi, previous v / v_max, "
                    "previous omega / omega_max")
         if getattr(config, "observation_tail", "navjax") == "pose":
-            names = ("x", "y", "cos_heading", "sin_heading") + names
-            scaling = "footprint x and y / half_extent, cos and sin of the heading, " + scaling
+            names = ("x", "y", "cos_heading", "sin_heading", "goal_x", "goal_y") + names
+            scaling = "footprint x and y / half_extent, cos and sin of the heading, goal x and y / half_extent, " + scaling
     features = tuple((name, lead + i, lead + i + 1) for i, name in enumerate(names))
     if getattr(config, "observation_kind", "lidar") == "grid40":
         cells, grid = config.occupancy.cells, config.occupancy

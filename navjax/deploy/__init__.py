@@ -165,7 +165,7 @@ class Bridge:
         x, y, yaw = pose[0], pose[1], pose[2]
         centre = jnp.stack([x + self.footprint_offset * jnp.cos(yaw), y + self.footprint_offset * jnp.sin(yaw), yaw])
         return observation_vector(readings, distance, error, command, self.config, self.distance_scale,
-                                  earlier_command=earlier_command, pose=centre)
+                                  earlier_command=earlier_command, pose=centre, goal=goal)
 
     def goal_geometry(self, pose: Sequence[float], goal: Sequence[float]) -> tuple[float, float]:
         """(distance, heading error) from the footprint centre to the goal, as the env measures them."""
