@@ -141,6 +141,8 @@ CNN000 = {"--env": "polar_channels=implicit", "--encoder": "cnn", "--critic-enco
 """The CNN rows' network: the grid read by the CNN `train_throughput.py --cnn` times (one TD3 update at
 batch 256 in about 40 ms), with the constant distance and angle channels appended by the encoder
 (`polar_channels=implicit`: the same function as on the paper's 3-channel grid, a third of the floats)."""
+POSE_ROUTE_GROUP = ("Env2, the paper's maze (`maze000`) with navjax's state and the robot's pose, navjax's reward scored "
+                    "along the route, near goals first")
 POSE_ROUTE = {"--env": ["observation_kind=lidar", "observation_tail=pose", "reward=navjax", "progress_distance=maze"],
               "--num-envs": "128", "--updates-per-step": "2", "--validate-every": "256000"}
 """The pose-and-route rows: a lidar state with the robot's pose in the map (`observation_tail=pose`) and
@@ -245,11 +247,11 @@ def rows() -> list[Row]:
             for algorithm, name, flags in (("td3", "TD3", {}), ("ddpg", "DDPG with the paper's networks, batch, replay "
                                                             "and learning rates", PAPER000_DDPG)):
                 near = f"000-paper-{key}-{algorithm}-pose-route-near"
-                out.append(_train(near, "000", group, f"{name}, stage 1 of the row below: goals 0-2 rooms from the "
+                out.append(_train(near, "000", POSE_ROUTE_GROUP, f"{name}, stage 1 of the row below: goals 0-2 rooms from the "
                                   "start (its own room included)", algorithm, scenario, "-",
                                   {**flags, **POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "world.maze_path_cells=[0,2]"],
                                    "--total-steps": "2048000"}))
-                out.append(_train(f"000-paper-{key}-{algorithm}-pose-route", "000", group,
+                out.append(_train(f"000-paper-{key}-{algorithm}-pose-route", "000", POSE_ROUTE_GROUP,
                                   f"{name}, navjax's state with the robot's pose (40 rays, goal, pose and goal in the "
                                   "map), navjax's reward scored along the maze's route (the true maze in the reward "
                                   "only, never in the observation), started from the stage above (goals 0-2 rooms "
@@ -661,8 +663,16 @@ def paper003_reward_lines() -> list[str]:
             "R1 pays only for arriving."]
 
 
+def _reward_of(row: Row) -> str:
+    """The reward a row's `--env reward=R` item names ("" where it keeps its scenario's)."""
+    items = dict(row.flags).get("--env") or []
+    items = [items] if isinstance(items, str) else items
+    return next((item.split("=", 1)[1] for item in items if item.startswith("reward=")), "")
+
+
 def paper000_metrics_table(selected: list[tuple[Row, dict]]) -> list[str]:
-    """Paper 000's five metrics per row, means over seeds, beside the paper's values."""
+    """Paper 000's five metrics per row, means over seeds, beside the paper's values (ACR under the
+    row's own reward where it is not `ddpg_000`, and then marked so)."""
     def per_seed(record):
         return record["per_seed"] if "per_seed" in record else record["eval"]["per_seed"]
 
@@ -687,6 +697,8 @@ def paper000_metrics_table(selected: list[tuple[Row, dict]]) -> list[str]:
                 mean([s.get("ats_ms") for s in seeds]), mean([s.get("mean_return") for s in seeds]),
                 mean([s.get("mean_min_obstacle_distance", s.get("mean_min_clearance")) for s in seeds]))
         cells = [f"{fmt(o, spec)} / {fmt(p, spec)}" for o, p, spec in zip(ours, paper, (".1f", ".1f", ".2f", ".1f", ".2f"))]
+        if _reward_of(row) not in ("", "ddpg_000"):
+            cells[3] = f"{fmt(ours[3], '.1f')} under `{_reward_of(row)}`, not comparable / {fmt(paper[3], '.1f')}"
         lines.append(f"| {row.group.split(' (')[0]} | {row.method} | " + " | ".join(cells) + " |")
     return lines
 
