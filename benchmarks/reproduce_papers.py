@@ -250,13 +250,14 @@ def rows() -> list[Row]:
                 out.append(_train(near, "000", POSE_ROUTE_GROUP, f"{name}, stage 1 of the row below: goals 0-2 rooms from the "
                                   "start (its own room included)", algorithm, scenario, "-",
                                   {**flags, **POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "world.maze_path_cells=[0,2]"],
-                                   "--total-steps": "2048000"}))
+                                   "--total-steps": "2048000"}, quick=algorithm == "td3"))
                 out.append(_train(f"000-paper-{key}-{algorithm}-pose-route", "000", POSE_ROUTE_GROUP,
                                   f"{name}, navjax's state with the robot's pose (40 rays, goal, pose and goal in the "
                                   "map), navjax's reward scored along the maze's route (the true maze in the reward "
                                   "only, never in the observation), started from the stage above (goals 0-2 rooms "
                                   "away)", algorithm, scenario, PAPER000.get((key, algorithm), "-"),
-                                  {**flags, **POSE_ROUTE, "--total-steps": "8192000"}, parent=near))
+                                  {**flags, **POSE_ROUTE, "--total-steps": "8192000"}, parent=near,
+                                  quick=algorithm == "td3"))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))
