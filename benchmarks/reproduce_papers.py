@@ -693,7 +693,8 @@ def paper000_metrics_table(selected: list[tuple[Row, dict]]) -> list[str]:
     for row, record in selected:
         seeds = per_seed(record)
         key = (row.id.split("-")[2] if row.id.startswith("000-paper-") else "random", row.algorithm or row.planner)
-        paper = PAPER000_METRICS.get(key, (float("nan"),) * 5)
+        # the paper's values beside the rows the main table sets beside its success rate
+        paper = PAPER000_METRICS.get(key, (float("nan"),) * 5) if row.paper_value != "-" else (float("nan"),) * 5
         ours = (100 * mean([s["success_rate"] for s in seeds]), mean([s.get("path_length_success") for s in seeds]),
                 mean([s.get("ats_ms") for s in seeds]), mean([s.get("mean_return") for s in seeds]),
                 mean([s.get("mean_min_obstacle_distance", s.get("mean_min_clearance")) for s in seeds]))
