@@ -150,9 +150,10 @@ navjax's reward with its progress measured along the maze (`progress_distance=ma
 two updates per step (about 16 000 updates per 1 M steps). Measured by hand on 2026-12-25, one seed:
 without the first stage's near goals, 3.2 M steps at these settings (or 2 M at 512 worlds and one
 update per step) reached no goal; after 2 M steps with goals 1-2 rooms away, 65.8 % of 500 held-out
-episodes after 4.1 M more (with the pose alone, before the tail held the goal's map position). Goals 1-2 rooms away left one seed of three standing still (0 % after 2 M
-steps, with the goal's map position in the observation too); with goals in its own room as well
-(`maze_path_cells=[0,2]`) that seed reached 88.5 % in validation."""
+episodes after 4.1 M more (with the pose alone, before the tail held the goal's map position).
+Goals 1-2 rooms away left one seed of three standing still (0 % after 2 M steps, with the goal's map
+position in the observation too); with goals in its own room as well (`maze_path_cells=[0,2]`) that
+seed reached 88.5 % in validation."""
 PAPER000_VALIDATION = {"--validate-every": "50000"}
 """The paper-setting rows validate ten times in their 500 000 steps: after every 5 000-step chunk
 (the default), 200 validation episodes of up to 2 000 steps in the maze cost twice the training."""

@@ -69,7 +69,7 @@ class NavState:
     scan_history: jax.Array  # (max latency, R) past observed scans, newest first; (0, R) without latency
     goal_velocity: jax.Array  # (2,) drift of the goal (m/s); zero unless world.goal_speed > 0
     route: jax.Array  # (cells^2,) next maze cell toward the goal from each cell; (0,) without a maze
-    exits: jax.Array  # (cells^2, 3) the route's exit point from each cell and its length on from there (`maze.exits`); (0, 3) without a maze
+    exits: jax.Array  # (cells^2, 3) the route's exit point from each cell and its length on from there (`maze.exits`); (0, 3) unless progress_distance="maze"
     waypoint: jax.Array  # (2,) the point the observation steers to: the goal, or a maze waypoint
     scan_points: jax.Array  # (scans, R, 3) world-frame lidar returns of the occupancy grid, newest first; (0, R, 3) without it
     memory: jax.Array  # (2, M, M) uint8 episode map of the grid's `memory="episode"` (return counts, visited); (0, 0, 0) without it

@@ -24,8 +24,8 @@ KEYS = jax.random.split(jax.random.PRNGKey(7), 6)
 
 
 @functools.lru_cache(maxsize=None)
-def _layouts(name):
-    env = make_env(name)
+def _layouts(name, **overrides):
+    env = make_env(name, **overrides)
     return env, jax.jit(jax.vmap(lambda k: sample_layout(k, env.config)))(KEYS)
 
 
@@ -168,7 +168,7 @@ def test_episode_memory_grid_round_trips_through_the_replay_codec():
 
 
 def test_a_curriculum_stage_can_put_the_goal_in_the_start_room():
-    env = make_env("maze000", maze_path_cells=(0, 0))
+    env = make_env("maze000", maze_path_cells=(0, 0), progress_distance="maze")
     layouts = jax.jit(jax.vmap(lambda k: sample_layout(k, env.config)))(KEYS)
     world = env.config.world
     np.testing.assert_array_equal(np.asarray(maze.cell_of(layouts.start[:, :2], world)),
@@ -191,7 +191,7 @@ def test_door_points_are_the_middles_of_the_open_passages():
 
 
 def test_route_distance_follows_the_doors_and_falls_by_the_distance_driven_along_them():
-    env, layouts = _layouts("maze000")
+    env, layouts = _layouts("maze000", progress_distance="maze")
     world = env.config.world
     is_box, size = shape_arrays(world)
     for i in range(3):

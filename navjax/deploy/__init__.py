@@ -155,17 +155,19 @@ class Bridge:
         self.last_command = np.zeros(2, np.float32)
         self.earlier_command = np.zeros(2, np.float32)
 
-    def _geometry_fn(self, pose, goal):
+    def _centre(self, pose):
+        """The footprint centre's (x, y, heading) from the axle pose (x, y, heading)."""
         x, y, yaw = pose[0], pose[1], pose[2]
-        centre = jnp.stack([x + self.footprint_offset * jnp.cos(yaw), y + self.footprint_offset * jnp.sin(yaw)])
-        return goal_geometry(centre, yaw, goal)
+        return jnp.stack([x + self.footprint_offset * jnp.cos(yaw), y + self.footprint_offset * jnp.sin(yaw), yaw])
+
+    def _geometry_fn(self, pose, goal):
+        centre = self._centre(pose)
+        return goal_geometry(centre[:2], centre[2], goal)
 
     def _observation_fn(self, readings, pose, goal, command, earlier_command):
         distance, error = self._geometry_fn(pose, goal)
-        x, y, yaw = pose[0], pose[1], pose[2]
-        centre = jnp.stack([x + self.footprint_offset * jnp.cos(yaw), y + self.footprint_offset * jnp.sin(yaw), yaw])
         return observation_vector(readings, distance, error, command, self.config, self.distance_scale,
-                                  earlier_command=earlier_command, pose=centre, goal=goal)
+                                  earlier_command=earlier_command, pose=self._centre(pose), goal=goal)
 
     def goal_geometry(self, pose: Sequence[float], goal: Sequence[float]) -> tuple[float, float]:
         """(distance, heading error) from the footprint centre to the goal, as the env measures them."""

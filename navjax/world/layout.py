@@ -47,7 +47,7 @@ class Layout:
     start: jax.Array  # (3,) footprint-centre x, y and heading (rad)
     goal: jax.Array  # (2,)
     route: jax.Array  # (cells^2,) int32 next maze cell toward the goal from each cell; (0,) without a maze
-    exits: jax.Array  # (cells^2, 3) each cell's exit point on the route and the route's length on from it (`maze.exits`); (0, 3) without a maze
+    exits: jax.Array  # (cells^2, 3) each cell's exit point on the route and the route's length on from it (`maze.exits`); (0, 3) unless progress_distance="maze"
 
 
 def shape_arrays(world: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -188,8 +188,9 @@ def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]
     else:
         route = maze.next_cells(opened, maze.distances(opened, goal_cell, n), n)
     heading = jax.random.uniform(jax.random.fold_in(key, 9), (), minval=-math.pi, maxval=math.pi)
+    exits = maze.exits(route, goal, world, doors) if config.progress_distance == "maze" else NO_EXITS
     return Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=route,
-                  exits=maze.exits(route, goal, world, doors)), reachable.any()
+                  exits=exits), reachable.any()
 
 
 def check_room(config: EnvConfig) -> None:
