@@ -143,6 +143,8 @@ batch 256 in about 40 ms), with the constant distance and angle channels appende
 (`polar_channels=implicit`: the same function as on the paper's 3-channel grid, a third of the floats)."""
 POSE_ROUTE_GROUP = ("Env2, the paper's maze (`maze000`) with navjax's state and the robot's pose, navjax's reward scored "
                     "along the route, near goals first")
+POSE_ROUTE_GROUP3 = ("Env3, the paper's maze and three movers (`maze000_dynamic`) with navjax's state and the robot's "
+                     "pose, navjax's reward scored along the route")
 POSE_ROUTE = {"--env": ["observation_kind=lidar", "observation_tail=pose", "reward=navjax", "progress_distance=maze"],
               "--num-envs": "128", "--updates-per-step": "2", "--validate-every": "256000"}
 """The pose-and-route rows: a lidar state with the robot's pose in the map (`observation_tail=pose`) and
@@ -245,20 +247,29 @@ def rows() -> list[Row]:
                           {**CNN000, "--env": ["polar_channels=implicit", "reward=navjax", "occupancy.memory=episode"],
                            "--validate-every": "409600"}))
         if key == "env2":  # what a learner needs in the paper's maze: where it is, and a reward along the route
-            for algorithm, name, flags in (("td3", "TD3", {}), ("ddpg", "DDPG with the paper's networks, batch, replay "
-                                                            "and learning rates", PAPER000_DDPG)):
-                near = f"000-paper-{key}-{algorithm}-pose-route-near"
+            for algorithm, name, flags, variant, encoding in (
+                    ("td3", "TD3", {}, "pose", []),
+                    ("ddpg", "DDPG with the paper's networks, batch, replay and learning rates", PAPER000_DDPG, "pose", []),
+                    ("td3", "TD3 with the pose encoded (`pose_frequencies=6`: 48 more entries)", {}, "encoded-pose",
+                     ["pose_frequencies=6"])):
+                near, env = f"000-paper-{key}-{algorithm}-{variant}-route-near", [*POSE_ROUTE["--env"], *encoding]
                 out.append(_train(near, "000", POSE_ROUTE_GROUP, f"{name}, stage 1 of the row below: goals 0-2 rooms from the "
                                   "start (its own room included)", algorithm, scenario, "-",
-                                  {**flags, **POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "world.maze_path_cells=[0,2]"],
-                                   "--total-steps": "2048000"}, quick=algorithm == "td3"))
-                out.append(_train(f"000-paper-{key}-{algorithm}-pose-route", "000", POSE_ROUTE_GROUP,
+                                  {**flags, **POSE_ROUTE, "--env": [*env, "world.maze_path_cells=[0,2]"],
+                                   "--total-steps": "2048000"}, quick=variant == "pose" and algorithm == "td3"))
+                out.append(_train(f"000-paper-{key}-{algorithm}-{variant}-route", "000", POSE_ROUTE_GROUP,
                                   f"{name}, navjax's state with the robot's pose (40 rays, goal, pose and goal in the "
                                   "map), navjax's reward scored along the maze's route (the true maze in the reward "
                                   "only, never in the observation), started from the stage above (goals 0-2 rooms "
                                   "away)", algorithm, scenario, PAPER000.get((key, algorithm), "-"),
-                                  {**flags, **POSE_ROUTE, "--total-steps": "8192000"}, parent=near,
-                                  quick=algorithm == "td3"))
+                                  {**flags, **POSE_ROUTE, "--env": env, "--total-steps": "8192000"}, parent=near,
+                                  quick=variant == "pose" and algorithm == "td3"))
+        if key == "env3":  # the same learner with the movers, started from the Env2 row
+            out.append(_train(f"000-paper-{key}-td3-pose-route", "000", POSE_ROUTE_GROUP3,
+                              "TD3, the state and reward of the Env2 pose-and-route row, trained on for 4.096 M steps "
+                              "with the three movers, started from that row (seed k from its seed k)", "td3", scenario,
+                              PAPER000.get((key, "td3"), "-"), {**POSE_ROUTE, "--total-steps": "4096000"},
+                              parent="000-paper-env2-td3-pose-route"))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))

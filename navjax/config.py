@@ -369,6 +369,12 @@ class EnvConfig:
     map (the footprint centre's x and y / half_extent, cos and sin of the heading, the goal's x and
     y / half_extent: what a localised robot with a goal in the map frame knows, and what tells a
     reactive policy where it is in one fixed maze), then `navjax`'s four."""
+    pose_frequencies: int = 0
+    """With `observation_tail="pose"`, k > 0 puts a positional encoding after the six pose entries:
+    sin and cos of 2^j pi u for j = 0 .. k-1 and each u of the footprint's x and y and the goal's x
+    and y / half_extent (8k entries, grouped by u, then j, sin before cos). It lets a small MLP draw
+    a map's features, tens of centimetres across, from coordinates spanning metres: at k = 6 the
+    finest period is half_extent / 16 (0.625 m in paper 000's maze)."""
     dynamics: Dynamics = "kinematic"
     """`kinematic`: exact differential-drive kinematics, no contacts (the TurtleBot3 fake node).
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction; collisions with
@@ -426,7 +432,8 @@ class EnvConfig:
     @property
     def tail_size(self) -> int:
         """Entries after the ranges or the grid (`observation_tail`)."""
-        return OBSERVATION_TAILS.get(self.observation_tail, 4)
+        encoding = 8 * self.pose_frequencies if self.observation_tail == "pose" else 0
+        return OBSERVATION_TAILS.get(self.observation_tail, 4) + encoding
 
     @property
     def observation_size(self) -> int:
@@ -475,6 +482,10 @@ class EnvConfig:
         checks.append((self.observation_tail in OBSERVATION_TAILS,
                        f"observation_tail={self.observation_tail!r}; allowed: "
                        f"{', '.join(map(repr, OBSERVATION_TAILS))}"))
+        checks.append((self.pose_frequencies >= 0, f"pose_frequencies={self.pose_frequencies}; must be >= 0"))
+        checks.append((not self.pose_frequencies or self.observation_tail == "pose",
+                       f"pose_frequencies={self.pose_frequencies} encodes the pose tail; it needs observation_tail='pose' "
+                       f"(not {self.observation_tail!r})"))
         checks += [(False, problem) for problem in self.occupancy.problems()]
         checks += [
             (w.motion in ("bounce", "social"), f"motion={w.motion!r}; allowed: 'bounce', 'social'"),

@@ -13,7 +13,8 @@ with episode memory; `navjax.sensors.occupancy`) built from the observed scans t
 place. With `observation_tail="paper000"` the entries after them are paper 000's: goal distance /
 scale, sin and cos of the heading error, and the last two commands (v / v_max, omega / omega_max,
 the newest first); with `observation_tail="pose"` the robot's pose and goal in the map (footprint x and y /
-half_extent, cos and sin of the heading, goal x and y / half_extent) come before the four.
+half_extent, cos and sin of the heading, goal x and y / half_extent), and with `pose_frequencies`
+= k > 0 a positional encoding of those four coordinates (8k entries), come before the four.
 """
 
 from __future__ import annotations
@@ -123,8 +124,16 @@ def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_erro
                              "not given")
         half = config.world.half_extent
         tail = [jnp.stack([pose[0] / half, pose[1] / half, jnp.cos(pose[2]), jnp.sin(pose[2]), goal[0] / half,
-                           goal[1] / half])] + tail
+                           goal[1] / half]), pose_encoding(pose, goal, half, config.pose_frequencies)] + tail
     return jnp.concatenate([leading] + tail)
+
+
+def pose_encoding(pose: jax.Array, goal: jax.Array, half_extent: float, frequencies: int) -> jax.Array:
+    """(8 * frequencies,) sin and cos of 2^j pi u, j < `frequencies`, for u in the footprint's x and
+    y and the goal's x and y / half_extent: `EnvConfig.pose_frequencies`."""
+    u = jnp.stack([pose[0], pose[1], goal[0], goal[1]]) / half_extent
+    angle = u[:, None] * (jnp.pi * 2.0 ** jnp.arange(frequencies))  # (4, k)
+    return jnp.stack([jnp.sin(angle), jnp.cos(angle)], -1).reshape(-1)
 
 
 class NavEnv(Env):

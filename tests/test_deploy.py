@@ -67,8 +67,9 @@ def test_observation_from_a_synthetic_scan_equals_the_env(trajectory, angle_min)
         np.testing.assert_allclose(obs, np.asarray(state.obs), atol=1e-4)
 
 
-def test_pose_tail_from_odometry_equals_the_env():
-    env = make_env("arena", observation_tail="pose")
+@pytest.mark.parametrize("frequencies", [0, 3])
+def test_pose_tail_from_odometry_equals_the_env(frequencies):
+    env = make_env("arena", observation_tail="pose", pose_frequencies=frequencies)
     bridge = Bridge(policy=None, config=env.config)
     state, step = jax.jit(env.reset)(jax.random.PRNGKey(2)), jax.jit(env.step)
     for t in range(4):
@@ -80,8 +81,14 @@ def test_pose_tail_from_odometry_equals_the_env():
         np.testing.assert_allclose(obs, np.asarray(state.obs), atol=1e-4)
     # the pose entries: the footprint centre / half_extent, the heading's cos and sin, the goal / half_extent
     centre, yaw, half = np.asarray(env.footprint(nav)), float(pose[2]), env.config.world.half_extent
-    np.testing.assert_allclose(obs[-10:-4], [*(centre / half), math.cos(yaw), math.sin(yaw), *(np.asarray(nav.goal) / half)],
-                               atol=1e-5)
+    lead = env.config.lidar.num_rays
+    np.testing.assert_allclose(obs[lead:lead + 6], [*(centre / half), math.cos(yaw), math.sin(yaw),
+                                                    *(np.asarray(nav.goal) / half)], atol=1e-5)
+    # the encoding: per coordinate u (x, y, goal x, goal y), sin and cos of pi u, 2 pi u, 4 pi u
+    u = np.concatenate([centre, np.asarray(nav.goal)]) / half
+    expected = [f(2**j * math.pi * c) for c in u for j in range(frequencies) for f in (math.sin, math.cos)]
+    np.testing.assert_allclose(obs[lead + 6:-4], expected, atol=1e-5)
+    assert len(obs) == lead + 10 + 8 * frequencies
 
 
 def test_readings_follow_rep_117_and_sector_min_is_conservative(trajectory):

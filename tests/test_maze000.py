@@ -260,6 +260,10 @@ def test_narrow_maze_options_are_validated():
     with pytest.raises(ValueError, match="observation_tail='pose' holds the robot's pose and goal"):
         navjax.env.observation_vector(jnp.ones(4), 1.0, 0.0, jnp.zeros(2), navjax.configure("arena",
                                       observation_tail="pose"), 1.0)
+    with pytest.raises(ValueError, match="pose_frequencies=4 encodes the pose tail; it needs observation_tail='pose'"):
+        navjax.configure("maze000", pose_frequencies=4)
+    with pytest.raises(ValueError, match="pose_frequencies=-1; must be >= 0"):
+        navjax.configure("maze000", observation_tail="pose", pose_frequencies=-1)
     with pytest.raises(ValueError, match="progress_distance='route'; allowed: 'straight', 'maze'"):
         navjax.configure("maze000", progress_distance="route")
     with pytest.raises(ValueError, match="progress_distance='maze' needs a maze"):

@@ -232,8 +232,12 @@ def layouts_of(env: Any) -> tuple[ObservationLayout, ActionLayout]:
         scaling = ("goal distance / arena diagonal (clipped to 1), heading error / pi, previous v / v_max, "
                    "previous omega / omega_max")
         if getattr(config, "observation_tail", "navjax") == "pose":
-            names = ("x", "y", "cos_heading", "sin_heading", "goal_x", "goal_y") + names
-            scaling = "footprint x and y / half_extent, cos and sin of the heading, goal x and y / half_extent, " + scaling
+            k = int(getattr(config, "pose_frequencies", 0))
+            encoding = tuple(f"{trig}_{2**j}pi_{u}" for u in ("x", "y", "goal_x", "goal_y") for j in range(k)
+                             for trig in ("sin", "cos"))
+            names = ("x", "y", "cos_heading", "sin_heading", "goal_x", "goal_y") + encoding + names
+            scaling = ("footprint x and y / half_extent, cos and sin of the heading, goal x and y / half_extent, "
+                       + (f"sin and cos of 2^j pi times each of those four, j < {k}, " if k else "") + scaling)
     features = tuple((name, lead + i, lead + i + 1) for i, name in enumerate(names))
     if getattr(config, "observation_kind", "lidar") == "grid40":
         cells, grid = config.occupancy.cells, config.occupancy
