@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from navjax.agents.policy import layouts_of
 from navjax.deploy import Bridge, Scan, ScanResampler
 from navjax.deploy.ros2 import DRIVING, REACHED, STALE, WAITING, Controller
 from navjax.env import make_env
@@ -89,6 +90,10 @@ def test_pose_tail_from_odometry_equals_the_env(frequencies):
     expected = [f(2**j * math.pi * c) for c in u for j in range(frequencies) for f in (math.sin, math.cos)]
     np.testing.assert_allclose(obs[lead + 6:-4], expected, atol=1e-5)
     assert len(obs) == lead + 10 + 8 * frequencies
+    slices = {name: (start, stop) for name, start, stop in layouts_of(env)[0].slices}
+    assert slices["goal_distance"] == (len(obs) - 4, len(obs) - 3)
+    if frequencies:  # the layout names each encoded entry where it is
+        assert slices["sin_1pi_x"] == (lead + 6, lead + 7) and slices["cos_4pi_goal_y"] == (len(obs) - 5, len(obs) - 4)
 
 
 def test_readings_follow_rep_117_and_sector_min_is_conservative(trajectory):
