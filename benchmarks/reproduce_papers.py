@@ -247,23 +247,33 @@ def rows() -> list[Row]:
                           {**CNN000, "--env": ["polar_channels=implicit", "reward=navjax", "occupancy.memory=episode"],
                            "--validate-every": "409600"}))
         if key == "env2":  # what a learner needs in the paper's maze: where it is, and a reward along the route
-            for algorithm, name, flags, variant, encoding in (
-                    ("td3", "TD3", {}, "pose", []),
-                    ("ddpg", "DDPG with the paper's networks, batch, replay and learning rates", PAPER000_DDPG, "pose", []),
-                    ("td3", "TD3 with the pose encoded (`pose_frequencies=6`: 48 more entries)", {}, "encoded-pose",
-                     ["pose_frequencies=6"])):
-                near, env = f"000-paper-{key}-{algorithm}-{variant}-route-near", [*POSE_ROUTE["--env"], *encoding]
+            for algorithm, name, flags in (("td3", "TD3", {}), ("ddpg", "DDPG with the paper's networks, batch, replay "
+                                                            "and learning rates", PAPER000_DDPG)):
+                near = f"000-paper-{key}-{algorithm}-pose-route-near"
                 out.append(_train(near, "000", POSE_ROUTE_GROUP, f"{name}, stage 1 of the row below: goals 0-2 rooms from the "
                                   "start (its own room included)", algorithm, scenario, "-",
-                                  {**flags, **POSE_ROUTE, "--env": [*env, "world.maze_path_cells=[0,2]"],
-                                   "--total-steps": "2048000"}, quick=variant == "pose" and algorithm == "td3"))
-                out.append(_train(f"000-paper-{key}-{algorithm}-{variant}-route", "000", POSE_ROUTE_GROUP,
+                                  {**flags, **POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "world.maze_path_cells=[0,2]"],
+                                   "--total-steps": "2048000"}, quick=algorithm == "td3"))
+                out.append(_train(f"000-paper-{key}-{algorithm}-pose-route", "000", POSE_ROUTE_GROUP,
                                   f"{name}, navjax's state with the robot's pose (40 rays, goal, pose and goal in the "
                                   "map), navjax's reward scored along the maze's route (the true maze in the reward "
                                   "only, never in the observation), started from the stage above (goals 0-2 rooms "
                                   "away)", algorithm, scenario, PAPER000.get((key, algorithm), "-"),
-                                  {**flags, **POSE_ROUTE, "--env": env, "--total-steps": "8192000"}, parent=near,
-                                  quick=variant == "pose" and algorithm == "td3"))
+                                  {**flags, **POSE_ROUTE, "--total-steps": "8192000"}, parent=near,
+                                  quick=algorithm == "td3"))
+            out.append(_train(f"000-paper-{key}-td3-encoded-pose-route-near", "000", POSE_ROUTE_GROUP,
+                              "TD3 as the TD3 stage 1 above, with the pose encoded (`pose_frequencies=6`: sin and cos "
+                              "of 2^j pi u, 48 more entries); not taken on to stage 2, as it learned slower than the "
+                              "raw pose", "td3", scenario, "-",
+                              {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "pose_frequencies=6",
+                                                       "world.maze_path_cells=[0,2]"], "--total-steps": "2048000"}))
+            out.append(_train(f"000-paper-{key}-td3-pose-route-anneal", "000", POSE_ROUTE_GROUP,
+                              "TD3 as the pose-route row, stage 3: 4.096 M more steps from it with the learning rates "
+                              "falling to a tenth and the exploration noise to a quarter", "td3", scenario,
+                              PAPER000.get((key, "td3"), "-"),
+                              {**POSE_ROUTE, "--total-steps": "4096000", "--lr-final-fraction": "0.1",
+                               "--exploration-final": "0.25", "--exploration-decay-updates": "64000"},
+                              parent=f"000-paper-{key}-td3-pose-route"))
         if key == "env3":  # the same learner with the movers, started from the Env2 row
             out.append(_train(f"000-paper-{key}-td3-pose-route", "000", POSE_ROUTE_GROUP3,
                               "TD3, the state and reward of the Env2 pose-and-route row, trained on for 4.096 M steps "
