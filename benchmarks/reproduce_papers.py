@@ -270,12 +270,9 @@ def rows() -> list[Row]:
             rays = [*POSE_ROUTE["--env"], "lidar.num_rays=80"]  # twice the rays: a 0.6 m door 1 m away spans 7, not 3-4
             near = f"000-paper-{key}-td3-pose-route-80rays-near"
             out.append(_train(near, "000", POSE_ROUTE_GROUP, "TD3 as the TD3 stage 1 above, with 80 lidar rays (4.5 "
-                              "degrees apart) instead of 40", "td3", scenario, "-",
+                              "degrees apart) instead of 40; not taken on to stage 2 (no gain at stage 1, and its "
+                              "rays make it about twice as slow)", "td3", scenario, "-",
                               {**POSE_ROUTE, "--env": [*rays, "world.maze_path_cells=[0,2]"], "--total-steps": "2048000"}))
-            out.append(_train(f"000-paper-{key}-td3-pose-route-80rays", "000", POSE_ROUTE_GROUP,
-                              "TD3 as the pose-route row, with 80 lidar rays instead of 40, started from the stage above",
-                              "td3", scenario, PAPER000.get((key, "td3"), "-"),
-                              {**POSE_ROUTE, "--env": rays, "--total-steps": "8192000"}, parent=near))
             out.append(_train(f"000-paper-{key}-td3-pose-route-anneal", "000", POSE_ROUTE_GROUP,
                               "TD3 as the pose-route row, stage 3: 4.096 M more steps from it with the learning rates "
                               "falling to a tenth and the exploration noise to a quarter", "td3", scenario,
