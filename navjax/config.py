@@ -372,9 +372,9 @@ class EnvConfig:
     pose_frequencies: int = 0
     """With `observation_tail="pose"`, k > 0 puts a positional encoding after the six pose entries:
     sin and cos of 2^j pi u for j = 0 .. k-1 and each u of the footprint's x and y and the goal's x
-    and y / half_extent (8k entries, grouped by u, then j, sin before cos). It lets a small MLP draw
-    a map's features, tens of centimetres across, from coordinates spanning metres: at k = 6 the
-    finest period is half_extent / 16 (0.625 m in paper 000's maze)."""
+    and y / half_extent (8k entries, grouped by u, then j, sin before cos): features on a map's
+    scale of tens of centimetres for an MLP (at k = 6 the finest period is half_extent / 16, 0.625 m
+    in paper 000's maze). Measured there, it slowed TD3's first stage (docs/results.md)."""
     dynamics: Dynamics = "kinematic"
     """`kinematic`: exact differential-drive kinematics, no contacts (the TurtleBot3 fake node).
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction; collisions with
