@@ -261,18 +261,16 @@ def rows() -> list[Row]:
                                   "away)", algorithm, scenario, PAPER000.get((key, algorithm), "-"),
                                   {**flags, **POSE_ROUTE, "--total-steps": "8192000"}, parent=near,
                                   quick=algorithm == "td3"))
-            out.append(_train(f"000-paper-{key}-td3-encoded-pose-route-near", "000", POSE_ROUTE_GROUP,
-                              "TD3 as the TD3 stage 1 above, with the pose encoded (`pose_frequencies=6`: sin and cos "
-                              "of 2^j pi u, 48 more entries); not taken on to stage 2, as it learned slower than the "
-                              "raw pose", "td3", scenario, "-",
-                              {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "pose_frequencies=6",
-                                                       "world.maze_path_cells=[0,2]"], "--total-steps": "2048000"}))
-            rays = [*POSE_ROUTE["--env"], "lidar.num_rays=80"]  # twice the rays: a 0.6 m door 1 m away spans 7, not 3-4
-            near = f"000-paper-{key}-td3-pose-route-80rays-near"
-            out.append(_train(near, "000", POSE_ROUTE_GROUP, "TD3 as the TD3 stage 1 above, with 80 lidar rays (4.5 "
-                              "degrees apart) instead of 40; not taken on to stage 2 (no gain at stage 1, and its "
-                              "rays make it about twice as slow)", "td3", scenario, "-",
-                              {**POSE_ROUTE, "--env": [*rays, "world.maze_path_cells=[0,2]"], "--total-steps": "2048000"}))
+            for variant, change, extra in (  # two stage-1 levers, measured and not taken on to stage 2
+                    ("encoded-pose-route", "with the pose encoded (`pose_frequencies=6`: sin and cos of 2^j pi u, 48 "
+                     "more entries); not taken on to stage 2, as it learned slower than the raw pose",
+                     "pose_frequencies=6"),
+                    ("pose-route-80rays", "with 80 lidar rays (4.5 degrees apart) instead of 40; not taken on to "
+                     "stage 2 (no gain at stage 1, and its rays make it about 1.7 times as slow)", "lidar.num_rays=80")):
+                out.append(_train(f"000-paper-{key}-td3-{variant}-near", "000", POSE_ROUTE_GROUP,
+                                  f"TD3 as the TD3 stage 1 above, {change}", "td3", scenario, "-",
+                                  {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], extra, "world.maze_path_cells=[0,2]"],
+                                   "--total-steps": "2048000"}))
             out.append(_train(f"000-paper-{key}-td3-pose-route-anneal", "000", POSE_ROUTE_GROUP,
                               "TD3 as the pose-route row, stage 3: 4.096 M more steps from it with the learning rates "
                               "falling to a tenth and the exploration noise to a quarter", "td3", scenario,
