@@ -141,6 +141,10 @@ CNN000 = {"--env": "polar_channels=implicit", "--encoder": "cnn", "--critic-enco
 """The CNN rows' network: the grid read by the CNN `train_throughput.py --cnn` times (one TD3 update at
 batch 256 in about 40 ms), with the constant distance and angle channels appended by the encoder
 (`polar_channels=implicit`: the same function as on the paper's 3-channel grid, a third of the floats)."""
+ANNEAL = {"--total-steps": "4096000", "--lr-final-fraction": "0.1", "--exploration-final": "0.25",
+          "--exploration-decay-updates": "64000"}
+"""The pose-route rows' annealed last stage: 4.096 M steps from the stage before, the learning rates
+falling to a tenth and the exploration noise to a quarter (over its first 64 000 updates)."""
 POSE_ROUTE_GROUP = ("Env2, the paper's maze (`maze000`) with navjax's state and the robot's pose, navjax's reward scored "
                     "along the route, near goals first")
 POSE_ROUTE_GROUP3 = ("Env3, the paper's maze and three movers (`maze000_dynamic`) with navjax's state and the robot's "
@@ -261,29 +265,44 @@ def rows() -> list[Row]:
                                   "away)", algorithm, scenario, PAPER000.get((key, algorithm), "-"),
                                   {**flags, **POSE_ROUTE, "--total-steps": "8192000"}, parent=near,
                                   quick=algorithm == "td3"))
-            for variant, change, extra in (  # two stage-1 levers, measured and not taken on to stage 2
+            for variant, change, env, flags in (  # three stage-1 levers, measured and not taken on to stage 2
                     ("encoded-pose-route", "with the pose encoded (`pose_frequencies=6`: sin and cos of 2^j pi u, 48 "
                      "more entries); not taken on to stage 2, as it learned slower than the raw pose",
-                     "pose_frequencies=6"),
+                     ["pose_frequencies=6"], {}),
                     ("pose-route-80rays", "with 80 lidar rays (4.5 degrees apart) instead of 40; not taken on to "
-                     "stage 2 (no gain at stage 1, and its rays make it about 1.7 times as slow)", "lidar.num_rays=80")):
+                     "stage 2 (no gain at stage 1, and its rays make it about 1.7 times as slow)",
+                     ["lidar.num_rays=80"], {}),
+                    ("wide-pose-route", "with a 256-256 actor (TD3's default is 128-128; the critics are 256-256); "
+                     "not taken on to stage 2, as one seed of three stalled and it trained about 1.5 times as slow",
+                     [], {"--actor-hidden": ["256", "256"]})):
                 out.append(_train(f"000-paper-{key}-td3-{variant}-near", "000", POSE_ROUTE_GROUP,
                                   f"TD3 as the TD3 stage 1 above, {change}", "td3", scenario, "-",
-                                  {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], extra, "world.maze_path_cells=[0,2]"],
+                                  {**POSE_ROUTE, **flags, "--env": [*POSE_ROUTE["--env"], *env, "world.maze_path_cells=[0,2]"],
                                    "--total-steps": "2048000"}))
             out.append(_train(f"000-paper-{key}-td3-pose-route-anneal", "000", POSE_ROUTE_GROUP,
                               "TD3 as the pose-route row, stage 3: 4.096 M more steps from it with the learning rates "
                               "falling to a tenth and the exploration noise to a quarter", "td3", scenario,
                               PAPER000.get((key, "td3"), "-"),
-                              {**POSE_ROUTE, "--total-steps": "4096000", "--lr-final-fraction": "0.1",
-                               "--exploration-final": "0.25", "--exploration-decay-updates": "64000"},
+                              {**POSE_ROUTE, **ANNEAL},
                               parent=f"000-paper-{key}-td3-pose-route"))
+            out.append(_train(f"000-paper-{key}-td3-pose-route-stage4", "000", POSE_ROUTE_GROUP,
+                              "TD3 as the stage 3 row, stage 4: 4.096 M more steps from it at the rates stage 3 ended "
+                              "with (learning rates 1e-4, exploration noise 0.05, constant)", "td3", scenario,
+                              PAPER000.get((key, "td3"), "-"),
+                              {**POSE_ROUTE, "--total-steps": "4096000", "--actor-lr": "1e-4", "--critic-lr": "1e-4",
+                               "--exploration-noise": "0.05"},
+                              parent=f"000-paper-{key}-td3-pose-route-anneal"))
         if key == "env3":  # the same learner with the movers, started from the Env2 row
             out.append(_train(f"000-paper-{key}-td3-pose-route", "000", POSE_ROUTE_GROUP3,
                               "TD3, the state and reward of the Env2 pose-and-route row, trained on for 4.096 M steps "
                               "with the three movers, started from that row (seed k from its seed k)", "td3", scenario,
                               PAPER000.get((key, "td3"), "-"), {**POSE_ROUTE, "--total-steps": "4096000"},
                               parent="000-paper-env2-td3-pose-route"))
+            out.append(_train(f"000-paper-{key}-td3-pose-route-anneal", "000", POSE_ROUTE_GROUP3,
+                              "TD3 as the row above, stage 2: 4.096 M more steps from it with the learning rates falling "
+                              "to a tenth and the exploration noise to a quarter (as the Env2 stage 3)", "td3", scenario,
+                              PAPER000.get((key, "td3"), "-"), {**POSE_ROUTE, **ANNEAL},
+                              parent=f"000-paper-{key}-td3-pose-route"))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))
