@@ -37,6 +37,9 @@ and without them (`polar_channels="implicit"`), the kinds timed in turn, e.g.
 
     python benchmarks/env_throughput.py --worlds 512 --dynamics kinematic \
         --observation-kinds lidar grid40 grid40-implicit --json benchmarks/env_throughput_grid40.json
+
+and with `--scenario maze000` (paper 000's maze, whose walls make the lidar dearer) into
+`benchmarks/env_throughput_grid40_maze000.json`.
 """
 
 from __future__ import annotations
