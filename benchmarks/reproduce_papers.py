@@ -292,6 +292,15 @@ def rows() -> list[Row]:
                               {**POSE_ROUTE, "--total-steps": "4096000", "--actor-lr": "1e-4", "--critic-lr": "1e-4",
                                "--exploration-noise": "0.05"},
                               parent=f"000-paper-{key}-td3-pose-route-anneal"))
+            out.append(_train(f"000-paper-{key}-td3-pose-route-stage4-turn", "000", POSE_ROUTE_GROUP,
+                              "TD3 as the stage 4 row with a charge for swinging the turn command "
+                              "(`turn_change_weight=0.05`: 0.05 for a swing from one turn limit to the other; "
+                              "stage 3's time-outs end turning left and right on alternate steps)", "td3", scenario,
+                              PAPER000.get((key, "td3"), "-"),
+                              {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "reward_overrides=[[turn_change_weight,0.05]]"],
+                               "--total-steps": "4096000", "--actor-lr": "1e-4", "--critic-lr": "1e-4",
+                               "--exploration-noise": "0.05"},
+                              parent=f"000-paper-{key}-td3-pose-route-anneal"))
         if key == "env3":  # the same learner with the movers, started from the Env2 row
             out.append(_train(f"000-paper-{key}-td3-pose-route", "000", POSE_ROUTE_GROUP3,
                               "TD3, the state and reward of the Env2 pose-and-route row, trained on for 4.096 M steps "

@@ -270,7 +270,7 @@ class NavEnv(Env):
             initial_goal_dist=nav.initial_goal_distance, heading_error=sense["heading_error"], v=v, omega=omega,
             min_scan=jnp.min(sense["ranges"]), min_obstacle_dist=jnp.maximum(sense["clearance"], 0.0),
             reached=reached, collided=(hit_wall | hit_obstacle) & ~reached, v_max=cfg.robot.v_max,
-            dt=cfg.control_dt,
+            dt=cfg.control_dt, prev_omega=nav.earlier_command[1], omega_max=cfg.robot.omega_max,
         ))
         nav = nav.replace(
             goal_distance=sense["goal_distance"],

@@ -36,6 +36,8 @@ class RewardInput:
     collided: jax.Array           # bool, collision this step
     v_max: jax.Array              # max linear speed (m/s)
     dt: jax.Array                 # control period (s)
+    prev_omega: jax.Array = 0.0   # angular velocity command of the step before (rad/s; 0 at an episode's start)
+    omega_max: jax.Array = 1.0    # max angular speed (rad/s)
 
 
 def _f32(x) -> jax.Array:
@@ -215,6 +217,9 @@ class NavjaxParams:
     dominated). The step penalty (-0.01) makes idling cost. The proximity penalty ramps
     linearly from 0 at ``proximity_threshold`` (0.25 m) clearance to ``-proximity_weight``
     (0.2) at contact, as large as the best progress per step, so grazing obstacles never pays.
+    ``turn_change_weight`` (off by default) charges a change of the turn command:
+    -w |omega_t - omega_{t-1}| / (2 omega_max), w for a full swing from one turn limit to the
+    other, so turning left and right on alternate steps (standing where the two look alike) costs.
     """
 
     goal_reward: float = 10.0
@@ -223,10 +228,12 @@ class NavjaxParams:
     step_reward: float = -0.01
     proximity_weight: float = 0.2
     proximity_threshold: float = 0.25  # m, on min_obstacle_dist
+    turn_change_weight: float = 0.0
 
 
 def navjax(inp: RewardInput, params: NavjaxParams = NavjaxParams()) -> jax.Array:
-    """r = c (d_{t-1} - d_t) / (v_max dt) + r_step - w max(0, 1 - clearance / D) + r_terminal.
+    """r = c (d_{t-1} - d_t) / (v_max dt) + r_step - w max(0, 1 - clearance / D)
+    - w_turn |omega_t - omega_{t-1}| / (2 omega_max) + r_terminal.
 
     Progress is normalised by the farthest the robot can move in one step, so c does not
     depend on the robot's speed or control rate. The terminal value is added to the shaping.
@@ -234,7 +241,8 @@ def navjax(inp: RewardInput, params: NavjaxParams = NavjaxParams()) -> jax.Array
     max_step = jnp.maximum(_f32(inp.v_max) * _f32(inp.dt), 1e-6)
     progress = params.progress_weight * _progress(inp) / max_step
     closeness = jnp.clip(1.0 - _f32(inp.min_obstacle_dist) / params.proximity_threshold, 0.0, 1.0)
-    shaping = progress + params.step_reward - params.proximity_weight * closeness
+    swing = jnp.abs(_f32(inp.omega) - _f32(inp.prev_omega)) / (2.0 * jnp.maximum(_f32(inp.omega_max), 1e-6))
+    shaping = progress + params.step_reward - params.proximity_weight * closeness - params.turn_change_weight * swing
     return _f32(shaping + _terminal(inp, params.goal_reward, params.collision_reward))
 
 

@@ -194,6 +194,35 @@ def test_navjax_terminals_add_to_shaping():
     assert got == close(3.0 + 0.2 - 0.01)
 
 
+def test_navjax_turn_change_penalty():
+    base = value("navjax")
+    assert value("navjax", omega=2.0, prev_omega=-2.0, omega_max=2.0) == close(base)  # off by default
+    swing = dict(omega=2.0, prev_omega=-2.0, omega_max=2.0, overrides={"turn_change_weight": 0.1})
+    assert value("navjax", **swing) == close(base - 0.1)  # a full swing costs the weight
+    half = dict(omega=1.0, prev_omega=0.0, omega_max=2.0, overrides={"turn_change_weight": 0.1})
+    assert value("navjax", **half) == close(base - 0.025)
+
+
+def test_env_charges_the_turn_change_between_its_own_commands():
+    """The env hands the reward the previous step's turn command: with the term on, a step that
+    swings from a full left turn to a full right one earns w less than with it off."""
+    from navjax import make_env
+
+    rewards = []
+    for weight in (0.0, 0.5):
+        env = make_env("arena", reward_overrides=(("turn_change_weight", weight),))
+        state = env.reset(jax.random.PRNGKey(3))
+        step = jax.jit(env.step)
+        left, right = jnp.array([0.0, 1.0]), jnp.array([0.0, -1.0])
+        state = step(state, left)
+        first = float(state.reward)
+        state = step(state, right)
+        rewards.append((first, float(state.reward)))
+    (off_first, off_swing), (on_first, on_swing) = rewards
+    assert on_first == pytest.approx(off_first - 0.5 * 0.5, abs=1e-5)  # from 0 to a full left turn: half a swing
+    assert on_swing == pytest.approx(off_swing - 0.5, abs=1e-5)
+
+
 # --------------------------------------------------------------------------- all rewards
 
 
