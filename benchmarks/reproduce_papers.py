@@ -145,6 +145,8 @@ ANNEAL = {"--total-steps": "4096000", "--lr-final-fraction": "0.1", "--explorati
           "--exploration-decay-updates": "64000"}
 """The pose-route rows' annealed last stage: 4.096 M steps from the stage before, the learning rates
 falling to a tenth and the exploration noise to a quarter (over its first 64 000 updates)."""
+LOW_RATES = {"--total-steps": "4096000", "--actor-lr": "1e-4", "--critic-lr": "1e-4", "--exploration-noise": "0.05"}
+"""A stage after `ANNEAL`, at the rates it ended with, held constant."""
 POSE_ROUTE_GROUP = ("Env2, the paper's maze (`maze000`) with navjax's state and the robot's pose, navjax's reward scored "
                     "along the route, near goals first")
 POSE_ROUTE_GROUP3 = ("Env3, the paper's maze and three movers (`maze000_dynamic`) with navjax's state and the robot's "
@@ -285,22 +287,6 @@ def rows() -> list[Row]:
                               PAPER000.get((key, "td3"), "-"),
                               {**POSE_ROUTE, **ANNEAL},
                               parent=f"000-paper-{key}-td3-pose-route"))
-            out.append(_train(f"000-paper-{key}-td3-pose-route-stage4", "000", POSE_ROUTE_GROUP,
-                              "TD3 as the stage 3 row, stage 4: 4.096 M more steps from it at the rates stage 3 ended "
-                              "with (learning rates 1e-4, exploration noise 0.05, constant)", "td3", scenario,
-                              PAPER000.get((key, "td3"), "-"),
-                              {**POSE_ROUTE, "--total-steps": "4096000", "--actor-lr": "1e-4", "--critic-lr": "1e-4",
-                               "--exploration-noise": "0.05"},
-                              parent=f"000-paper-{key}-td3-pose-route-anneal"))
-            out.append(_train(f"000-paper-{key}-td3-pose-route-stage4-turn", "000", POSE_ROUTE_GROUP,
-                              "TD3 as the stage 4 row with a charge for swinging the turn command "
-                              "(`turn_change_weight=0.05`: 0.05 for a swing from one turn limit to the other; "
-                              "stage 3's time-outs end turning left and right on alternate steps)", "td3", scenario,
-                              PAPER000.get((key, "td3"), "-"),
-                              {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "reward_overrides=[[turn_change_weight,0.05]]"],
-                               "--total-steps": "4096000", "--actor-lr": "1e-4", "--critic-lr": "1e-4",
-                               "--exploration-noise": "0.05"},
-                              parent=f"000-paper-{key}-td3-pose-route-anneal"))
         if key == "env3":  # the same learner with the movers, started from the Env2 row
             out.append(_train(f"000-paper-{key}-td3-pose-route", "000", POSE_ROUTE_GROUP3,
                               "TD3, the state and reward of the Env2 pose-and-route row, trained on for 4.096 M steps "
@@ -312,6 +298,19 @@ def rows() -> list[Row]:
                               "to a tenth and the exploration noise to a quarter (as the Env2 stage 3)", "td3", scenario,
                               PAPER000.get((key, "td3"), "-"), {**POSE_ROUTE, **ANNEAL},
                               parent=f"000-paper-{key}-td3-pose-route"))
+        if key in ("env2", "env3"):  # one more stage at the rates the annealed one ended with, with and without
+            stage, stage_group = ("stage4", POSE_ROUTE_GROUP) if key == "env2" else ("stage3", POSE_ROUTE_GROUP3)
+            for suffix, change, env in (
+                    ("", "", []),
+                    ("-turn", " and a charge for swinging the turn command (`turn_change_weight=0.05`: 0.05 for a "
+                     "swing from one turn limit to the other; the annealed stage's time-outs end turning left and "
+                     "right on alternate steps)", ["reward_overrides=[[turn_change_weight,0.05]]"])):
+                out.append(_train(f"000-paper-{key}-td3-pose-route-{stage}{suffix}", "000", stage_group,
+                                  f"TD3 as the annealed row, {stage.replace('stage', 'stage ')}: 4.096 M more steps "
+                                  f"from it at the rates it ended with (learning rates 1e-4, exploration noise 0.05, "
+                                  f"constant){change}", "td3", scenario, PAPER000.get((key, "td3"), "-"),
+                                  {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], *env], **LOW_RATES},
+                                  parent=f"000-paper-{key}-td3-pose-route-anneal"))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))
