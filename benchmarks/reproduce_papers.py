@@ -298,19 +298,19 @@ def rows() -> list[Row]:
                               "to a tenth and the exploration noise to a quarter (as the Env2 stage 3)", "td3", scenario,
                               PAPER000.get((key, "td3"), "-"), {**POSE_ROUTE, **ANNEAL},
                               parent=f"000-paper-{key}-td3-pose-route"))
-        if key in ("env2", "env3"):  # one more stage at the rates the annealed one ended with, with and without
-            stage, stage_group = ("stage4", POSE_ROUTE_GROUP) if key == "env2" else ("stage3", POSE_ROUTE_GROUP3)
-            for suffix, change, env in (
-                    ("", "", []),
-                    ("-turn", " and a charge for swinging the turn command (`turn_change_weight=0.05`: 0.05 for a "
-                     "swing from one turn limit to the other; the annealed stage's time-outs end turning left and "
-                     "right on alternate steps)", ["reward_overrides=[[turn_change_weight,0.05]]"])):
-                out.append(_train(f"000-paper-{key}-td3-pose-route-{stage}{suffix}", "000", stage_group,
-                                  f"TD3 as the annealed row, {stage.replace('stage', 'stage ')}: 4.096 M more steps "
-                                  f"from it at the rates it ended with (learning rates 1e-4, exploration noise 0.05, "
-                                  f"constant){change}", "td3", scenario, PAPER000.get((key, "td3"), "-"),
-                                  {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], *env], **LOW_RATES},
-                                  parent=f"000-paper-{key}-td3-pose-route-anneal"))
+        # one more stage at the rates the annealed one ended with, with and without the turn charge
+        stage, stage_group = ("stage4", POSE_ROUTE_GROUP) if key == "env2" else ("stage3", POSE_ROUTE_GROUP3)
+        for suffix, change, env in (
+                ("", "", []),
+                ("-turn", " and a charge for swinging the turn command (`turn_change_weight=0.05`: 0.05 for a "
+                 "swing from one turn limit to the other; the annealed stage's time-outs end turning left and "
+                 "right on alternate steps)", ["reward_overrides=[[turn_change_weight,0.05]]"])):
+            out.append(_train(f"000-paper-{key}-td3-pose-route-{stage}{suffix}", "000", stage_group,
+                              f"TD3 as the annealed row, {stage.replace('stage', 'stage ')}: 4.096 M more steps "
+                              f"from it at the rates it ended with (learning rates 1e-4, exploration noise 0.05, "
+                              f"constant){change}", "td3", scenario, PAPER000.get((key, "td3"), "-"),
+                              {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], *env], **LOW_RATES},
+                              parent=f"000-paper-{key}-td3-pose-route-anneal"))
         for planner, name in PLANNERS000_PAPER[key]:
             out.append(_planner(f"000-paper-{key}-{planner}", "000", group, name, planner, scenario,
                                 PAPER000.get((key, planner), "-"), quick=key == "env2" and planner == "astar_seen"))

@@ -36,8 +36,8 @@ class RewardInput:
     collided: jax.Array           # bool, collision this step
     v_max: jax.Array              # max linear speed (m/s)
     dt: jax.Array                 # control period (s)
-    prev_omega: jax.Array = 0.0   # angular velocity command of the step before (rad/s; 0 at an episode's start)
-    omega_max: jax.Array = 1.0    # max angular speed (rad/s)
+    prev_omega: jax.Array         # angular velocity command of the step before (rad/s; 0 at an episode's start)
+    omega_max: jax.Array          # max angular speed (rad/s)
 
 
 def _f32(x) -> jax.Array:

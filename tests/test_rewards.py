@@ -19,7 +19,7 @@ def make_input(**kw) -> RewardInput:
     base = dict(
         goal_dist=2.0, prev_goal_dist=2.1, initial_goal_dist=3.0, heading_error=0.3,
         v=0.15, omega=0.5, min_scan=1.0, min_obstacle_dist=1.0,
-        reached=False, collided=False, v_max=0.22, dt=0.1,
+        reached=False, collided=False, v_max=0.22, dt=0.1, prev_omega=0.5, omega_max=2.84,
     )
     base.update(kw)
     fields = {k: jnp.asarray(v, bool if k in ("reached", "collided") else jnp.float32)
