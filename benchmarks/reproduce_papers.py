@@ -151,6 +151,8 @@ POSE_ROUTE_GROUP = ("Env2, the paper's maze (`maze000`) with navjax's state and 
                     "along the route, near goals first")
 POSE_ROUTE_GROUP3 = ("Env3, the paper's maze and three movers (`maze000_dynamic`) with navjax's state and the robot's "
                      "pose, navjax's reward scored along the route")
+POSE_ROUTE_RANDOM_GROUP = ("random narrow mazes, held out (`maze000_random`) with navjax's state and the robot's pose "
+                           "(no memory), navjax's reward scored along each maze's route")
 POSE_ROUTE = {"--env": ["observation_kind=lidar", "observation_tail=pose", "reward=navjax", "progress_distance=maze"],
               "--num-envs": "128", "--updates-per-step": "2", "--validate-every": "256000"}
 """The pose-and-route rows: a lidar state with the robot's pose in the map (`observation_tail=pose`) and
@@ -287,6 +289,23 @@ def rows() -> list[Row]:
                               PAPER000.get((key, "td3"), "-"),
                               {**POSE_ROUTE, **ANNEAL},
                               parent=f"000-paper-{key}-td3-pose-route"))
+            # the three stages again, with the route's legs lined up with the doors (the annealed row's
+            # collisions are with door jambs)
+            aligned = {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "door_alignment=1.5"]}
+            change = ("with the route's legs lined up with the doors (`door_alignment=1.5`: an offset across a door "
+                      "counts 1.5 times in the distance to it, so progress pays most for meeting a door square on)")
+            out.append(_train(f"000-paper-{key}-td3-aligned-pose-route-near", "000", POSE_ROUTE_GROUP,
+                              f"TD3 as the TD3 stage 1 above, {change}", "td3", scenario, "-",
+                              {**aligned, "--env": [*aligned["--env"], "world.maze_path_cells=[0,2]"],
+                               "--total-steps": "2048000"}))
+            out.append(_train(f"000-paper-{key}-td3-aligned-pose-route", "000", POSE_ROUTE_GROUP,
+                              f"TD3 as the pose-route row (stage 2), {change}, started from the stage above", "td3",
+                              scenario, PAPER000.get((key, "td3"), "-"), {**aligned, "--total-steps": "8192000"},
+                              parent=f"000-paper-{key}-td3-aligned-pose-route-near"))
+            out.append(_train(f"000-paper-{key}-td3-aligned-pose-route-anneal", "000", POSE_ROUTE_GROUP,
+                              f"TD3 as the annealed row (stage 3), {change}, started from the stage above", "td3",
+                              scenario, PAPER000.get((key, "td3"), "-"), {**aligned, **ANNEAL},
+                              parent=f"000-paper-{key}-td3-aligned-pose-route"))
         if key == "env3":  # the same learner with the movers, started from the Env2 row
             out.append(_train(f"000-paper-{key}-td3-pose-route", "000", POSE_ROUTE_GROUP3,
                               "TD3, the state and reward of the Env2 pose-and-route row, trained on for 4.096 M steps "
@@ -318,6 +337,17 @@ def rows() -> list[Row]:
     out.append(_train("000-random-td3-memory", "000", "random narrow mazes, held out (`maze000_random`, episode memory)",
                       "TD3, CNN encoder (shared critic CNN; navjax's TD3 defaults otherwise)", "td3", "maze000_random",
                       "- (no anchor)", {**CNN000, "--validate-every": "409600"}))
+    # ... and the lidar state that learns in the fixed maze, in random ones: no memory, so each room is read afresh
+    near = "000-random-td3-pose-route-near"
+    out.append(_train(near, "000", POSE_ROUTE_RANDOM_GROUP, "TD3, stage 1 of the row below: goals 0-2 rooms from the "
+                      "start (its own room included)", "td3", "maze000_random", "- (no anchor)",
+                      {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "world.maze_path_cells=[0,2]"],
+                       "--total-steps": "2048000"}))
+    out.append(_train("000-random-td3-pose-route", "000", POSE_ROUTE_RANDOM_GROUP,
+                      "TD3 as the Env2 pose-and-route row (40 rays, goal, pose and goal in the map; navjax's reward "
+                      "scored along each world's route, which the observation never holds), started from the stage "
+                      "above", "td3", "maze000_random", "- (no anchor)", {**POSE_ROUTE, "--total-steps": "8192000"},
+                      parent=near))
     out.append(_planner("000-random-astar_seen", "000",
                         "random narrow mazes, held out (`maze000_random`, episode memory)", "A* (seen map, re-planned)",
                         "astar_seen", "maze000_random"))

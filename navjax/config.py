@@ -420,6 +420,11 @@ class EnvConfig:
     for pressing toward a goal behind a wall. It is training-time knowledge of the true maze for
     the reward only: the observation keeps the straight-line goal, and no route reaches the policy.
     Mazes with a fixed goal only."""
+    door_alignment: float = 1.0
+    """With `progress_distance="maze"`, how much an offset across a door (along its wall) counts in
+    the distance to it (`navjax.world.maze.route_distance`): 1 is the straight line; above 1 the
+    progress pays most for a path that lines up with the door before going through, rather than
+    one that cuts in at an angle past its jamb."""
 
     @property
     def max_steps(self) -> int:
@@ -506,6 +511,9 @@ class EnvConfig:
             (self.progress_distance != "maze" or (w.maze_cells and not self.waypoints and not w.goal_speed),
              "progress_distance='maze' needs a maze (maze_cells > 0) with a fixed goal (goal_speed=0) and no "
              "waypoints (they score progress toward the waypoint)"),
+            (self.door_alignment >= 1.0 and (self.door_alignment == 1.0 or self.progress_distance == "maze"),
+             f"door_alignment={self.door_alignment}; allowed: 1 or more, and above 1 only with "
+             f"progress_distance='maze' (it is {self.progress_distance!r})"),
             (self.action_set in ACTION_TABLES,
              f"action_set={self.action_set!r}; allowed: {', '.join(map(repr, ACTION_TABLES))}"),
         ]

@@ -250,8 +250,8 @@ class NavEnv(Env):
             progress_to = jnp.linalg.norm(self.footprint(nav) - previous_waypoint)
             progress_from = jnp.linalg.norm(before - previous_waypoint)
         elif cfg.progress_distance == "maze":
-            progress_to = maze.route_distance(self.footprint(nav), nav.exits, cfg.world)
-            progress_from = maze.route_distance(before, nav.exits, cfg.world)
+            progress_to = maze.route_distance(self.footprint(nav), nav.exits, cfg.world, cfg.door_alignment)
+            progress_from = maze.route_distance(before, nav.exits, cfg.world, cfg.door_alignment)
 
         reached = sense["goal_distance"] <= cfg.goal_radius
         hit_wall = sense["wall_clearance"] <= 0

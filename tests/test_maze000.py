@@ -216,6 +216,41 @@ def test_route_distance_follows_the_doors_and_falls_by_the_distance_driven_along
         assert np.linalg.norm(goal - start) < left[0] and abs(left[0] - shortest) < 0.15 * shortest
 
 
+def test_door_alignment_charges_the_offset_across_a_door_and_keeps_the_route_continuous_through_it():
+    env, layouts = _layouts("maze000", progress_distance="maze", door_alignment=1.5)
+    plain = _layouts("maze000", progress_distance="maze")[1]
+    world = env.config.world
+    for i in range(3):
+        exits, route = np.asarray(layouts.exits[i]), np.asarray(layouts.route[i])
+        cell = int(maze.cell_of(layouts.start[i, :2], world))
+        if route[cell] == cell:
+            continue
+        door, centre = exits[cell, :2], np.asarray(maze.cell_centre(jnp.asarray(cell), world))
+        major = np.abs(centre - door) == np.abs(centre - door).max()  # the door's wall is half a cell off the centre
+        inward = np.sign(centre - door) * major  # the door's normal, into the room
+        across = inward[::-1] * (1.0 if np.dot(centre - door, inward[::-1]) >= 0 else -1.0)  # toward the room's middle
+        distance = jax.jit(lambda p, e=jnp.asarray(exits): maze.route_distance(p, e, world, 1.5))
+        # on the door's centre line the leg is the straight one; 0.4 m to the side it counts 1.5 x 0.4
+        on_axis, aside = door + 1.0 * inward, door + 1.0 * inward + 0.4 * across
+        assert float(distance(aside)) - float(distance(on_axis)) == pytest.approx(
+            math.hypot(1.0, 0.6) - 1.0, abs=1e-4)
+        # the steepest way down from the side point turns more toward the centre line than the straight line
+        slope = np.asarray(jax.grad(distance)(jnp.asarray(aside)))
+        straight = (door - aside) / np.linalg.norm(door - aside)
+        assert abs(np.dot(-slope, across)) / np.linalg.norm(slope) > abs(np.dot(straight, across)) + 0.1
+        # through the door along its middle the distance falls (1 cm on the near side, some on the far), by
+        # no more than the 2 cm driven at the steepest slope a leg has (1.5): no jump
+        before, after = door + 0.01 * inward, door - 0.01 * inward
+        assert int(maze.cell_of(jnp.asarray(after), world)) == route[cell]
+        assert 0.01 < float(distance(before)) - float(distance(after)) <= 0.02 * 1.5 + 1e-4
+        # and the route is never shorter than with the straight legs
+        assert float(distance(on_axis)) >= float(maze.route_distance(jnp.asarray(on_axis), plain.exits[i], world)) - 1e-4
+    with pytest.raises(ValueError, match="door_alignment=0.5; allowed: 1 or more"):
+        navjax.configure("maze000", progress_distance="maze", door_alignment=0.5)
+    with pytest.raises(ValueError, match="door_alignment=1.5; .*only with progress_distance='maze'"):
+        navjax.configure("maze000", door_alignment=1.5)
+
+
 def test_maze_progress_pays_for_the_door_not_for_pressing_toward_a_goal_behind_a_wall():
     no_safety = (("safety_weight", 0.0),)  # progress and the step cost only
     straight, by_route = (make_env("maze000", reward="ddpg_000", reward_overrides=no_safety, progress_distance=d)

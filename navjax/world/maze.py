@@ -172,11 +172,13 @@ def door_points(world: WorldConfig, doors: jax.Array | None = None) -> jax.Array
     return centre + reach * doors[:, None] * along
 
 
-def exits(route: jax.Array, goal: jax.Array, world: WorldConfig, doors: jax.Array | None = None) -> jax.Array:
+def exits(route: jax.Array, goal: jax.Array, world: WorldConfig, doors: jax.Array | None = None,
+          alignment: float = 1.0) -> jax.Array:
     """(n*n, 3) for each cell the point (x, y) it is left by on the route to `goal` (the passage
     into `route`'s next cell; in the goal's cell the goal) and the route's length from that point
     to the goal: the passages' middles joined by straight lines, each of which stays inside one
-    cell (a room is convex). `route_distance` reads it."""
+    cell (a room is convex), each measured as `route_distance` measures it (with `alignment`).
+    `route_distance` reads it."""
     n = world.maze_cells
     cells, edges = map(jnp.asarray, neighbours(n))
     here = jnp.arange(n * n)
@@ -184,7 +186,8 @@ def exits(route: jax.Array, goal: jax.Array, world: WorldConfig, doors: jax.Arra
     edge = edges[here, side]
     at_goal = route == here
     point = jnp.where(at_goal[:, None], goal, door_points(world, doors)[jnp.maximum(edge, 0)])
-    hop = jnp.where(at_goal, 0.0, jnp.linalg.norm(point - point[route], axis=-1))
+    leg = jax.vmap(lambda o, p, c: _leg(o, p, c, world, alignment))(point - point[route], point[route], route)
+    hop = jnp.where(at_goal, 0.0, leg)
 
     def relax(_, remaining):
         return hop + jnp.where(at_goal, 0.0, remaining[route])
@@ -193,12 +196,32 @@ def exits(route: jax.Array, goal: jax.Array, world: WorldConfig, doors: jax.Arra
     return jnp.concatenate([point, remaining[:, None]], -1)
 
 
-def route_distance(position: jax.Array, exits_: jax.Array, world: WorldConfig) -> jax.Array:
-    """Length (m) of the route from `position` (2,) to the goal of `exits_` (`exits`): straight to
-    its cell's exit, then on along the route. Continuous across a route's doors; it jumps only
-    where the robot leaves a cell by a passage off the route."""
-    exit_ = exits_[cell_of(position, world)]
-    return jnp.linalg.norm(position - exit_[:2]) + exit_[2]
+def _leg(offset: jax.Array, exit_point: jax.Array, cell: jax.Array, world: WorldConfig, alignment: float) -> jax.Array:
+    """Length of `offset` (2,) from `cell`'s exit `exit_point`, its part across a door (along the
+    door's wall) stretched by `alignment`; the goal, inside its cell, keeps the straight line."""
+    if alignment == 1.0:
+        return jnp.linalg.norm(offset)
+    from_centre = exit_point - cell_centre(cell, world)
+    on_wall = jnp.max(jnp.abs(from_centre)) > world.maze_cell / 2 - 1e-3
+    wall_along_x = jnp.abs(from_centre[0]) < jnp.abs(from_centre[1])  # a north or south door
+    stretch = jnp.where(on_wall, alignment, 1.0)
+    scale = jnp.where(wall_along_x, jnp.stack([stretch, 1.0]), jnp.stack([1.0, stretch]))
+    return jnp.linalg.norm(offset * scale)
+
+
+def route_distance(position: jax.Array, exits_: jax.Array, world: WorldConfig, alignment: float = 1.0) -> jax.Array:
+    """Length (m) of the route from `position` (2,) to the goal of `exits_` (`exits`, built with
+    the same `alignment`): straight to its cell's exit, then on along the route. Continuous along
+    a route's door middles; it jumps where the robot leaves a cell by a passage off the route.
+
+    `alignment` > 1 stretches the offset across a door (along its wall) by that factor in the leg
+    to it, sqrt(along^2 + (alignment * across)^2): the distance then falls fastest on a path that
+    meets the door square on (across ~ along^(alignment^2)), not on the straight line that clips
+    its jamb. Going through a door off its middle, the distance drops by up to twice
+    `alignment` times the offset: the approach paid that back first, so a route's total is kept."""
+    cell = cell_of(position, world)
+    exit_ = exits_[cell]
+    return _leg(position - exit_[:2], exit_[:2], cell, world, alignment) + exit_[2]
 
 
 def _parked(count: int, first: int = 0) -> jax.Array:
