@@ -340,9 +340,11 @@ def rows() -> list[Row]:
     # ... and the lidar state that learns in the fixed maze, in random ones: no memory, so each room is read afresh
     near = "000-random-td3-pose-route-near"
     out.append(_train(near, "000", POSE_ROUTE_RANDOM_GROUP, "TD3, stage 1 of the row below: goals 0-2 rooms from the "
-                      "start (its own room included)", "td3", "maze000_random", "- (no anchor)",
+                      "start (its own room included), 4.1 M steps (after Env2's 2.05 M, measured by hand on "
+                      "2026-12-25, one seed had taken off, 92.2 % held out, and two stood at 18-20 %)", "td3",
+                      "maze000_random", "- (no anchor)",
                       {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "world.maze_path_cells=[0,2]"],
-                       "--total-steps": "2048000"}))
+                       "--total-steps": "4096000"}))
     out.append(_train("000-random-td3-pose-route", "000", POSE_ROUTE_RANDOM_GROUP,
                       "TD3 as the Env2 pose-and-route row (40 rays, goal, pose and goal in the map; navjax's reward "
                       "scored along each world's route, which the observation never holds), started from the stage "
