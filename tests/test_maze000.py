@@ -223,8 +223,7 @@ def test_door_alignment_charges_the_offset_across_a_door_and_keeps_the_route_con
     for i in range(3):
         exits, route = np.asarray(layouts.exits[i]), np.asarray(layouts.route[i])
         cell = int(maze.cell_of(layouts.start[i, :2], world))
-        if route[cell] == cell:
-            continue
+        assert route[cell] != cell  # maze000 draws goals 2-10 rooms away: the start's room has a door on the route
         door, centre = exits[cell, :2], np.asarray(maze.cell_centre(jnp.asarray(cell), world))
         major = np.abs(centre - door) == np.abs(centre - door).max()  # the door's wall is half a cell off the centre
         inward = np.sign(centre - door) * major  # the door's normal, into the room

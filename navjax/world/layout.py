@@ -188,7 +188,8 @@ def _maze_attempt(key: jax.Array, config: EnvConfig) -> tuple[Layout, jax.Array]
     else:
         route = maze.next_cells(opened, maze.distances(opened, goal_cell, n), n)
     heading = jax.random.uniform(jax.random.fold_in(key, 9), (), minval=-math.pi, maxval=math.pi)
-    exits = maze.exits(route, goal, world, doors, config.door_alignment) if config.progress_distance == "maze" else NO_EXITS
+    exits = (maze.exits(route, goal, world, doors, config.door_alignment) if config.progress_distance == "maze"
+             else NO_EXITS)
     return Layout(obstacles=obstacles, start=jnp.append(start, heading), goal=goal, route=route,
                   exits=exits), reachable.any()
 
