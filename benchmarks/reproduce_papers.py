@@ -153,6 +153,9 @@ POSE_ROUTE_GROUP3 = ("Env3, the paper's maze and three movers (`maze000_dynamic`
                      "pose, navjax's reward scored along the route")
 POSE_ROUTE_RANDOM_GROUP = ("random narrow mazes, held out (`maze000_random`) with navjax's state and the robot's pose "
                            "(no memory), navjax's reward scored along each maze's route")
+VISITS_RANDOM_GROUP = ("random narrow mazes, held out (`maze000_random`) with navjax's state, the robot's pose and "
+                       "the rooms it has entered this episode (`visit_cells=8`, an 8 x 8 memory), navjax's reward "
+                       "scored along each maze's route with door-aligned legs (`door_alignment=1.5`)")
 POSE_ROUTE = {"--env": ["observation_kind=lidar", "observation_tail=pose", "reward=navjax", "progress_distance=maze"],
               "--num-envs": "128", "--updates-per-step": "2", "--validate-every": "256000"}
 """The pose-and-route rows: a lidar state with the robot's pose in the map (`observation_tail=pose`) and
@@ -350,6 +353,17 @@ def rows() -> list[Row]:
                       "scored along each world's route, which the observation never holds), started from the stage "
                       "above", "td3", "maze000_random", "- (no anchor)", {**POSE_ROUTE, "--total-steps": "8192000"},
                       parent=near))
+    # ... and with an episode memory the MLP reads: the rooms it has been through (`visit_cells=8`),
+    # the route's legs lined up with the doors (what made Env2's first stage reliable)
+    visits = {**POSE_ROUTE, "--env": [*POSE_ROUTE["--env"], "visit_cells=8", "door_alignment=1.5"]}
+    near = "000-random-td3-visits-pose-route-near"
+    out.append(_train(near, "000", VISITS_RANDOM_GROUP, "TD3, stage 1 of the row below: goals 0-2 rooms from the "
+                      "start (its own room included), 4.1 M steps", "td3", "maze000_random", "- (no anchor)",
+                      {**visits, "--env": [*visits["--env"], "world.maze_path_cells=[0,2]"], "--total-steps": "4096000"}))
+    out.append(_train("000-random-td3-visits-pose-route", "000", VISITS_RANDOM_GROUP,
+                      "TD3 as the pose-and-route row above, with the visit map and door-aligned route legs, started "
+                      "from the stage above", "td3", "maze000_random", "- (no anchor)",
+                      {**visits, "--total-steps": "8192000"}, parent=near))
     out.append(_planner("000-random-astar_seen", "000",
                         "random narrow mazes, held out (`maze000_random`, episode memory)", "A* (seen map, re-planned)",
                         "astar_seen", "maze000_random"))

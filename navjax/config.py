@@ -375,6 +375,12 @@ class EnvConfig:
     and y / half_extent (8k entries, grouped by u, then j, sin before cos): features on a map's
     scale of tens of centimetres for an MLP (at k = 6 the finest period is half_extent / 16, 0.625 m
     in paper 000's maze). Measured there, it slowed TD3's first stage (docs/results.md)."""
+    visit_cells: int = 0
+    """With `observation_tail="pose"`, k > 0 ends the observation with an episode memory an MLP can
+    read: a k x k map over the arena (cells of 2 half_extent / k m) with 1 in every cell the
+    footprint centre has entered this episode and 0 elsewhere, flattened row-major over (x, y)
+    (`navjax.sensors.occupancy.mark_visit`). k = 8 gives one entry per room of paper 000's maze:
+    with the pose, it tells a reactive policy which rooms it has already been through."""
     dynamics: Dynamics = "kinematic"
     """`kinematic`: exact differential-drive kinematics, no contacts (the TurtleBot3 fake node).
     `wheels`: MJX rigid-body physics, the robot driven by wheel-floor friction; collisions with
@@ -437,7 +443,7 @@ class EnvConfig:
     @property
     def tail_size(self) -> int:
         """Entries after the ranges or the grid (`observation_tail`)."""
-        encoding = 8 * self.pose_frequencies if self.observation_tail == "pose" else 0
+        encoding = 8 * self.pose_frequencies + self.visit_cells**2 if self.observation_tail == "pose" else 0
         return OBSERVATION_TAILS.get(self.observation_tail, 4) + encoding
 
     @property
@@ -491,6 +497,10 @@ class EnvConfig:
         checks.append((not self.pose_frequencies or self.observation_tail == "pose",
                        f"pose_frequencies={self.pose_frequencies} encodes the pose tail; it needs observation_tail='pose' "
                        f"(not {self.observation_tail!r})"))
+        checks.append((self.visit_cells >= 0, f"visit_cells={self.visit_cells}; must be >= 0"))
+        checks.append((not self.visit_cells or self.observation_tail == "pose",
+                       f"visit_cells={self.visit_cells} maps the visited cells in the map frame; it needs "
+                       f"observation_tail='pose' (not {self.observation_tail!r})"))
         checks += [(False, problem) for problem in self.occupancy.problems()]
         checks += [
             (w.motion in ("bounce", "social"), f"motion={w.motion!r}; allowed: 'bounce', 'social'"),

@@ -14,7 +14,8 @@ place. With `observation_tail="paper000"` the entries after them are paper 000's
 scale, sin and cos of the heading error, and the last two commands (v / v_max, omega / omega_max,
 the newest first); with `observation_tail="pose"` the robot's pose and goal in the map (footprint x and y /
 half_extent, cos and sin of the heading, goal x and y / half_extent), and with `pose_frequencies`
-= k > 0 a positional encoding of those four coordinates (8k entries), come before the four.
+= k > 0 a positional encoding of those four coordinates (8k entries), come before the four, and
+with `visit_cells` = k > 0 the k x k map of the cells the robot has entered this episode follows them.
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ class NavState:
     scan_points: jax.Array  # (scans, R, 3) world-frame lidar returns of the occupancy grid, newest first; (0, R, 3) without it
     memory: jax.Array  # (2, M, M) uint8 episode map of the grid's `memory="episode"` (return counts, visited); (0, 0, 0) without it
     earlier_command: jax.Array  # (2,) the command before `command`
+    visited: jax.Array  # (visit_cells^2,) 1 in the map cells the footprint centre has entered; (0,) without it
 
 
 # fold_in constant of the key a world's perturbation is drawn from (the other streams stay unchanged)
@@ -96,12 +98,13 @@ def goal_geometry(centre: jax.Array, heading: jax.Array, goal: jax.Array) -> tup
 def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_error: jax.Array, command: jax.Array,
                        config: EnvConfig, distance_scale: float, grid: jax.Array | None = None,
                        earlier_command: jax.Array | None = None, pose: jax.Array | None = None,
-                       goal: jax.Array | None = None) -> jax.Array:
+                       goal: jax.Array | None = None, visited: jax.Array | None = None) -> jax.Array:
     """The observation layout of the module docstring, from the scan (m) and the goal geometry;
     `navjax.deploy` builds real-robot observations with it too. With `observation_kind="grid40"`
     `grid` is the occupancy grid (cells, cells, channels) that leads the vector instead of the
     ranges; `observation_tail="paper000"` needs `earlier_command`, the command before `command`, and
-    `observation_tail="pose"` the footprint centre's `pose` (x, y, heading) and the `goal` (x, y) in the map."""
+    `observation_tail="pose"` the footprint centre's `pose` (x, y, heading) and the `goal` (x, y) in the map,
+    and `visit_cells` > 0 the `visited` map (`navjax.sensors.occupancy.mark_visit`)."""
     if config.observation_kind == "grid40":
         if grid is None:
             raise ValueError("observation_kind='grid40' builds its observation from the occupancy grid "
@@ -125,6 +128,12 @@ def observation_vector(ranges: jax.Array, goal_distance: jax.Array, heading_erro
         half = config.world.half_extent
         tail = [jnp.stack([pose[0] / half, pose[1] / half, jnp.cos(pose[2]), jnp.sin(pose[2]), goal[0] / half,
                            goal[1] / half]), pose_encoding(pose, goal, half, config.pose_frequencies)] + tail
+    if config.visit_cells:
+        if visited is None or visited.shape != (config.visit_cells**2,):
+            raise ValueError(f"visit_cells={config.visit_cells} ends the observation with the visit map, "
+                             f"{config.visit_cells**2} entries; visited was "
+                             f"{'not given' if visited is None else f'of shape {tuple(visited.shape)}'}")
+        tail.append(visited)
     return jnp.concatenate([leading] + tail)
 
 
@@ -205,11 +214,12 @@ class NavEnv(Env):
             memory=occupancy.empty_map(self.config.occupancy, self.config.world.half_extent,
                                        self.config.observation_kind == "grid40"),
             earlier_command=jnp.zeros(2),
+            visited=jnp.zeros(self.config.visit_cells**2),
         )
         nav = nav.replace(waypoint=self.target(nav))
         sense = self._sense(nav, noise_key, fresh=True)
         nav = nav.replace(min_clearance=sense["clearance"], scan_history=sense["history"], scan_points=sense["points"],
-                          memory=sense["memory"])
+                          memory=sense["memory"], visited=sense["visited"])
         zero = jnp.zeros(())
         info = {"truncation": zero, "outcome": jnp.zeros((), jnp.int32)}
         return State(pipeline_state=nav, obs=sense["obs"], reward=zero, done=zero, metrics={}, info=info)
@@ -277,7 +287,7 @@ class NavEnv(Env):
             path_length=nav.path_length + jnp.linalg.norm(self.footprint(nav) - before),
             min_clearance=jnp.minimum(nav.min_clearance, sense["clearance"]),
             episode_return=nav.episode_return + reward, scan_history=sense["history"], scan_points=sense["points"],
-            memory=sense["memory"],
+            memory=sense["memory"], visited=sense["visited"],
         )
         done = outcome != Outcome.RUNNING
         info = {**state.info, "truncation": (outcome == Outcome.TIMEOUT).astype(jnp.float32), "outcome": outcome}
@@ -339,9 +349,13 @@ class NavEnv(Env):
             origin, rot = self.dynamics.lidar_frame(nav.robot)
             points, grid = occupancy.observe(points, origin, rot, self.beams, observed, cfg.lidar.range_max,
                                              cfg.occupancy)
+        visited = nav.visited
+        if cfg.visit_cells:
+            visited = occupancy.mark_visit(visited, centre, cfg.world.half_extent)
         obs = observation_vector(observed, steer_distance, heading_error, nav.command, cfg, self.distance_scale, grid,
-                                 nav.earlier_command, jnp.append(centre, heading), nav.goal)
+                                 nav.earlier_command, jnp.append(centre, heading), nav.goal, visited)
         return {"obs": obs, "ranges": ranges, "history": history, "points": points, "memory": memory,
+                "visited": visited,
                 "goal_distance": distance,
                 "heading_error": heading_error,
                 "wall_clearance": wall, "obstacle_clearance": obstacle, "clearance": jnp.minimum(wall, obstacle)}

@@ -68,11 +68,13 @@ def test_observation_from_a_synthetic_scan_equals_the_env(trajectory, angle_min)
         np.testing.assert_allclose(obs, np.asarray(state.obs), atol=1e-4)
 
 
-@pytest.mark.parametrize("frequencies", [0, 3])
-def test_pose_tail_from_odometry_equals_the_env(frequencies):
-    env = make_env("arena", observation_tail="pose", pose_frequencies=frequencies)
+@pytest.mark.parametrize("frequencies, visits", [(0, 0), (3, 0), (0, 4)])
+def test_pose_tail_from_odometry_equals_the_env(frequencies, visits):
+    env = make_env("arena", observation_tail="pose", pose_frequencies=frequencies, visit_cells=visits)
     bridge = Bridge(policy=None, config=env.config)
     state, step = jax.jit(env.reset)(jax.random.PRNGKey(2)), jax.jit(env.step)
+    bridge.observation(synthetic_scan(env, state.pipeline_state), np.asarray(env.dynamics.pose(state.pipeline_state.robot)),
+                       np.asarray(state.pipeline_state.goal))  # the start, as the env's reset marks its cell
     for t in range(4):
         state = step(state, jnp.array([0.9, 0.6]))
         nav = state.pipeline_state
@@ -88,10 +90,16 @@ def test_pose_tail_from_odometry_equals_the_env(frequencies):
     # the encoding: per coordinate u (x, y, goal x, goal y), sin and cos of pi u, 2 pi u, 4 pi u
     u = np.concatenate([centre, np.asarray(nav.goal)]) / half
     expected = [f(2**j * math.pi * c) for c in u for j in range(frequencies) for f in (math.sin, math.cos)]
-    np.testing.assert_allclose(obs[lead + 6:-4], expected, atol=1e-5)
-    assert len(obs) == lead + 10 + 8 * frequencies
+    end = len(obs) - visits**2
+    np.testing.assert_allclose(obs[lead + 6:end - 4], expected, atol=1e-5)
+    assert len(obs) == lead + 10 + 8 * frequencies + visits**2
     slices = {name: (start, stop) for name, start, stop in layouts_of(env)[0].slices}
-    assert slices["goal_distance"] == (len(obs) - 4, len(obs) - 3)
+    assert slices["goal_distance"] == (end - 4, end - 3)
+    if visits:  # the bridge's own visit map, kept across calls, and cleared by reset()
+        assert obs[end:].sum() >= 1 and set(np.unique(obs[end:])) <= {0.0, 1.0}
+        bridge.reset()
+        fresh = bridge.observation(synthetic_scan(env, nav), pose, np.asarray(nav.goal))
+        assert fresh[end:].sum() == 1.0
     if frequencies:  # the layout names each encoded entry where it is
         assert slices["sin_1pi_x"] == (lead + 6, lead + 7) and slices["cos_4pi_goal_y"] == (len(obs) - 5, len(obs) - 4)
 

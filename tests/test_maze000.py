@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import navjax
+from navjax.agents.policy import layouts_of
 from navjax.env import make_env
 from navjax.planners import optimal_path_length
 from navjax.sensors import occupancy
@@ -280,6 +281,29 @@ def test_maze_progress_pays_for_the_door_not_for_pressing_toward_a_goal_behind_a
     assert progress(by_route, toward_exit) > progress(by_route, toward_goal)
 
 
+def test_visit_map_marks_each_cell_the_footprint_centre_has_entered_and_resets_with_the_episode():
+    env = navjax.make_env("empty", observation_tail="pose", visit_cells=4, time_limit=20.0)
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    state, half, k = reset(jax.random.PRNGKey(3)), env.config.world.half_extent, 4
+    cell = 2 * half / k  # 1 m
+    entered = set()
+    for t in range(100):  # straight on, then a wide arc: across several cells of the 4 x 4 m room
+        centre = np.asarray(env.footprint(state.pipeline_state))
+        entered.add(tuple(np.clip(np.floor((centre + half) / cell).astype(int), 0, k - 1)))
+        expected = np.zeros((k, k))
+        expected[tuple(np.array(sorted(entered)).T)] = 1
+        np.testing.assert_array_equal(np.asarray(state.obs[-k * k:]).reshape(k, k), expected)
+        if state.done:
+            break
+        state = step(state, jnp.array([1.0, 0.0 if t < 8 else 0.15]))
+    assert len(entered) >= 5 and state.obs.shape == (env.config.lidar.num_rays + 10 + k * k,)
+    # a new episode starts with only its start cell marked
+    assert float(reset(jax.random.PRNGKey(5)).obs[-k * k:].sum()) == 1.0
+    slices = {name: (start, stop) for name, start, stop in layouts_of(env)[0].slices}
+    assert slices["visit_map"] == (env.observation_size - k * k, env.observation_size)
+    assert slices["goal_distance"] == (env.observation_size - k * k - 4, env.observation_size - k * k - 3)
+
+
 def test_narrow_maze_options_are_validated():
     with pytest.raises(ValueError, match="maze_door=2.4"):
         navjax.configure("maze000", maze_door=2.4)
@@ -298,6 +322,15 @@ def test_narrow_maze_options_are_validated():
         navjax.configure("maze000", pose_frequencies=4)
     with pytest.raises(ValueError, match="pose_frequencies=-1; must be >= 0"):
         navjax.configure("maze000", observation_tail="pose", pose_frequencies=-1)
+    with pytest.raises(ValueError, match="visit_cells=8 maps the visited cells in the map frame; it needs "
+                                         "observation_tail='pose' \\(not 'paper000'\\)"):
+        navjax.configure("maze000", visit_cells=8)
+    with pytest.raises(ValueError, match="visit_cells=-2; must be >= 0"):
+        navjax.configure("maze000", observation_tail="pose", visit_cells=-2)
+    with pytest.raises(ValueError, match="visit_cells=4 ends the observation with the visit map, 16 entries; "
+                                         "visited was not given"):
+        navjax.env.observation_vector(jnp.ones(4), 1.0, 0.0, jnp.zeros(2), navjax.configure(
+            "arena", observation_tail="pose", visit_cells=4), 1.0, pose=jnp.zeros(3), goal=jnp.zeros(2))
     with pytest.raises(ValueError, match="progress_distance='route'; allowed: 'straight', 'maze'"):
         navjax.configure("maze000", progress_distance="route")
     with pytest.raises(ValueError, match="progress_distance='maze' needs a maze"):

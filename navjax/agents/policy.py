@@ -239,6 +239,11 @@ def layouts_of(env: Any) -> tuple[ObservationLayout, ActionLayout]:
             scaling = ("footprint x and y / half_extent, cos and sin of the heading, goal x and y / half_extent, "
                        + (f"sin and cos of 2^j pi times each of those four, j < {k}, " if k else "") + scaling)
     features = tuple((name, lead + i, lead + i + 1) for i, name in enumerate(names))
+    visits = int(getattr(config, "visit_cells", 0))
+    if visits:  # the visit map ends the tail
+        features += (("visit_map", lead + len(names), obs_size),)
+        scaling += (f", then the visit map {visits} x {visits} over the arena (row-major over x, y; 1 where the "
+                    "footprint centre has been this episode, else 0)")
     if getattr(config, "observation_kind", "lidar") == "grid40":
         cells, grid = config.occupancy.cells, config.occupancy
         implicit = grid.polar_channels == "implicit"

@@ -43,6 +43,7 @@ from navjax.env import goal_geometry, observation_vector
 from navjax.policies import Policy, act_of
 from navjax.robot.actions import to_velocity
 from navjax.robot.model import geometry
+from navjax.sensors.occupancy import mark_visit
 
 ResampleRule = Literal["nearest", "sector_min"]
 
@@ -136,6 +137,7 @@ class Bridge:
         self.distance_scale = config.distance_scale
         self.last_command = np.zeros(2, np.float32)
         self.earlier_command = np.zeros(2, np.float32)
+        self.visited = np.zeros(config.visit_cells**2, np.float32)
         # one compiled call each, not dozens of eager JAX operations (~10 ms on a busy CPU)
         self._geometry = jax.jit(self._geometry_fn)
         self._observation = jax.jit(self._observation_fn)
@@ -152,8 +154,10 @@ class Bridge:
         return cls(policy, env_for_run(policy.meta, dynamics="kinematic").config, rule, mount_yaw)
 
     def reset(self) -> None:
+        """A new episode: no command yet, and (with `visit_cells`) no cell visited."""
         self.last_command = np.zeros(2, np.float32)
         self.earlier_command = np.zeros(2, np.float32)
+        self.visited = np.zeros(self.config.visit_cells**2, np.float32)
 
     def _centre(self, pose):
         """The footprint centre's (x, y, heading) from the axle pose (x, y, heading)."""
@@ -164,10 +168,14 @@ class Bridge:
         centre = self._centre(pose)
         return goal_geometry(centre[:2], centre[2], goal)
 
-    def _observation_fn(self, readings, pose, goal, command, earlier_command):
+    def _observation_fn(self, readings, pose, goal, command, earlier_command, visited):
         distance, error = self._geometry_fn(pose, goal)
-        return observation_vector(readings, distance, error, command, self.config, self.distance_scale,
-                                  earlier_command=earlier_command, pose=self._centre(pose), goal=goal)
+        centre = self._centre(pose)
+        if self.config.visit_cells:
+            visited = mark_visit(visited, centre[:2], self.config.world.half_extent)
+        obs = observation_vector(readings, distance, error, command, self.config, self.distance_scale,
+                                 earlier_command=earlier_command, pose=centre, goal=goal, visited=visited)
+        return obs, visited
 
     def goal_geometry(self, pose: Sequence[float], goal: Sequence[float]) -> tuple[float, float]:
         """(distance, heading error) from the footprint centre to the goal, as the env measures them."""
@@ -175,9 +183,11 @@ class Bridge:
         return float(distance), float(error)
 
     def observation(self, scan: Scan, pose: Sequence[float], goal: Sequence[float]) -> np.ndarray:
-        obs = self._observation(np.asarray(self.resample(scan), np.float32), np.asarray(pose, np.float32),
-                                np.asarray(goal, np.float32), np.asarray(self.last_command, np.float32),
-                                np.asarray(self.earlier_command, np.float32))
+        """The policy's observation; with `visit_cells` it also marks the pose's cell visited."""
+        obs, visited = self._observation(np.asarray(self.resample(scan), np.float32), np.asarray(pose, np.float32),
+                                         np.asarray(goal, np.float32), np.asarray(self.last_command, np.float32),
+                                         np.asarray(self.earlier_command, np.float32), self.visited)
+        self.visited = np.asarray(visited, np.float32)
         return np.asarray(obs, np.float32)
 
     def command(self, action) -> tuple[float, float]:

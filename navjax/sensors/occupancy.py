@@ -232,6 +232,15 @@ def remember(memory: jax.Array, hits: jax.Array, centre: jax.Array, radius: floa
     return jnp.stack([count, visited]).reshape(memory.shape)
 
 
+def mark_visit(visited: jax.Array, centre: jax.Array, half_extent: float) -> jax.Array:
+    """The visit map of `EnvConfig.visit_cells` (k^2,) float32, row-major over (x, y) on the arena
+    [-half_extent, half_extent]^2, with the cell holding the footprint centre `centre` (2,) set to 1
+    (a centre on the arena's edge counts in the edge cell)."""
+    k = math.isqrt(visited.shape[-1])
+    ij = jnp.clip(jnp.floor((centre + half_extent) * (k / (2 * half_extent))).astype(jnp.int32), 0, k - 1)
+    return visited.at[ij[0] * k + ij[1]].set(1.0)
+
+
 def recall(memory: jax.Array, origin: jax.Array, yaw: jax.Array, config: OccupancyConfig,
            half_extent: float) -> jax.Array:
     """(cells, cells, 4) grid of the episode map seen from a lidar at `origin` (xy) facing `yaw`:
