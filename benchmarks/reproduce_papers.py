@@ -360,10 +360,16 @@ def rows() -> list[Row]:
     out.append(_train(near, "000", VISITS_RANDOM_GROUP, "TD3, stage 1 of the row below: goals 0-2 rooms from the "
                       "start (its own room included), 4.1 M steps", "td3", "maze000_random", "- (no anchor)",
                       {**visits, "--env": [*visits["--env"], "world.maze_path_cells=[0,2]"], "--total-steps": "4096000"}))
+    out.append(_train(f"{near}2", "000", VISITS_RANDOM_GROUP, "TD3, stage 2: 4.1 M more steps at goals 0-2 rooms "
+                      "away, from the stage above (whose seeds still rose, at 38-52 % in validation)", "td3",
+                      "maze000_random", "- (no anchor)",
+                      {**visits, "--env": [*visits["--env"], "world.maze_path_cells=[0,2]"], "--total-steps": "4096000"},
+                      parent=near))
     out.append(_train("000-random-td3-visits-pose-route", "000", VISITS_RANDOM_GROUP,
                       "TD3 as the pose-and-route row above, with the visit map and door-aligned route legs, started "
-                      "from the stage above", "td3", "maze000_random", "- (no anchor)",
-                      {**visits, "--total-steps": "8192000"}, parent=near))
+                      "from the stage above (started from stage 1 instead, on 2026-12-25, it validated at 0 % in all "
+                      "three seeds through 2.56 M steps and was stopped)", "td3", "maze000_random", "- (no anchor)",
+                      {**visits, "--total-steps": "8192000"}, parent=f"{near}2"))
     out.append(_planner("000-random-astar_seen", "000",
                         "random narrow mazes, held out (`maze000_random`, episode memory)", "A* (seen map, re-planned)",
                         "astar_seen", "maze000_random"))
